@@ -165,17 +165,23 @@ class CartesianImpedance(LatchedTargets):
         self._guard = CommandGuard(robot, "CartesianImpedance")
         self.reset(posture, orientation)
         self.last_wrench = np.zeros(6)
-        self._rhs = np.empty((self.n, 7))
+        # Preallocated buffers and views of them. The wrench is one product F = G z with
+        # G = [K 0 −D 0; 0 K_r 0 −D_r] (6, 12) and z = [x_d − x; e_R; J q̇ − [ẋ_d; 0]] (12,):
+        # fewer small numpy calls than per-block algebra.
+        self._G = np.zeros((6, 12))
+        self._G[3:, 3:6] = self.K_r
+        self._G[3:, 9:] = -self.D_r
+        self._G_K, self._G_D = self._G[:3, :3], self._G[:3, 6:9]
+        self._z = np.zeros(12)
+        self._z_pos, self._z_rot, self._z_vel = self._z[:3], self._z[3:6], self._z[6:]
+        self._z_vel_lin = self._z[6:9]
+        # Rows [J; τ0] for one solve with M (τ0 is computed in place, in the last row).
         self._rows = np.empty((7, self.n))
+        self._rows_J, self._tau0 = self._rows[:6], self._rows[6]
+        self._rhs = np.empty((self.n, 7))
         # Optional beyond the RobotModel protocol: M⁻¹ for the rows of B with the robot's
         # own factorisation.
         self._solve_mass = getattr(robot, "solve_mass", None)
-        self._e = np.zeros(6)
-        self._vd = np.zeros(6)
-        self._Kb = np.zeros((6, 6))
-        self._Db = np.zeros((6, 6))
-        self._Kb[3:, 3:] = self.K_r
-        self._Db[3:, 3:] = self.D_r
 
     def torque(self, q, qd, x_d, xd_d, K, D) -> np.ndarray:
         """Joint torques (n,) [N m] for one control step.
@@ -223,17 +229,23 @@ class CartesianImpedance(LatchedTargets):
             self.orientation = R
         if self.posture is None:
             self.posture = q.copy()
-        # 6-vectors with 6×6 block gains: fewer small numpy calls than per-block algebra.
-        e, vd, Kb, Db = self._e, self._vd, self._Kb, self._Db
-        e[:3] = x_d - x
-        e[3:] = orientation_error(self.orientation, R)
-        vd[:3] = xd_d  # the angular part stays zero: the orientation is regulated
-        Kb[:3, :3] = K
-        Db[:3, :3] = D
-        F = Kb @ e + Db @ (vd - J @ qd)
-        tau = J.T @ F + robot.bias(q, qd)
+        np.subtract(x_d, x, out=self._z_pos)
+        self._z_rot[:] = orientation_error(self.orientation, R)
+        np.dot(J, qd, out=self._z_vel)
+        self._z_vel_lin -= xd_d
+        self._G_K[:] = K
+        np.negative(D, out=self._G_D)
+        F = self._G @ self._z
+        tau = robot.bias(q, qd)
         if self.k_ns or self.d_ns:
-            tau += self._project(q, J, self.k_ns * (self.posture - q) - self.d_ns * qd)
+            # τ = Jᵀ F + n + Nᵀ τ0 with Nᵀ τ0 = τ0 − Jᵀ F0: one product with Jᵀ for both.
+            tau0 = np.subtract(self.posture, q, out=self._tau0)
+            tau0 *= self.k_ns
+            tau0 -= self.d_ns * qd
+            tau += tau0
+            tau += J.T @ (F - self._task_wrench(q, J, tau0))
+        else:
+            tau += J.T @ F
         # τ·τ is non-finite iff some entry is: one call instead of isfinite + all.
         if not math.isfinite(tau @ tau):
             return self._guard.hold(q, qd, "NaN or inf in the command or the state")
@@ -241,19 +253,26 @@ class CartesianImpedance(LatchedTargets):
         self.last_wrench = F
         return tau
 
-    def _project(self, q, J, tau0):
-        """Nᵀ τ0: the part of ``tau0`` that leaves the task (see ``nullspace``)."""
+    def _task_wrench(self, q, J, tau0):
+        """F0 (6,) with ``Nᵀ τ0 = τ0 − Jᵀ F0``: the part of ``tau0`` seen by the task.
+
+        "dynamic": ``F0 = Λ J M⁻¹ τ0`` with ``Λ = (J M⁻¹ Jᵀ)⁻¹``; "pseudoinverse":
+        ``F0 = (J Jᵀ)⁻¹ J τ0`` (see ``nullspace``).
+        """
         if self.nullspace == "pseudoinverse":
-            return tau0 - J.T @ solve_spd(J @ J.T, J @ tau0)
+            return solve_spd(J @ J.T, J @ tau0)
         # One solve for M⁻¹ [Jᵀ τ0]; then Λ J M⁻¹ τ0 = (J M⁻¹ Jᵀ)⁻¹ (J M⁻¹ τ0).
         if self._solve_mass is not None:  # the robot's own factorisation (MuJoCo: ~1 µs)
             rows = self._rows
-            rows[:6] = J
-            rows[6] = tau0
-            JY = J @ self._solve_mass(q, rows).T
+            self._rows_J[:] = J
+            if tau0 is not self._tau0:
+                self._tau0[:] = tau0
+            JY = self._solve_mass(q, rows) @ J.T
         else:
             rhs = self._rhs
             rhs[:, :6] = J.T
             rhs[:, 6] = tau0
-            JY = J @ solve_spd(self.robot.mass_matrix(q), rhs)
-        return tau0 - J.T @ solve_spd(JY[:, :6], JY[:, 6])
+            JY = solve_spd(self.robot.mass_matrix(q), rhs).T @ J.T
+        # JY = [M⁻¹Jᵀ τ0]ᵀ Jᵀ (7, 6): rows 0–5 are J M⁻¹ Jᵀ (symmetric), row 6 is J M⁻¹ τ0;
+        # both contiguous, so LAPACK gets them without a copy.
+        return solve_spd(JY[:6], JY[6])

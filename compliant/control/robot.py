@@ -101,18 +101,29 @@ def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
     rotational spring pulling R towards R_d. Exact for any angle, not the small-angle
     approximation ``½ Σ rᵢ × r_dᵢ``, which weakens the spring past 90°.
     """
-    E = R_d @ R.T
-    # sin θ · axis from the skew part, cos θ from the trace: atan2 is accurate at any angle.
-    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
+    # E = R_d Rᵀ, E_ij = (row i of R_d)·(row j of R), on Python floats (faster than numpy
+    # at 3×3). sin θ · axis from its skew part, cos θ from its trace: atan2 is accurate at
+    # any angle.
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = R_d.ravel().tolist()
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = R.ravel().tolist()
+    e01 = a00 * b10 + a01 * b11 + a02 * b12
+    e02 = a00 * b20 + a01 * b21 + a02 * b22
+    e10 = a10 * b00 + a11 * b01 + a12 * b02
+    e12 = a10 * b20 + a11 * b21 + a12 * b22
+    e20 = a20 * b00 + a21 * b01 + a22 * b02
+    e21 = a20 * b10 + a21 * b11 + a22 * b12
+    trace = (a00 * b00 + a01 * b01 + a02 * b02) + (a10 * b10 + a11 * b11 + a12 * b12)
+    trace += a20 * b20 + a21 * b21 + a22 * b22
     vx = 0.5 * (e21 - e12)
     vy = 0.5 * (e02 - e20)
     vz = 0.5 * (e10 - e01)
-    c = 0.5 * (e00 + e11 + e22 - 1.0)
+    c = 0.5 * (trace - 1.0)
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
     if s < 1e-9:
         if c > 0.0:  # identity up to rounding: e ≈ the skew part itself
             return np.array([vx, vy, vz])
         # θ = π: the axis is the eigenvector of the symmetric part E = 2aaᵀ − I.
+        E = R_d @ R.T
         w, V = np.linalg.eigh(0.5 * (E + E.T))
         return math.pi * V[:, int(np.argmax(w))]
     theta = math.atan2(s, c)
@@ -181,17 +192,23 @@ def check_spd3(name: str, K, allow_semidefinite: bool = False, tol: float = 1e-9
         If ``K`` is finite but not symmetric or not positive (semi-)definite, naming
         ``name`` and its eigenvalues.
     """
-    (a, b, c), (d, e, f), (g, h, i) = K.tolist()
+    a, b, c, d, e, f, g, h, i = K.ravel().tolist()
     if not math.isfinite(a + b + c + d + e + f + g + h + i):
         return False
-    scale = max(abs(a), abs(e), abs(i), 1e-300)
-    asym = max(abs(b - d), abs(c - g), abs(f - h))
-    if asym > tol * scale + 1e-12:
+    # Asymmetry relative to the diagonal: the sum of |K − Kᵀ| entries against the sum of
+    # |diagonal| entries (cheaper than the two maxima, within a factor 3 of them).
+    if abs(b - d) + abs(c - g) + abs(f - h) > tol * (abs(a) + abs(e) + abs(i)) + 1e-12:
+        asym = max(abs(b - d), abs(c - g), abs(f - h))
         raise ValueError(f"{name}: expected a symmetric matrix, got max |K − Kᵀ| = {asym:.3e}")
     m2 = a * e - b * b
     det = a * (e * i - f * f) - b * (b * i - f * c) + c * (b * f - e * c)
-    if allow_semidefinite:
+    if a > 0.0 and m2 > 0.0 and det > 0.0:  # definite, so semidefinite too
+        return True
+    if not allow_semidefinite:
+        ok, want = False, "positive definite"
+    else:
         # All principal minors ≥ 0, each with a tolerance in its own units (scale^order).
+        scale = max(abs(a), abs(e), abs(i), 1e-300)
         t1, t2, t3 = tol * scale, tol * scale * scale, tol * scale**3
         ok = (
             a >= -t1
@@ -203,9 +220,6 @@ def check_spd3(name: str, K, allow_semidefinite: bool = False, tol: float = 1e-9
             and det >= -t3
         )
         want = "positive semi-definite"
-    else:
-        ok = a > 0.0 and m2 > 0.0 and det > 0.0
-        want = "positive definite"
     if not ok:
         eig = np.linalg.eigvalsh(np.asarray(K))
         raise ValueError(f"{name}: expected a {want} matrix, got eigenvalues {np.round(eig, 6)}")

@@ -157,8 +157,14 @@ class MujocoArm:
             home = m.key_qpos[key].copy() if key >= 0 else np.zeros(n)
         self.home = self._check_q("home", home)
 
-        # Preallocated buffers for the loop.
+        # Preallocated buffers for the loop, and views of the simulation's site poses (MjData
+        # arrays stay valid for the life of the MjData; a view saves an index per query).
         self._jdot = np.zeros((6, n))
+        self._jac = np.zeros((6, n))
+        self._jac_rows = (self._jac[:3], self._jac[3:])
+        d = self.data
+        self._site_pose = [(d.site_xpos[i], d.site_xmat[i].reshape(3, 3)) for i in range(m.nsite)]
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._vec = np.zeros(n)
         self._s_q = np.full(n, np.nan)  # configuration held by the scratch data
         self._s_qd = np.full(n, np.nan)
@@ -282,8 +288,8 @@ class MujocoArm:
         self._publish_state()
 
     def _publish_state(self):
-        q = self.data.qpos.copy()
-        qd = self.data.qvel.copy()
+        q = self._qpos.copy()
+        qd = self._qvel.copy()
         q.flags.writeable = False
         qd.flags.writeable = False
         self._q, self._qd = q, qd
@@ -306,8 +312,9 @@ class MujocoArm:
         if tau.shape != (self.n_joints,):
             raise ValueError(f"tau: expected shape ({self.n_joints},), got {tau.shape}")
         lim = self.torque_limits
-        # One comparison covers both checks: NaN compares False, so it lands here too.
-        if not (np.abs(tau) <= lim).all():
+        # One comparison covers both checks: NaN compares False, so it lands here too. (A
+        # list of 7 bools is searched faster than numpy reduces the array.)
+        if False in (np.abs(tau) <= lim).tolist():
             if np.isfinite(tau).all():
                 self._hold_q = None
             else:
@@ -322,7 +329,7 @@ class MujocoArm:
         if self._act_dof is None:
             d.qfrc_applied[:] = tau
         elif self._act_identity:
-            d.ctrl[:] = tau
+            self._ctrl[:] = tau
         else:
             d.ctrl[:] = tau[self._act_dof] / self._act_gear
         if self._perturbations or self._xfrc_dirty:
@@ -573,16 +580,17 @@ class MujocoArm:
     def forward_kinematics(self, q, frame: str = "flange") -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) [m] and rotation (3, 3) of ``frame`` in the base frame."""
         sid = self._site(frame)
+        if q is self._q:  # the loop's case, first: the simulation's own poses
+            x, R = self._site_pose[sid]
+            return x.copy(), R.copy()
         d = self._data_at(q)
         return d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
 
     def jacobian(self, q, frame: str = "flange") -> np.ndarray:
         """Geometric Jacobian of ``frame``, (6, n): linear rows [m/rad] then angular [1]."""
         sid = self._site(frame)
-        d = self._data_at(q)
-        J = np.empty((6, self.n_joints))
-        mujoco.mj_jacSite(self.model, d, J[:3], J[3:], sid)
-        return J
+        mujoco.mj_jacSite(self.model, self._data_at(q), *self._jac_rows, sid)
+        return self._jac.copy()
 
     def jacobian_dot_qdot(self, q, qd, frame: str = "flange") -> np.ndarray:
         """``J̇ q̇``, (6,): linear [m/s²] then angular [rad/s²] acceleration of ``frame`` at q̈ = 0."""
