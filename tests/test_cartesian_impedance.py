@@ -175,3 +175,37 @@ def test_bad_constructor_arguments_are_refused(arm):
         CartesianImpedance(arm).torque(
             np.zeros(6), arm.qd, REPORT_START, np.zeros(3), np.eye(3), np.eye(3)
         )
+
+
+class ProtocolOnly:
+    """The arm seen through the RobotModel protocol alone (no ``solve_mass`` fast path)."""
+
+    def __init__(self, arm):
+        self._arm = arm
+        self.n_joints = arm.n_joints
+
+    def mass_matrix(self, q):
+        return self._arm.mass_matrix(q)
+
+    def bias(self, q, qd):
+        return self._arm.bias(q, qd)
+
+    def forward_kinematics(self, q, frame="flange"):
+        return self._arm.forward_kinematics(q, frame)
+
+    def jacobian(self, q, frame="flange"):
+        return self._arm.jacobian(q, frame)
+
+    def jacobian_dot_qdot(self, q, qd, frame="flange"):
+        return self._arm.jacobian_dot_qdot(q, qd, frame)
+
+
+def test_protocol_only_robot_gets_the_same_torque_as_the_mass_factorisation(arm, rng):
+    q = arm.home + rng.normal(scale=0.2, size=7)
+    qd = rng.normal(scale=0.3, size=7)
+    K = spd_from_axes(0.3, [80.0, 200.0, 300.0])
+    args = (q, qd, REPORT_START, np.array([0.05, 0.0, 0.1]), K, 2 * np.sqrt(200.0) * np.eye(3))
+    posture = arm.home + 0.3
+    fast = CartesianImpedance(arm, posture=posture).torque(*args)
+    generic = CartesianImpedance(ProtocolOnly(arm), posture=posture).torque(*args)
+    np.testing.assert_allclose(generic, fast, rtol=1e-10, atol=1e-9)

@@ -243,7 +243,7 @@ class CartesianImpedance(LatchedTargets):
             tau0 *= self.k_ns
             tau0 -= self.d_ns * qd
             tau += tau0
-            tau += J.T @ (F - self._task_wrench(q, J, tau0))
+            tau += J.T @ (F - self._task_wrench(q, J))
         else:
             tau += J.T @ F
         # τ·τ is non-finite iff some entry is: one call instead of isfinite + all.
@@ -253,26 +253,23 @@ class CartesianImpedance(LatchedTargets):
         self.last_wrench = F
         return tau
 
-    def _task_wrench(self, q, J, tau0):
-        """F0 (6,) with ``Nᵀ τ0 = τ0 − Jᵀ F0``: the part of ``tau0`` seen by the task.
+    def _task_wrench(self, q, J):
+        """F0 (6,) with ``Nᵀ τ0 = τ0 − Jᵀ F0``: the part of τ0 (in ``_rows[6]``) seen by the task.
 
         "dynamic": ``F0 = Λ J M⁻¹ τ0`` with ``Λ = (J M⁻¹ Jᵀ)⁻¹``; "pseudoinverse":
         ``F0 = (J Jᵀ)⁻¹ J τ0`` (see ``nullspace``).
         """
+        tau0 = self._tau0
         if self.nullspace == "pseudoinverse":
             return solve_spd(J @ J.T, J @ tau0)
-        # One solve for M⁻¹ [Jᵀ τ0]; then Λ J M⁻¹ τ0 = (J M⁻¹ Jᵀ)⁻¹ (J M⁻¹ τ0).
+        # One solve for M⁻¹ [Jᵀ τ0]; JY = (M⁻¹ [Jᵀ τ0])ᵀ Jᵀ (7, 6) then holds J M⁻¹ Jᵀ = Λ⁻¹
+        # (symmetric) in rows 0–5 and J M⁻¹ τ0 in row 6, both contiguous for LAPACK.
         if self._solve_mass is not None:  # the robot's own factorisation (MuJoCo: ~1 µs)
-            rows = self._rows
             self._rows_J[:] = J
-            if tau0 is not self._tau0:
-                self._tau0[:] = tau0
-            JY = self._solve_mass(q, rows) @ J.T
+            JY = self._solve_mass(q, self._rows) @ J.T
         else:
             rhs = self._rhs
             rhs[:, :6] = J.T
             rhs[:, 6] = tau0
             JY = solve_spd(self.robot.mass_matrix(q), rhs).T @ J.T
-        # JY = [M⁻¹Jᵀ τ0]ᵀ Jᵀ (7, 6): rows 0–5 are J M⁻¹ Jᵀ (symmetric), row 6 is J M⁻¹ τ0;
-        # both contiguous, so LAPACK gets them without a copy.
         return solve_spd(JY[:6], JY[6])
