@@ -19,7 +19,11 @@ Protocol of the published SEDS evaluation on the 26 single-pattern shapes (no
 6. 10 repetitions with different seeds; per-shape values are the means over repetitions and
    the summary values the means over shapes.
 
-The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`.
+The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`. With
+:data:`SEDS_SETTINGS` every mean is below them except the training DTWD, which is at parity
+(2787 against 2782 mm): four shapes (BendedLine, Leaf_1, DoubleBendedLine, Snake) first move away
+from the target, which no SEDS can follow (its Lyapunov function is |x − x*|²), and they carry
+that mean; settings equivalent to these move it by +3 to +17 %.
 """
 
 from __future__ import annotations
