@@ -16,6 +16,12 @@ def arm() -> MujocoArm:
     return MujocoArm.lwr4()
 
 
+@pytest.fixture(scope="module", params=["lwr4", "wam"])
+def any_arm(request) -> MujocoArm:
+    """Each built-in model, for the properties every RobotModel must have."""
+    return getattr(MujocoArm, request.param)()
+
+
 def random_states(arm, rng, n=5, spread=0.4):
     """Configurations around home (inside the limits, clear of the floor), random velocities."""
     lo, hi = arm.joint_limits.T
@@ -48,7 +54,35 @@ def test_lwr4_model_has_the_published_limits_and_frames(arm):
     np.testing.assert_allclose(masses, [2.7, 2.7, 2.7, 2.7, 1.7, 1.6, 0.3])
 
 
-def test_mass_matrix_is_symmetric_positive_definite(arm, rng):
+def test_wam_model_has_the_published_masses_limits_and_geometry():
+    arm = MujocoArm.wam()
+    assert isinstance(arm, RobotModel) and arm.n_joints == 7 and arm.dt == pytest.approx(1e-3)
+    masses = arm.model.body_mass[[arm.model.body(f"link{i}").id for i in range(1, 8)]]
+    np.testing.assert_allclose(masses, [10.768, 3.875, 1.802, 2.400, 0.124, 0.418, 0.069])
+    # Continuous motor torque times drive ratio; reflected drive inertia as armature.
+    ratios = np.array([42.0, 28.25, 28.25, 18.0, 9.48, 9.48, 14.93])
+    motor = np.array([1.49] * 4 + [0.356] * 2 + [0.091])
+    np.testing.assert_allclose(arm.torque_limits, motor * ratios, rtol=2e-3)
+    np.testing.assert_allclose(
+        arm.model.dof_armature, [0.2052, 0.0944, 0.0944, 0.0346, 0.00158, 0.00164, 0.000318]
+    )
+    # Straight up at q = 0: shoulder 0.346 m, elbow axis 0.045 m in front at 0.896 m, wrist
+    # 0.3 m above the elbow on the arm's line, flange 0.06 m beyond.
+    zero = np.zeros(7)
+    np.testing.assert_allclose(arm.forward_kinematics(zero, "shoulder")[0], [0, 0, 0.346])
+    np.testing.assert_allclose(arm.forward_kinematics(zero, "elbow")[0], [0.045, 0, 0.896])
+    np.testing.assert_allclose(arm.forward_kinematics(zero, "wrist")[0], [0, 0, 1.196])
+    x, R = arm.forward_kinematics(zero)
+    np.testing.assert_allclose(x, [0, 0, 1.256], atol=1e-12)
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
+    # Home: tool pointing down in front of the robot, clear of the floor.
+    x, R = arm.forward_kinematics(arm.home)
+    np.testing.assert_allclose(R, TOOL_DOWN, atol=1e-6)
+    assert x[0] > 0.4 and x[2] > 0.3 and arm.data.ncon == 0
+
+
+def test_mass_matrix_is_symmetric_positive_definite(any_arm, rng):
+    arm = any_arm
     for q, _ in random_states(arm, rng, n=10, spread=1.0):
         M = arm.mass_matrix(q)
         assert M.shape == (7, 7)
@@ -56,7 +90,8 @@ def test_mass_matrix_is_symmetric_positive_definite(arm, rng):
         assert np.linalg.eigvalsh(M).min() > 1e-4
 
 
-def test_bias_forces_equal_inverse_dynamics_at_zero_acceleration(arm, rng):
+def test_bias_forces_equal_inverse_dynamics_at_zero_acceleration(any_arm, rng):
+    arm = any_arm
     d = mujoco.MjData(arm.model)
     for q, qd in random_states(arm, rng):
         d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, 0.0
@@ -67,7 +102,8 @@ def test_bias_forces_equal_inverse_dynamics_at_zero_acceleration(arm, rng):
     np.testing.assert_allclose(arm.gravity(q), arm.bias(q, np.zeros(7)))
 
 
-def test_jacobian_matches_finite_differences_of_forward_kinematics(arm, rng):
+def test_jacobian_matches_finite_differences_of_forward_kinematics(any_arm, rng):
+    arm = any_arm
     h = 1e-6
     for frame in ("flange", "elbow", "wrist"):
         for q, _ in random_states(arm, rng, n=3):
@@ -84,7 +120,8 @@ def test_jacobian_matches_finite_differences_of_forward_kinematics(arm, rng):
             np.testing.assert_allclose(J, J_fd, atol=1e-8)
 
 
-def test_jacobian_dot_qdot_matches_finite_differences(arm, rng):
+def test_jacobian_dot_qdot_matches_finite_differences(any_arm, rng):
+    arm = any_arm
     h = 1e-6
     for frame in ("flange", "elbow"):
         for q, qd in random_states(arm, rng, n=3):
@@ -92,11 +129,12 @@ def test_jacobian_dot_qdot_matches_finite_differences(arm, rng):
             np.testing.assert_allclose(arm.jacobian_dot_qdot(q, qd, frame), fd, atol=1e-7)
 
 
-def test_energy_is_conserved_with_gravity_compensated_and_no_damping():
-    arm = MujocoArm.lwr4()
+@pytest.mark.parametrize(("model", "speed"), [("lwr4", 0.3), ("wam", 0.5)])
+def test_energy_is_conserved_with_gravity_compensated_and_no_damping(model, speed):
+    arm = getattr(MujocoArm, model)()
     arm.model.dof_damping[:] = 0.0
     rng = np.random.default_rng(0)
-    arm.reset(arm.home, rng.normal(scale=0.3, size=7))
+    arm.reset(arm.home, rng.normal(scale=speed, size=7))  # [rad/s]
     zero = np.zeros(7)
 
     def kinetic():
@@ -111,7 +149,8 @@ def test_energy_is_conserved_with_gravity_compensated_and_no_damping():
     assert np.abs(np.array(energies) - e0).max() / e0 < 1e-3
 
 
-def test_queries_at_other_configurations_leave_the_simulation_untouched(arm, rng):
+def test_queries_at_other_configurations_leave_the_simulation_untouched(any_arm, rng):
+    arm = any_arm
     arm.reset()
     q_state = arm.q.copy()
     M_state = arm.mass_matrix(arm.q)

@@ -209,3 +209,32 @@ def test_protocol_only_robot_gets_the_same_torque_as_the_mass_factorisation(arm,
     fast = CartesianImpedance(arm, posture=posture).torque(*args)
     generic = CartesianImpedance(ProtocolOnly(arm), posture=posture).torque(*args)
     np.testing.assert_allclose(generic, fast, rtol=1e-10, atol=1e-9)
+
+
+def _wam_point_to_point(rotational_stiffness, rotational_damping):
+    """10 cm down and 15 cm sideways in 1.5 s on the WAM, then 1.5 s of holding."""
+    wam = MujocoArm.wam()
+    ctrl = CartesianImpedance(
+        wam, rotational_stiffness=rotational_stiffness, rotational_damping=rotational_damping
+    )
+    x0 = wam.forward_kinematics(wam.q)[0]
+    goal = x0 + np.array([0.0, 0.15, -0.1])
+    K, D = 300.0 * np.eye(3), 2.0 * np.sqrt(300.0) * np.eye(3)
+    for i in range(3000):
+        x_d, xd_d = minimum_jerk(i * wam.dt, 1.5, x0, goal)
+        wam.step(ctrl.torque(wam.q, wam.qd, x_d, xd_d, K, D))
+    x, R = wam.forward_kinematics(wam.q)
+    return float(np.linalg.norm(x - goal)), R, ctrl.orientation, wam.report()
+
+
+def test_wam_reaches_a_point_with_wrist_gains_of_its_size():
+    error, R, R_d, report = _wam_point_to_point(2.0, 0.05)
+    assert error < 1e-3
+    assert np.linalg.norm(orientation_error(R_d, R)) < 0.01
+    assert report["saturated_steps"] == 0
+
+
+def test_wam_wrist_saturates_with_the_lwr4_wrist_gains():
+    """The documented caveat of MujocoArm.wam: 50 N m/rad, 2 N m s/rad overwhelm its wrist."""
+    error, _, _, report = _wam_point_to_point(50.0, 2.0)
+    assert report["saturated_steps"] > 1000 and error > 0.01

@@ -1,7 +1,8 @@
 """A torque-controlled arm simulated by MuJoCo, implementing :class:`~compliant.control.RobotModel`.
 
-The built-in model is the KUKA LWR4+ (``assets/lwr4.xml``, provenance in its header). Torques go
-in through one motor per joint; :meth:`MujocoArm.step` advances the simulation by one 1 ms step.
+The built-in models are the KUKA LWR4+ (``assets/lwr4.xml``) and the Barrett WAM
+(``assets/wam7.xml``), provenance in their headers. Torques go in through one motor per joint;
+:meth:`MujocoArm.step` advances the simulation by one 1 ms step.
 
 The control loop is kept thin: MuJoCo's ``mj_step`` is split into ``mj_step1`` (positions and
 velocities: kinematics, mass matrix, bias forces, collisions) and ``mj_step2`` (forces,
@@ -180,6 +181,16 @@ class MujocoArm:
     def lwr4(cls, obstacles: Sequence[Obstacle] = (), home=None) -> MujocoArm:
         """The built-in KUKA LWR4+ (7 joints, 1 ms step); see ``assets/lwr4.xml``."""
         return cls(ASSETS / "lwr4.xml", obstacles=obstacles, home=home)
+
+    @classmethod
+    def wam(cls, obstacles: Sequence[Obstacle] = (), home=None) -> MujocoArm:
+        """The built-in Barrett WAM (7 joints, 1 ms step); see ``assets/wam7.xml``.
+
+        Its wrist is light and weak (J5–J7 limited to 3.4, 3.4, 1.4 N m): give controllers
+        wrist gains to match, e.g. ``CartesianImpedance(arm, rotational_stiffness=2.0,
+        rotational_damping=0.05)``.
+        """
+        return cls(ASSETS / "wam7.xml", obstacles=obstacles, home=home)
 
     def _check_structure(self):
         m = self.model
