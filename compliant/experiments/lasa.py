@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial.distance import cdist
+from scipy.stats import spearmanr
 
 from compliant.checks import check_int
 from compliant.data.lasa import SINGLE_PATTERN_SHAPES, load_lasa
@@ -119,6 +120,25 @@ def edot_error(pred, true) -> float:
     return float(np.mean(np.abs(1.0 - cos)))
 
 
+def regression_from_target(x, target) -> float:
+    """How far a trajectory moves away from ``target`` [its units]: ``max_t max_{s ≥ t}
+    (|x_s − x*| − |x_t − x*|)``.
+
+    Zero for a trajectory whose distance to the target never grows. Any SEDS has the Lyapunov
+    function ``|x − x*|²`` (``A_k + A_kᵀ ≺ 0``), so its trajectories cannot follow such a
+    retreat: this is the part of a demonstration that SEDS cannot reproduce.
+
+    Parameters
+    ----------
+    x : array_like, shape (T, d)
+    target : array_like, shape (d,)
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.linalg.norm(x - np.asarray(target, dtype=float), axis=1)
+    farthest_ahead = np.maximum.accumulate(r[::-1])[::-1]
+    return float(np.max(farthest_ahead - r))
+
+
 # ------------------------------------------------------------------------ protocol
 def shape_split(shape: str):
     """Subsampled training and test demonstrations: two lists of (x (T, 2), dx (T, 2))."""
@@ -168,6 +188,8 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     lengths = [len(x) for x, _ in train]
     out: dict[str, Any] = {m: [] for m in METRICS}
     out.update(shape=shape, fit_time_s=[], k=[], max_eig_sym_A=[], converged=[])
+    ends = np.array([x[-1] for x, _ in train]).mean(axis=0)
+    out["regression_mm"] = float(np.mean([regression_from_target(x, ends) for x, _ in train]))
     for j, seed in enumerate(task["seeds"]):
         params = {**task["seds"], "random_state": int(seed)}
         start = time.perf_counter()
@@ -258,13 +280,27 @@ def run_lasa(
         entry["k"] = float(np.mean(r["k"]))
         entry["fit_time_s"] = float(np.median(r["fit_time_s"]))
         entry["max_eig_sym_A"] = float(np.max(r["max_eig_sym_A"]))
+        entry["regression_mm"] = r["regression_mm"]
         per_shape[r["shape"]] = entry
     mean = {m: float(np.mean([per_shape[s][m] for s in shapes])) for m in METRICS}
     fit_times = np.concatenate([r["fit_time_s"] for r in results])
     max_eig = float(np.max([r["max_eig_sym_A"] for r in results]))
+    # Where SEDS fails: rank correlation over shapes of the training DTWD with how far the
+    # demonstrations retreat from the target (see regression_from_target).
+    dtwd_vs_regression = (
+        float(
+            spearmanr(
+                [per_shape[s]["dtwd_train"] for s in shapes],
+                [per_shape[s]["regression_mm"] for s in shapes],
+            ).statistic
+        )
+        if len(shapes) > 2
+        else float("nan")
+    )
     metrics = {
         "mean": mean,
         "per_shape": per_shape,
+        "dtwd_train_vs_regression_spearman": dtwd_vs_regression,
         "fit_time_s_median": float(np.median(fit_times)),
         "fit_time_s_max": float(np.max(fit_times)),
         "max_eig_sym_A": max_eig,
@@ -344,14 +380,19 @@ def _summary(shapes, repetitions, n_components, metrics) -> str:
         f"included); largest eigenvalue of A_k + A_kᵀ over all fits "
         f"{metrics['max_eig_sym_A']:.3g} 1/s.",
         "",
-        "| shape | K | RMSE train | RMSE test | ė test | DTWD train | DTWD test | fit [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "Retreat [mm]: how far the training demonstrations move away from the target "
+        "(mean over them), which no SEDS can follow; Spearman ρ(DTWD train, retreat) over the "
+        f"shapes = {metrics['dtwd_train_vs_regression_spearman']:.2f}.",
+        "",
+        "| shape | K | RMSE train | RMSE test | ė test | DTWD train | DTWD test | retreat "
+        "[mm] | fit [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in shapes:
         e = metrics["per_shape"][s]
         lines.append(
             f"| {s} | {e['k']:.3g} | {e['rmse_train']:.3g} | {e['rmse_test']:.3g} | "
             f"{e['edot_test']:.3f} | {e['dtwd_train']:.0f} | {e['dtwd_test']:.0f} | "
-            f"{e['fit_time_s']:.2f} |"
+            f"{e['regression_mm']:.1f} | {e['fit_time_s']:.2f} |"
         )
     return "\n".join(lines)
