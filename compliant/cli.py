@@ -509,10 +509,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 impulse=impulse,
                 duration=args.duration,
                 quick=args.quick,
+                robot=args.robot,
             )
         except ValueError as exc:
             raise _renamed(exc, names) from exc
     elif isinstance(model, TPGMM):
+        if args.robot != "lwr4":
+            raise ValueError(
+                f"--robot: the transport scene is built around the LWR4+; {args.robot!r} runs "
+                "SEDS skills only"
+            )
         for option in ("impulse", "start", "stiffness", "duration", "impulse_duration"):
             if getattr(args, option) is not None:
                 raise ValueError(
@@ -678,7 +684,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", help="run a learned skill on the simulated arm")
     sim.add_argument("path", help="a SEDS or TPGMM .npz written by compliant fit")
-    sim.add_argument("--robot", choices=["lwr4"], default="lwr4", help="the built-in KUKA LWR4+")
+    sim.add_argument(
+        "--robot",
+        choices=["lwr4", "wam"],
+        default="lwr4",
+        help="the built-in KUKA LWR4+ (default) or, for seds, the Barrett WAM",
+    )
     sim.add_argument("--out", default="out", help="output folder (default: out)")
     sim.add_argument("--quick", action="store_true", help="shorter run")
     sim.add_argument(

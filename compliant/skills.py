@@ -2,7 +2,8 @@
 skill on the simulated arm (front layer; the logic behind ``compliant fit``, ``plot`` and
 ``simulate``).
 
-Two kinds of skill run on the built-in KUKA LWR4+ (:meth:`compliant.sim.MujocoArm.lwr4`):
+Two kinds of skill run on the built-in KUKA LWR4+ (:meth:`compliant.sim.MujocoArm.lwr4`;
+SEDS skills also on the Barrett WAM, :meth:`compliant.sim.MujocoArm.wam`):
 
 * **SEDS + stiffness** (report §2): :func:`run_seds_on_arm`. The DS reference is integrated
   from the start at the arm's 1 kHz, the stiffness K(x) follows Σ̂_x (Eq. 16) at the measured
@@ -34,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from compliant.checks import as_float_array, check_int, check_positive
+from compliant.checks import as_float_array, check_choice, check_int, check_positive
 from compliant.data import DemoSet, load_npz, read_csv
 from compliant.experiments import Claim, ExperimentResult
 from compliant.gains.stiffness import StiffnessMap
@@ -67,6 +68,13 @@ TIMING_WINDOW = 250
 DEFAULT_IMPULSE_DURATION = 0.005
 #: The transport layout a TP-GMM must have to run on the arm.
 TRANSPORT_FIELDS = ("t", "x", "dx", "f")
+#: The arms a SEDS skill runs on: name, constructor (a :class:`~compliant.sim.MujocoArm`
+#: class method) and the :class:`~compliant.control.CartesianImpedance` wrist gains that suit
+#: it (the WAM's wrist is far lighter and weaker than the LWR4+'s; see ``assets/wam7.xml``).
+ROBOTS = {
+    "lwr4": ("KUKA LWR4+", "lwr4", {}),
+    "wam": ("Barrett WAM", "wam", {"rotational_stiffness": 2.0, "rotational_damping": 0.05}),
+}
 
 
 # ------------------------------------------------------------------------------ files
@@ -370,7 +378,9 @@ def settle_time(reference: np.ndarray, target: np.ndarray, dt: float) -> float |
     return 0.0 if len(far) == 0 else float((far[-1] + 1) * dt)
 
 
-def _reachable(arm, points: np.ndarray, q0: np.ndarray, what: str, times=None) -> np.ndarray:
+def _reachable(
+    arm, points: np.ndarray, q0: np.ndarray, what: str, times=None, robot: str = "LWR4+"
+) -> np.ndarray:
     """Configurations reaching each point with the tool down, seeded one from the last."""
     from compliant.sim.arm import TOOL_DOWN
 
@@ -382,7 +392,7 @@ def _reachable(arm, points: np.ndarray, q0: np.ndarray, what: str, times=None) -
         except ValueError as exc:
             when = "" if times is None else f" (reference at t = {times[i]:.2f} s)"
             raise ValueError(
-                f"{what}: {np.round(p, 4).tolist()} m{when} is not reachable by the LWR4+ "
+                f"{what}: {np.round(p, 4).tolist()} m{when} is not reachable by the {robot} "
                 "flange with the tool pointing down; positions are in the arm's base frame "
                 f"[m], the home flange is at {home} ({exc})"
             ) from exc
@@ -431,8 +441,9 @@ def run_seds_on_arm(
     impulse: Impulse | None = None,
     duration: float | None = None,
     quick: bool = False,
+    robot: str = "lwr4",
 ) -> ExperimentResult:
-    """Run a learned SEDS + stiffness skill on the simulated LWR4+ (module docstring).
+    """Run a learned SEDS + stiffness skill on a simulated arm (module docstring).
 
     Parameters
     ----------
@@ -451,6 +462,9 @@ def run_seds_on_arm(
         plus 2 s (0.5 s with ``quick``), at most 30 s (10 s with ``quick``).
     quick : bool
         Shorter default duration.
+    robot : {"lwr4", "wam"}
+        The arm (:data:`ROBOTS`): the KUKA LWR4+ (default) or the Barrett WAM, each with its
+        own base frame, home configuration and wrist gains.
 
     Returns
     -------
@@ -502,7 +516,9 @@ def run_seds_on_arm(
     if impulse is not None and not isinstance(impulse, Impulse):
         raise ValueError(f"impulse: expected an Impulse, got {type(impulse).__name__}")
 
-    arm = MujocoArm.lwr4()
+    check_choice("robot", robot, tuple(ROBOTS))
+    robot_name, constructor, wrist_gains = ROBOTS[robot]
+    arm = getattr(MujocoArm, constructor)()
     dt = arm.dt
     # The reference, integrated by explicit Euler at the loop's rate, long enough to settle.
     velocity = StiffnessPolicy(seds, smap).velocity
@@ -535,16 +551,18 @@ def run_seds_on_arm(
     if np.linalg.norm(start - home_x) < 1e-6:
         q0 = arm.home.copy()
     else:
-        q0 = _reachable(arm, start[None], arm.home, "start")[0]
+        q0 = _reachable(arm, start[None], arm.home, "start", robot=robot_name)[0]
     check_idx = np.linspace(0, n_steps, N_REACH_CHECKS).round().astype(int)
-    _reachable(arm, X_ref[check_idx], q0, "MODEL", times=t[check_idx])
+    _reachable(arm, X_ref[check_idx], q0, "MODEL", times=t[check_idx], robot=robot_name)
     if np.linalg.norm(X_ref[-1] - target) > SETTLE_DISTANCE:
-        _reachable(arm, target[None], q0, "MODEL: the model's target")
+        _reachable(arm, target[None], q0, "MODEL: the model's target", robot=robot_name)
 
     policy = StiffnessPolicy.calibrate(seds, smap, X_ref)
 
     def controller():
-        return CartesianImpedance(arm, frame="flange", orientation=TOOL_DOWN, posture=q0)
+        return CartesianImpedance(
+            arm, frame="flange", orientation=TOOL_DOWN, posture=q0, **wrist_gains
+        )
 
     free = _arm_run(arm, controller, policy, X_ref, None, q0)
     err = np.linalg.norm(free["x"] - X_ref, axis=1)
@@ -617,7 +635,7 @@ def run_seds_on_arm(
     metrics["control_us_per_step"] = per_step * 1e6
     metrics["realtime_factor"] = dt / per_step if per_step > 0 else float("nan")
     metrics["settings"] = {
-        "robot": "lwr4",
+        "robot": robot,
         "start_m": [float(v) for v in start],
         "start_from": start_from,
         "target_m": target.tolist(),
@@ -636,8 +654,8 @@ def run_seds_on_arm(
         f"t = {impulse.time:g} s is compared with the free run."
     )
     summary = (
-        f"A SEDS + stiffness skill (K = {len(seds.priors_)}) on the simulated LWR4+ at 1 kHz "
-        f"from {np.round(start, 3).tolist()} m ({start_from}) to the target "
+        f"A SEDS + stiffness skill (K = {len(seds.priors_)}) on the simulated {robot_name} at "
+        f"1 kHz from {np.round(start, 3).tolist()} m ({start_from}) to the target "
         f"{np.round(target, 3).tolist()} m, tool held pointing down; K(x) from Σ̂_x at the "
         f"measured flange position through {smap!r} (σ rescaled along the reference), "
         f"D with eigenvalues 2√s.{push}"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from compliant.cli import main
-from compliant.data import write_csv
+from compliant.data import Demonstration, DemoSet, write_csv
 from compliant.data.synthetic import constrained_ends_2d, point_to_point_3d
 from compliant.models import DMP, SEDS, TPGMM
 
@@ -222,3 +222,40 @@ def test_bad_input_exits_2_naming_the_option(
     ]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def seds_in_front(tmp_path_factory):
+    """The point-to-point demonstrations moved 1.1 m along x: in front of the WAM's base."""
+    folder = tmp_path_factory.mktemp("front")
+    demos = point_to_point_3d(random_state=0)
+    shift = np.array([1.1, 0.0, 0.0])
+    write_csv(DemoSet([Demonstration(t=d.t, x=d.x + shift) for d in demos]), folder / "f.csv")
+    model = folder / "front.npz"
+    assert main(["fit", "seds", str(folder / "f.csv"), "-k", "2", "-o", str(model)]) == 0
+    return model
+
+
+def test_simulate_runs_a_seds_skill_on_the_wam(seds_in_front, tmp_path):
+    out = tmp_path / "out"
+    argv = ["simulate", str(seds_in_front), "--robot", "wam", "--quick", "--out", str(out)]
+    assert main(argv) == 0
+    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
+    assert metrics["settings"]["robot"] == "wam"
+    assert metrics["final_error_m"] <= 0.005 and metrics["saturated_steps"] == 0
+    assert "Barrett WAM" in (out / "simulate" / "report.md").read_text()
+
+
+def test_a_skill_beyond_the_lwr4s_reach_is_refused_naming_the_arm(seds_in_front, capsys):
+    assert main(["simulate", str(seds_in_front), "--quick"]) == 2
+    assert "is not reachable by the KUKA LWR4+ flange" in capsys.readouterr().err
+
+
+def test_simulate_runs_a_tpgmm_on_the_lwr4_only(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(40, 10))
+    A = np.broadcast_to(np.eye(10), (40, 2, 10, 10))
+    path = tmp_path / "bare.npz"
+    TPGMM(n_components=2).fit(X, A, np.zeros((40, 2, 10))).save(path)
+    assert main(["simulate", str(path), "--robot", "wam"]) == 2
+    assert "--robot: the transport scene is built around the LWR4+" in capsys.readouterr().err
