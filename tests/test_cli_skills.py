@@ -154,13 +154,19 @@ def test_simulate_a_transport_tpgmm_from_the_recorded_frames(tmp_path):
     assert (out / "simulate" / "paths.png").read_bytes().startswith(PNG)
 
 
-def test_simulate_a_tpgmm_without_frames_needs_the_poses(tmp_path, capsys):
+@pytest.fixture
+def bare_tpgmm(tmp_path):
+    """A TP-GMM file of the transport layout's size that records no frames."""
     rng = np.random.default_rng(0)
     X = rng.normal(size=(40, 10))
     A = np.broadcast_to(np.eye(10), (40, 2, 10, 10))
     path = tmp_path / "bare.npz"
     TPGMM(n_components=2).fit(X, A, np.zeros((40, 2, 10))).save(path)
-    assert main(["simulate", str(path)]) == 2
+    return path
+
+
+def test_simulate_a_tpgmm_without_frames_needs_the_poses(bare_tpgmm, capsys):
+    assert main(["simulate", str(bare_tpgmm)]) == 2
     assert "--start-pose: the model file records no frames" in capsys.readouterr().err
 
 
@@ -251,11 +257,6 @@ def test_a_skill_beyond_the_lwr4s_reach_is_refused_naming_the_arm(seds_in_front,
     assert "is not reachable by the KUKA LWR4+ flange" in capsys.readouterr().err
 
 
-def test_simulate_runs_a_tpgmm_on_the_lwr4_only(tmp_path, capsys):
-    rng = np.random.default_rng(0)
-    X = rng.normal(size=(40, 10))
-    A = np.broadcast_to(np.eye(10), (40, 2, 10, 10))
-    path = tmp_path / "bare.npz"
-    TPGMM(n_components=2).fit(X, A, np.zeros((40, 2, 10))).save(path)
-    assert main(["simulate", str(path), "--robot", "wam"]) == 2
+def test_simulate_runs_a_tpgmm_on_the_lwr4_only(bare_tpgmm, capsys):
+    assert main(["simulate", str(bare_tpgmm), "--robot", "wam"]) == 2
     assert "--robot: the transport scene is built around the LWR4+" in capsys.readouterr().err
