@@ -68,12 +68,12 @@ TIMING_WINDOW = 250
 DEFAULT_IMPULSE_DURATION = 0.005
 #: The transport layout a TP-GMM must have to run on the arm.
 TRANSPORT_FIELDS = ("t", "x", "dx", "f")
-#: The arms a SEDS skill runs on: name, constructor (a :class:`~compliant.sim.MujocoArm`
-#: class method) and the :class:`~compliant.control.CartesianImpedance` wrist gains that suit
-#: it (the WAM's wrist is far lighter and weaker than the LWR4+'s; see ``assets/wam7.xml``).
+#: The arms a SEDS skill runs on, by their :class:`~compliant.sim.MujocoArm` class method: the
+#: name and the :class:`~compliant.control.CartesianImpedance` wrist gains that suit it (the
+#: WAM's wrist is far lighter and weaker than the LWR4+'s; see ``assets/wam7.xml``).
 ROBOTS = {
-    "lwr4": ("KUKA LWR4+", "lwr4", {}),
-    "wam": ("Barrett WAM", "wam", {"rotational_stiffness": 2.0, "rotational_damping": 0.05}),
+    "lwr4": ("KUKA LWR4+", {}),
+    "wam": ("Barrett WAM", {"rotational_stiffness": 2.0, "rotational_damping": 0.05}),
 }
 
 
@@ -517,8 +517,8 @@ def run_seds_on_arm(
         raise ValueError(f"impulse: expected an Impulse, got {type(impulse).__name__}")
 
     check_choice("robot", robot, tuple(ROBOTS))
-    robot_name, constructor, wrist_gains = ROBOTS[robot]
-    arm = getattr(MujocoArm, constructor)()
+    robot_name, wrist_gains = ROBOTS[robot]
+    arm = getattr(MujocoArm, robot)()
     dt = arm.dt
     # The reference, integrated by explicit Euler at the loop's rate, long enough to settle.
     velocity = StiffnessPolicy(seds, smap).velocity
