@@ -1,0 +1,136 @@
+"""When a simulated run has failed: one set of stated limits for every scene.
+
+A run has failed (``diverged: true`` in every metrics file) when any of these happened:
+
+- a state became non-finite, or MuJoCo raised a warning (an unstable integration resets
+  MuJoCo's state silently, so the counters of ``MjData.warning`` are read after the run);
+- the robot's hand or the object left its plan by more than ``max_deviation_m``;
+- a force between the robot and the world exceeded ``max_force_N``;
+- a joint went past its range by more than ``joint_limit_tolerance_rad``;
+- the torque stayed saturated for longer than ``max_saturation_s`` without a break.
+
+The limits are plain numbers in SI units; the scenes keep the measurements (a deviation, a
+peak force, the longest saturation) and :func:`failure_reasons` turns them into the list of
+what went wrong, so a report can say why a run failed, not only that it did.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FailureLimits:
+    """Bounds past which a run counts as failed.
+
+    Attributes
+    ----------
+    max_deviation_m : float
+        Largest distance of the robot's hand (or the carried object) from its plan [m].
+        Defaults to 0.25 m: three times the largest deviation a human partner's path bump
+        (σ = 4 cm) puts between the plans of the two hands.
+    max_force_N : float
+        Largest force between the robot and what it touches [N]. Defaults to 500 N, about
+        thirteen times the weight of the 4 kg object: no intended contact of these scenes
+        comes near it.
+    max_saturation_s : float
+        Longest run of consecutive control steps with a torque clipped at its limit [s].
+    joint_limit_tolerance_rad : float
+        How far past its range a joint may go before the run fails [rad]; MuJoCo's joint
+        limits are soft constraints that a strong push dents by a few mrad.
+    """
+
+    max_deviation_m: float = 0.25
+    max_force_N: float = 500.0
+    max_saturation_s: float = 0.05
+    joint_limit_tolerance_rad: float = 0.01
+
+
+DEFAULT_LIMITS = FailureLimits()
+
+
+def mujoco_warnings(data: mujoco.MjData) -> dict[str, int]:
+    """MuJoCo's warning counters that fired since the last ``mj_resetData``.
+
+    Returns
+    -------
+    dict
+        Warning name (``"mjWARN_BADQACC"``, ...) → number of times it was raised; empty if none.
+    """
+    counts = {}
+    for name, w in mujoco.mjtWarning.__members__.items():
+        if name != "mjNWARNING" and data.warning[int(w)].number:
+            counts[name] = int(data.warning[int(w)].number)
+    return counts
+
+
+def longest_run_s(flags, dt: float) -> float:
+    """Duration of the longest run of consecutive True entries of ``flags`` (T,) [s]."""
+    flags = np.asarray(flags, dtype=bool)
+    if not flags.any():
+        return 0.0
+    padded = np.concatenate([[False], flags, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    return float((edges[1::2] - edges[::2]).max() * dt)
+
+
+def joint_limit_excess(q, limits) -> float:
+    """How far the joints went past their ranges at worst [rad]; 0 if they never did.
+
+    Parameters
+    ----------
+    q : array_like, shape (T, n)
+        Joint positions [rad].
+    limits : array_like, shape (n, 2)
+        Lower and upper limit per joint [rad].
+    """
+    q = np.asarray(q, dtype=float)
+    lo, hi = np.asarray(limits, dtype=float).T
+    if q.size == 0:
+        return 0.0
+    return float(max(0.0, (lo - q).max(), (q - hi).max()))
+
+
+def failure_reasons(
+    limits: FailureLimits = DEFAULT_LIMITS,
+    *,
+    finite: bool = True,
+    warnings: dict[str, int] | None = None,
+    deviation_m: float | None = None,
+    peak_force_N: float | None = None,
+    joint_limit_excess_rad: float | None = None,
+    longest_saturation_s: float | None = None,
+) -> list[str]:
+    """What made a run fail, as short sentences; an empty list for a run that did not.
+
+    Every measurement is optional: a scene passes those it has (the task-space world has no
+    joints, the arm scenes have no partner plan).
+    """
+    reasons = []
+    if not finite:
+        reasons.append("a state became non-finite")
+    if warnings:
+        reasons.append("MuJoCo warned: " + ", ".join(f"{k} ×{v}" for k, v in warnings.items()))
+    if deviation_m is not None and not deviation_m <= limits.max_deviation_m:
+        reasons.append(
+            f"left its plan by {deviation_m:.3g} m (limit {limits.max_deviation_m:g} m)"
+        )
+    if peak_force_N is not None and not peak_force_N <= limits.max_force_N:
+        reasons.append(f"a force reached {peak_force_N:.4g} N (limit {limits.max_force_N:g} N)")
+    if (
+        joint_limit_excess_rad is not None
+        and not joint_limit_excess_rad <= limits.joint_limit_tolerance_rad
+    ):
+        reasons.append(
+            f"a joint went {np.rad2deg(joint_limit_excess_rad):.3g}° past its limit "
+            f"(tolerance {np.rad2deg(limits.joint_limit_tolerance_rad):.2g}°)"
+        )
+    if longest_saturation_s is not None and not longest_saturation_s <= limits.max_saturation_s:
+        reasons.append(
+            f"the torque stayed saturated for {longest_saturation_s:.3g} s "
+            f"(limit {limits.max_saturation_s:g} s)"
+        )
+    return reasons
