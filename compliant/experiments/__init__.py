@@ -43,6 +43,12 @@ class ExperimentResult:
         Nested, JSON-serialisable; a dotted name such as ``mi.target_error_m`` in the issues is
         the path ``metrics["mi"]["target_error_m"]``.
     claims : list of Claim
+        Findings: statements that a wrong controller or model would fail (each has a test
+        showing that).
+    checks : list of Claim
+        Properties that hold by construction when the code is right (a Riccati residual, the
+        stability of SEDS): reported apart from the findings and not counted among them, but
+        a failed check fails the run like a failed claim.
     data : dict
         Arrays and objects the figures need; not written to ``metrics.json``.
     summary : str
@@ -52,9 +58,11 @@ class ExperimentResult:
     name: str
     metrics: dict[str, Any]
     claims: list[Claim] = field(default_factory=list)
+    checks: list[Claim] = field(default_factory=list)
     data: dict[str, Any] = field(default_factory=dict)
     summary: str = ""
 
     @property
     def all_claims_hold(self) -> bool:
-        return all(c.holds for c in self.claims)
+        """Every claim and every check holds."""
+        return all(c.holds for c in self.claims) and all(c.holds for c in self.checks)
