@@ -561,6 +561,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             n_components=args.components,
             random_state=args.seed,
             map_fn=map_function(backend=args.backend, n_jobs=args.jobs),
+            k_rule=args.k_rule,
         )
     except ImportError as exc:
         raise ValueError(str(exc)) from exc
@@ -655,7 +656,14 @@ def build_parser() -> argparse.ArgumentParser:
         "-k",
         type=int,
         default=None,
-        help="K per shape (default: chosen by BIC up to 15)",
+        help="K per shape (default: chosen from the BIC curve up to 15, see --k-rule)",
+    )
+    bench.add_argument(
+        "--k-rule",
+        choices=["elbow", "minimum"],
+        default="elbow",
+        help="how K is read off the BIC curve: its elbow, as the published evaluation does "
+        "(default), or its minimum",
     )
     bench.add_argument(
         "--backend", choices=["local"], default="local", help="where shapes run: local processes"

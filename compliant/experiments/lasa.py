@@ -5,8 +5,10 @@ Protocol of the published SEDS evaluation on the 26 single-pattern shapes (no
 
 1. Every 2nd sample of each of the 7 demonstrations (1000 → 500 samples, positions in mm,
    velocities in mm/s as stored in the data set); demonstrations 1–4 train, 5–7 test.
-2. K by BIC (1 … 15, an EM-fitted GMM on [x, ẋ], as the published scripts do) unless
-   ``n_components`` fixes it; SEDS fitted on the training samples.
+2. K from the BIC curve of an EM-fitted GMM on [x, ẋ] for K = 1 … 15, at its elbow by the
+   rule of the published model selection (Figueroa & Billard 2018, phys-gmm:
+   :func:`~compliant.models.seds.bic_elbow`), unless ``k_rule="minimum"`` takes the BIC
+   minimum or ``n_components`` fixes K; SEDS fitted on the training samples.
 3. Velocity RMSE: per point ``√(mean over dimensions of (ẋ̂ − ẋ)²)``, averaged over the
    points of the set [mm/s].
 4. ``ė``: mean over points of ``|1 − cos∠(ẋ̂, ẋ)|`` (points where either velocity is exactly
@@ -19,11 +21,11 @@ Protocol of the published SEDS evaluation on the 26 single-pattern shapes (no
 6. 10 repetitions with different seeds; per-shape values are the means over repetitions and
    the summary values the means over shapes.
 
-The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`. With
-:data:`SEDS_SETTINGS` every mean is below them except the training DTWD, which is at parity
-(2787 against 2782 mm): four shapes (BendedLine, Leaf_1, DoubleBendedLine, Snake) first move away
-from the target, which no SEDS can follow (its Lyapunov function is |x − x*|²), and they carry
-that mean; settings equivalent to these move it by +3 to +17 %.
+The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`; their mean K is
+:data:`PUBLISHED_MEAN_K`. :func:`published_claims` compares a run's means with them (the
+findings) and :func:`stability_checks` states what holds by construction (the checks). Four
+shapes (BendedLine, Leaf_1, DoubleBendedLine, Snake) first move away from the target, which no
+SEDS can follow (its Lyapunov function is |x − x*|²), and they carry much of the training DTWD.
 """
 
 from __future__ import annotations
@@ -36,10 +38,16 @@ import numpy as np
 from scipy.spatial.distance import cdist
 from scipy.stats import spearmanr
 
-from compliant.checks import check_int
+from compliant.checks import check_choice, check_int
 from compliant.data.lasa import SINGLE_PATTERN_SHAPES, load_lasa
 from compliant.experiments import Claim, ExperimentResult
-from compliant.models.seds import SEDS, SEDSConvergenceWarning, select_components
+from compliant.models.seds import (
+    K_RULES,
+    SEDS,
+    SEDSConvergenceWarning,
+    bic_elbow,
+    select_components,
+)
 from compliant.progress import progress
 
 #: Means over the 26 shapes of the published SEDS results with this protocol.
@@ -50,6 +58,10 @@ PUBLISHED_SEDS = {
     "dtwd_train": 2782.0,
     "dtwd_test": 3954.0,
 }
+#: Mean K over the 26 shapes in the published evaluation (K at the BIC curve's elbow).
+PUBLISHED_MEAN_K = 5.67
+#: Units of the metrics, for the claims' text.
+UNITS = {"rmse": "mm/s", "edot": "", "dtwd": "mm"}
 METRICS = ("rmse_train", "rmse_test", "edot_train", "edot_test", "dtwd_train", "dtwd_test")
 
 SUBSAMPLE = 2
@@ -60,7 +72,6 @@ MAX_STEPS = 3000
 STOP_SPEED = 0.1  # mm/s
 STOP_STEPS = 4
 MAX_COMPONENTS = 15
-FIT_TIME_GOAL_S = 2.0
 
 #: SEDS settings of the benchmark (the published evaluation used the MSE objective).
 SEDS_SETTINGS = {"objective": "mse", "eps": 1e-2, "reg": 1e-6, "init": "kbins", "max_iter": 500}
@@ -147,12 +158,28 @@ def shape_split(shape: str):
     return pairs[:N_TRAIN], pairs[N_TRAIN:]
 
 
-def _set_scores(ds: SEDS, pairs) -> dict[str, Any]:
+def score_set(model, pairs) -> dict[str, Any]:
+    """The protocol's scores of a model on a set of demonstrations (module docstring, 3–5).
+
+    Parameters
+    ----------
+    model : SEDS or any object with SEDS's ``predict`` and ``simulate``
+        ``predict(X (N, 2)) → ẋ̂ (N, 2)`` [mm/s] and ``simulate(starts, dt=, n_steps=, tol=,
+        patience=, return_lengths=True) → (trajectories (n, T, 2), lengths (n,))`` [mm].
+    pairs : list of (x (T, 2), dx (T, 2))
+        The demonstrations, positions [mm] and velocities [mm/s].
+
+    Returns
+    -------
+    dict
+        ``rmse`` [mm/s], ``edot`` (dimensionless), ``dtwd`` [mm] (mean over the
+        demonstrations) and ``repro``, the reproductions (list of (T_i, 2)).
+    """
     X = np.vstack([x for x, _ in pairs])
     V = np.vstack([v for _, v in pairs])
-    pred = ds.predict(X)
+    pred = model.predict(X)
     starts = np.array([x[START_INDEX] for x, _ in pairs])
-    traj, lengths = ds.simulate(
+    traj, lengths = model.simulate(
         starts, dt=DT, n_steps=MAX_STEPS, tol=STOP_SPEED, patience=STOP_STEPS, return_lengths=True
     )
     repro = [traj[i, : lengths[i]] for i in range(len(pairs))]
@@ -165,21 +192,41 @@ def _set_scores(ds: SEDS, pairs) -> dict[str, Any]:
     }
 
 
+def _choose_k(X, V, lengths, task, params) -> tuple[int, dict[str, Any]]:
+    """K of one repetition and, when chosen from the BIC curve, that curve and its candidates."""
+    if task["n_components"] is not None:
+        return task["n_components"], {}
+    k_min, bic = select_components(
+        X, V, lengths, max_components=MAX_COMPONENTS, rule="minimum", **params
+    )
+    k_elbow, k_line, k_peak = bic_elbow(bic)
+    info = {
+        "bic": bic.tolist(),
+        "k_minimum": k_min,
+        "k_elbow": k_elbow,
+        "k_elbow_line": k_line,
+        "k_elbow_second_difference": k_peak,
+    }
+    return (k_elbow if task["k_rule"] == "elbow" else k_min), info
+
+
 def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     """Run every repetition of one shape (the work item that ``map_fn`` distributes).
 
     Parameters
     ----------
     task : dict
-        ``shape`` (str), ``repetitions`` (int), ``n_components`` (int or None),
-        ``seeds`` (list of int, one per repetition) and ``seds`` (SEDS keyword arguments).
+        ``shape`` (str), ``repetitions`` (int), ``n_components`` (int or None), ``k_rule``
+        (``"elbow"`` or ``"minimum"``, used when ``n_components`` is None), ``seeds`` (list of
+        int, one per repetition) and ``seds`` (SEDS keyword arguments).
 
     Returns
     -------
     dict
         ``shape``, per-repetition lists of the metrics, ``fit_time_s``, ``k``,
-        ``max_eig_sym_A``, and for the first repetition the fitted ``model`` and the
-        training/test positions and reproductions for the figures.
+        ``max_eig_sym_A``, ``converged``; ``selection`` (the first repetition's BIC curve and
+        the K of each rule, empty for a fixed K); for the first repetition the fitted ``model``
+        and the training/test positions and reproductions for the figures.
     """
     shape = task["shape"]
     train, test = shape_split(shape)
@@ -193,9 +240,7 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     for j, seed in enumerate(task["seeds"]):
         params = {**task["seds"], "random_state": int(seed)}
         start = time.perf_counter()
-        k = task["n_components"]
-        if k is None:
-            k = select_components(X, V, lengths, max_components=MAX_COMPONENTS, **params)[0]
+        k, selection = _choose_k(X, V, lengths, task, params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SEDSConvergenceWarning)
             ds = SEDS(n_components=k, **params).fit(X, V, lengths)
@@ -204,11 +249,12 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
         out["converged"].append(bool(ds.converged_))
         sym = ds.A_ + np.swapaxes(ds.A_, 1, 2)
         out["max_eig_sym_A"].append(float(np.linalg.eigvalsh(sym).max()))
-        scores = {"train": _set_scores(ds, train), "test": _set_scores(ds, test)}
+        scores = {"train": score_set(ds, train), "test": score_set(ds, test)}
         for part in ("train", "test"):
             for name in ("rmse", "edot", "dtwd"):
                 out[f"{name}_{part}"].append(scores[part][name])
         if j == 0:
+            out["selection"] = selection
             out["model"] = ds
             out["train"] = [x for x, _ in train]
             out["test"] = [x for x, _ in test]
@@ -217,12 +263,87 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def published_claims(metrics: dict[str, Any]) -> list[Claim]:
+    """The findings of the benchmark: each mean metric below the published SEDS mean.
+
+    Parameters
+    ----------
+    metrics : dict
+        ``mean`` (metric name → mean over shapes, the keys of :data:`PUBLISHED_SEDS`) and
+        optionally ``n_shapes``; the metrics of :func:`run_lasa` or of any model scored with
+        :func:`score_set`.
+
+    Returns
+    -------
+    list of Claim
+        One per metric of :data:`PUBLISHED_SEDS`; a non-finite mean does not hold.
+    """
+    mean = metrics["mean"]
+    n = metrics.get("n_shapes", len(SINGLE_PATTERN_SHAPES))
+    subset = "" if n == len(SINGLE_PATTERN_SHAPES) else f" (this run: {n} of the 26 shapes)"
+    claims = []
+    for m, ref in PUBLISHED_SEDS.items():
+        value = float(mean[m])
+        unit = f" {UNITS[m.split('_')[0]]}".rstrip()
+        claims.append(
+            Claim(
+                f"mean {_LABELS[m]} below the published SEDS {ref:g}{unit}{subset}",
+                f"{value:.4g}{unit}",
+                bool(np.isfinite(value) and value < ref),
+            )
+        )
+    return claims
+
+
+_LABELS = {
+    "rmse_train": "velocity RMSE on the training demonstrations",
+    "rmse_test": "velocity RMSE on the test demonstrations",
+    "edot_test": "ė = |1 − cos∠(ẋ̂, ẋ)| on the test demonstrations",
+    "dtwd_train": "DTW distance of the reproductions of the training demonstrations",
+    "dtwd_test": "DTW distance of the reproductions of the test demonstrations",
+}
+
+
+def stability_checks(metrics: dict[str, Any]) -> list[Claim]:
+    """What holds by construction of SEDS and of the scores (checks, not findings).
+
+    Parameters
+    ----------
+    metrics : dict
+        ``max_eig_sym_A`` [1/s] and ``per_shape`` (shape → metric name → value).
+
+    Returns
+    -------
+    list of Claim
+        Every fit's ``A_k + A_kᵀ`` negative definite (SEDS's parametrisation guarantees it);
+        every score finite (a NaN or an infinite score would mean a failed fit or
+        reproduction).
+    """
+    max_eig = float(metrics["max_eig_sym_A"])
+    bad = sorted(
+        s for s, e in metrics["per_shape"].items() if not all(np.isfinite(e[m]) for m in METRICS)
+    )
+    return [
+        Claim(
+            "every fit stable: largest eigenvalue of A_k + A_kᵀ < 0",
+            f"{max_eig:.3g} 1/s",
+            bool(np.isfinite(max_eig) and max_eig < 0),
+        ),
+        Claim(
+            "every score finite (velocity RMSE, ė, DTWD on training and test demonstrations)",
+            "non-finite on " + ", ".join(bad) if bad else "all finite",
+            not bad,
+        ),
+    ]
+
+
 def run_lasa(
     shapes=None,
     repetitions: int = 10,
     n_components: int | None = None,
     random_state: int = 0,
     map_fn=map,
+    k_rule: str = "elbow",
 ) -> ExperimentResult:
     """SEDS on the LASA handwriting shapes with the published protocol (module docstring).
 
@@ -233,18 +354,62 @@ def run_lasa(
     repetitions : int
         Repetitions per shape, each with its own seed.
     n_components : int, optional
-        Fixed K; ``None`` selects K by BIC up to 15 in every repetition.
+        Fixed K; ``None`` selects K from the BIC curve up to 15 in every repetition.
     random_state : int
         Seed from which the repetitions' seeds derive.
     map_fn : callable
         ``map``-like; ``compliant.parallel.map_function()`` runs the shapes in processes.
+    k_rule : {"elbow", "minimum"}
+        How K is read off the BIC curve when ``n_components`` is None: at its elbow, as the
+        published evaluation does (:func:`~compliant.models.seds.bic_elbow`), or at its
+        minimum.
 
     Returns
     -------
     ExperimentResult
         ``name="lasa"``; metrics ``mean.<metric>``, ``per_shape.<shape>.<metric>``,
-        ``fit_time_s_median``, ``max_eig_sym_A``, ``published_seds``, ``protocol``.
+        ``per_shape.<shape>.n_components``, ``mean_n_components``, ``fit_time_s_median``,
+        ``max_eig_sym_A``, ``published_seds``, ``protocol``, ``checks``. Claims:
+        :func:`published_claims`; checks: :func:`stability_checks`.
     """
+    shapes = _check_shapes(shapes)
+    repetitions = check_int("repetitions", repetitions)
+    if n_components is not None:
+        n_components = check_int("n_components", n_components)
+    k_rule = check_choice("k_rule", k_rule, K_RULES)
+    seeds = np.random.SeedSequence(random_state).generate_state(len(shapes) * repetitions)
+    seeds = seeds.reshape(len(shapes), repetitions)
+    tasks = [
+        {
+            "shape": s,
+            "repetitions": repetitions,
+            "n_components": n_components,
+            "k_rule": k_rule,
+            "seeds": [int(x) for x in seeds[i]],
+            "seds": dict(SEDS_SETTINGS),
+        }
+        for i, s in enumerate(shapes)
+    ]
+    results = list(progress(map_fn(evaluate_shape, tasks), "LASA fits", total=len(tasks)))
+    metrics = _metrics(results, shapes, repetitions, n_components, k_rule)
+    claims = published_claims(metrics)
+    checks = stability_checks(metrics)
+    metrics["checks"] = [{"text": c.text, "measured": c.measured, "holds": c.holds} for c in checks]
+    summary = _summary(shapes, repetitions, n_components, k_rule, metrics)
+    data = {
+        "shapes": {
+            r["shape"]: {
+                key: r[key]
+                for key in ("model", "train", "test", "repro_train", "repro_test")
+                if key in r
+            }
+            for r in results
+        }
+    }
+    return ExperimentResult("lasa", metrics, claims, checks, data, summary)
+
+
+def _check_shapes(shapes) -> list[str]:
     if shapes is None:
         shapes = list(SINGLE_PATTERN_SHAPES)
     elif isinstance(shapes, str):
@@ -257,34 +422,24 @@ def run_lasa(
     unknown = [s for s in shapes if s not in SHAPES]
     if unknown:
         raise ValueError(f"shapes: unknown LASA shapes {unknown}; expected names from {SHAPES}")
-    repetitions = check_int("repetitions", repetitions)
-    if n_components is not None:
-        n_components = check_int("n_components", n_components)
-    seeds = np.random.SeedSequence(random_state).generate_state(len(shapes) * repetitions)
-    seeds = seeds.reshape(len(shapes), repetitions)
-    tasks = [
-        {
-            "shape": s,
-            "repetitions": repetitions,
-            "n_components": n_components,
-            "seeds": [int(x) for x in seeds[i]],
-            "seds": dict(SEDS_SETTINGS),
-        }
-        for i, s in enumerate(shapes)
-    ]
-    results = list(progress(map_fn(evaluate_shape, tasks), "LASA fits", total=len(tasks)))
+    return shapes
 
-    per_shape = {}
-    for r in results:
-        entry = {m: float(np.mean(r[m])) for m in METRICS}
-        entry["k"] = float(np.mean(r["k"]))
-        entry["fit_time_s"] = float(np.median(r["fit_time_s"]))
-        entry["max_eig_sym_A"] = float(np.max(r["max_eig_sym_A"]))
-        entry["regression_mm"] = r["regression_mm"]
-        per_shape[r["shape"]] = entry
+
+def _per_shape(r: dict[str, Any]) -> dict[str, Any]:
+    entry: dict[str, Any] = {m: float(np.mean(r[m])) for m in METRICS}
+    # Mean over the repetitions (they agree: the kbins initialisation is deterministic).
+    entry["n_components"] = float(np.mean(r["k"]))
+    entry["fit_time_s"] = float(np.median(r["fit_time_s"]))
+    entry["max_eig_sym_A"] = float(np.max(r["max_eig_sym_A"]))
+    entry["regression_mm"] = r["regression_mm"]
+    entry.update(r.get("selection", {}))
+    return entry
+
+
+def _metrics(results, shapes, repetitions, n_components, k_rule) -> dict[str, Any]:
+    per_shape = {r["shape"]: _per_shape(r) for r in results}
     mean = {m: float(np.mean([per_shape[s][m] for s in shapes])) for m in METRICS}
     fit_times = np.concatenate([r["fit_time_s"] for r in results])
-    max_eig = float(np.max([r["max_eig_sym_A"] for r in results]))
     # Where SEDS fails: rank correlation over shapes of the training DTWD with how far the
     # demonstrations retreat from the target (see regression_from_target).
     dtwd_vs_regression = (
@@ -299,11 +454,13 @@ def run_lasa(
     )
     metrics = {
         "mean": mean,
+        "mean_n_components": float(np.mean([per_shape[s]["n_components"] for s in shapes])),
+        "published_mean_n_components": PUBLISHED_MEAN_K,
         "per_shape": per_shape,
         "dtwd_train_vs_regression_spearman": dtwd_vs_regression,
         "fit_time_s_median": float(np.median(fit_times)),
         "fit_time_s_max": float(np.max(fit_times)),
-        "max_eig_sym_A": max_eig,
+        "max_eig_sym_A": float(np.max([r["max_eig_sym_A"] for r in results])),
         "published_seds": dict(PUBLISHED_SEDS),
         "n_shapes": len(shapes),
         "repetitions": repetitions,
@@ -312,7 +469,7 @@ def run_lasa(
             "subsample": SUBSAMPLE,
             "train_demos": [1, 2, 3, 4],
             "test_demos": [5, 6, 7],
-            "k": "BIC up to 15" if n_components is None else int(n_components),
+            "k": _k_protocol(n_components, k_rule),
             "start_point": START_INDEX + 1,
             "dt_s": DT,
             "max_steps": MAX_STEPS,
@@ -321,45 +478,32 @@ def run_lasa(
             "seds": dict(SEDS_SETTINGS),
         },
     }
-    claims = []
-    for m, ref in PUBLISHED_SEDS.items():
-        claims.append(
-            Claim(
-                f"mean {m} below the published SEDS {ref:g}",
-                f"{mean[m]:.4g}",
-                bool(mean[m] < ref),
-            )
-        )
-    claims.append(
-        Claim(
-            "every fit stable: max eigenvalue of A_k + A_kᵀ < 0",
-            f"{max_eig:.3g} 1/s",
-            bool(max_eig < 0),
-        )
-    )
-    claims.append(
-        Claim(
-            f"median fit time ≤ {FIT_TIME_GOAL_S:g} s per shape",
-            f"{metrics['fit_time_s_median']:.2f} s",
-            bool(metrics["fit_time_s_median"] <= FIT_TIME_GOAL_S),
-        )
-    )
-    summary = _summary(shapes, repetitions, n_components, metrics)
-    data = {
-        "shapes": {
-            r["shape"]: {
-                key: r[key]
-                for key in ("model", "train", "test", "repro_train", "repro_test")
-                if key in r
-            }
-            for r in results
+    if n_components is None:
+        # Both rules read off the same BIC curves: what the other rule would have chosen.
+        metrics["mean_n_components_by_rule"] = {
+            rule: float(np.mean([per_shape[s][f"k_{rule}"] for s in shapes]))
+            for rule in ("elbow", "minimum")
         }
-    }
-    return ExperimentResult("lasa", metrics, claims, data, summary)
+    return metrics
 
 
-def _summary(shapes, repetitions, n_components, metrics) -> str:
-    k = "K by BIC (1–15, GMM on [x, ẋ])" if n_components is None else f"K = {n_components}"
+def _k_protocol(n_components, k_rule) -> str | int:
+    if n_components is not None:
+        return int(n_components)
+    if k_rule == "elbow":
+        return f"elbow of the BIC curve, K = 1 … {MAX_COMPONENTS} (Figueroa & Billard 2018)"
+    return f"BIC minimum, K = 1 … {MAX_COMPONENTS}"
+
+
+def _summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
+    if n_components is not None:
+        k = f"K = {n_components}"
+    else:
+        k = f"K from the BIC of a GMM on [x, ẋ], K = 1 … {MAX_COMPONENTS}, " + (
+            "at the curve's elbow as in the published evaluation"
+            if k_rule == "elbow"
+            else "at its minimum"
+        )
     mean = metrics["mean"]
     lines = [
         f"SEDS (objective {SEDS_SETTINGS['objective']}, ε = {SEDS_SETTINGS['eps']:g} 1/s, "
@@ -370,15 +514,21 @@ def _summary(shapes, repetitions, n_components, metrics) -> str:
         "20th point. The initialisation (kbins) is deterministic, so repetitions with "
         "different seeds reproduce the same fit.",
         "",
+        f"Mean K {metrics['mean_n_components']:.2f} (published SEDS: {PUBLISHED_MEAN_K:g}).",
+        "",
         "| | RMSE train | RMSE test | ė train | ė test | DTWD train | DTWD test |",
         "|---|---|---|---|---|---|---|",
         "| this SEDS | " + " | ".join(f"{mean[m]:.4g}" for m in METRICS) + " |",
         "| published SEDS | {rmse_train:g} | {rmse_test:g} | – | {edot_test:g} | "
         "{dtwd_train:g} | {dtwd_test:g} |".format(**PUBLISHED_SEDS),
         "",
-        f"Median fit time {metrics['fit_time_s_median']:.2f} s per shape (K selection "
-        f"included); largest eigenvalue of A_k + A_kᵀ over all fits "
-        f"{metrics['max_eig_sym_A']:.3g} 1/s.",
+        "Checks (true by construction, not findings): "
+        + "; ".join(
+            f"{c['text']}: {c['measured']} ({'holds' if c['holds'] else 'FAILS'})"
+            for c in metrics["checks"]
+        )
+        + f". Median fit time {metrics['fit_time_s_median']:.2f} s per shape (K selection "
+        "included; speed is measured in benchmarks/bench_lasa.py).",
         "",
         "Retreat [mm]: how far the training demonstrations move away from the target "
         "(mean over them), which no SEDS can follow; Spearman ρ(DTWD train, retreat) over the "
@@ -391,7 +541,7 @@ def _summary(shapes, repetitions, n_components, metrics) -> str:
     for s in shapes:
         e = metrics["per_shape"][s]
         lines.append(
-            f"| {s} | {e['k']:.3g} | {e['rmse_train']:.3g} | {e['rmse_test']:.3g} | "
+            f"| {s} | {e['n_components']:.3g} | {e['rmse_train']:.3g} | {e['rmse_test']:.3g} | "
             f"{e['edot_test']:.3f} | {e['dtwd_train']:.0f} | {e['dtwd_test']:.0f} | "
             f"{e['regression_mm']:.1f} | {e['fit_time_s']:.2f} |"
         )

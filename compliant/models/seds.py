@@ -854,12 +854,79 @@ def _initial_theta(problem: _Problem, lengths, init: str, rng) -> np.ndarray:
     return best
 
 
+#: How :func:`select_components` turns the BIC curve into K.
+K_RULES = ("minimum", "elbow")
+
+
+def bic_elbow(bic) -> tuple[int, int, int]:
+    """K at the elbow of a BIC curve: the rule of the published SEDS evaluation.
+
+    The rule of Figueroa & Billard 2018 (phys-gmm, ``fit_gmm_bic`` with ``ml_curve_opt``), for
+    the BIC values ``c_k`` of the candidates K = k = 1 … n:
+
+    * ``K_line``: the k whose point ``(k, c_k)`` lies farthest from the straight line through
+      the first and last points. The distance is ``|(c_n − c_1)(k − 1) − (n − 1)(c_k − c_1)|
+      / ‖(n − 1, c_n − c_1)‖``, proportional to the vertical distance from that chord, so
+      the argmax does not depend on the units of either axis.
+    * ``K_peak``: the k of the largest peak (a local maximum, not at either end; a flat top
+      counts once, at its first k) of the second difference taken backward as phys-gmm does:
+      ``Δ²c_k = c_k − 2 c_{k−1} + c_{k−2}`` for k ≥ 3, ``Δ²c_2 = c_2 − c_1``, ``Δ²c_1 = 0``.
+      It is indexed at the stencil's last point, so a curve that falls linearly and is flat
+      from k* on peaks at k* + 1.
+    * ``K = max(K_line, K_peak)``; ``K_peak`` is left out (set to 1) when ``Δ²c`` has no peak.
+
+    Ties go to the smaller k.
+
+    Parameters
+    ----------
+    bic : array_like, shape (n,)
+        BIC of K = 1 … n, finite.
+
+    Returns
+    -------
+    k, k_line, k_peak : int
+        The chosen K and the two candidates it is the larger of.
+    """
+    c = as_float_array("bic", bic, ndim=1)
+    if c.size == 0 or not np.all(np.isfinite(c)):
+        raise ValueError(f"bic: expected a non-empty array of finite values, got {c.tolist()}")
+    n = c.size
+    k = np.arange(n, dtype=float)
+    span = np.hypot(n - 1.0, c[-1] - c[0])
+    dist = np.abs((c[-1] - c[0]) * k - (n - 1.0) * (c - c[0])) / span if n > 1 else k
+    k_line = int(np.argmax(dist)) + 1
+    first = np.concatenate([[0.0], np.diff(c)])
+    second = np.concatenate([[0.0], np.diff(first)])
+    peaks = _interior_peaks(second)
+    k_peak = int(peaks[np.argmax(second[peaks])]) + 1 if peaks.size else 1
+    return max(k_line, k_peak), k_line, k_peak
+
+
+def _interior_peaks(y: np.ndarray) -> np.ndarray:
+    """Indices of the local maxima of ``y`` (n,) away from its ends; a flat top counts once,
+    at its first index, and only if ``y`` falls after it."""
+    peaks = []
+    i = 1
+    while i < y.size - 1:
+        if y[i] <= y[i - 1]:
+            i += 1
+            continue
+        j = i
+        while j < y.size - 1 and y[j + 1] == y[i]:
+            j += 1
+        if j < y.size - 1 and y[j + 1] < y[i]:
+            peaks.append(i)
+        i = j + 1
+    return np.array(peaks, dtype=int)
+
+
 def select_components(
     X,
     dX,
     lengths=None,
     max_components: int = 15,
     method: str = "gmm",
+    rule: str = "minimum",
     **seds_params,
 ) -> tuple[int, np.ndarray]:
     """Number of components by the Bayesian information criterion.
@@ -875,17 +942,22 @@ def select_components(
         ``"gmm"``: BIC of an EM-fitted GMM on [x, ẋ] (``init="kbins"``), as in the published
         SEDS evaluation — fast. ``"seds"``: BIC of the fitted SEDS joint GMM (one SEDS fit per
         candidate).
+    rule : {"minimum", "elbow"}
+        ``"minimum"``: the candidate with the lowest BIC. ``"elbow"``: the elbow of the BIC
+        curve by the rule of the published SEDS evaluation (:func:`bic_elbow`), which picks
+        fewer components where the curve flattens out but keeps falling.
     **seds_params
         Passed to :class:`SEDS` (``method="seds"``) or used for its ``target`` and ``init``.
 
     Returns
     -------
     k : int
-        The candidate with the lowest BIC.
+        The candidate chosen by ``rule``.
     bic : ndarray, shape (n_candidates,)
         BIC of each candidate 1, 2, …
     """
     check_choice("method", method, ("gmm", "seds"))
+    check_choice("rule", rule, K_RULES)
     X = as_float_array("X", X, ndim=2)
     dX = as_float_array("dX", dX, ndim=2)
     if dX.shape != X.shape:
@@ -918,4 +990,6 @@ def select_components(
         for k in range(1, top + 1):
             gmm = GMM(n_components=k, reg=1e-6, init=init, random_state=rng).fit(Z, lengths)
             bic[k - 1] = gmm.bic(Z)
+    if rule == "elbow":
+        return bic_elbow(bic)[0], bic
     return int(np.argmin(bic)) + 1, bic
