@@ -1,11 +1,12 @@
 """SEDS fit time per LASA shape (the published protocol's training set: demonstrations 1–4,
-every 2nd sample, ≈ 2000 samples in 2-D), with K by BIC (≤ 15) as in the benchmark.
+every 2nd sample, ≈ 2000 samples in 2-D), with K read off the BIC curve (K ≤ 15) as in the
+benchmark: at its elbow (the published evaluation's rule, the default) or at its minimum.
 
-Prints, per shape, the time of the BIC selection and of the fit, and the median over shapes
+Prints, per shape, K, the time of the BIC selection and of the fit, and the median over shapes
 next to the goal of 2 s; the reference measured in the same run is one evaluation of the SEDS
 objective and its gradient (the unit of work of the optimiser).
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_lasa.py [SHAPE ...]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_lasa.py [--k-rule elbow|minimum] [SHAPE ...]
 
 (``compliant bench lasa`` runs its workers with one BLAS thread each; small products are
 slower with more.)
@@ -13,7 +14,7 @@ slower with more.)
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 import timeit
 import warnings
@@ -25,7 +26,7 @@ from compliant.experiments.lasa import MAX_COMPONENTS, SEDS_SETTINGS, shape_spli
 from compliant.models.seds import SEDS, SEDSConvergenceWarning, _Problem, select_components
 
 
-def main(shapes) -> None:
+def main(shapes, k_rule: str = "elbow") -> None:
     rows = []
     for shape in shapes:
         train, _ = shape_split(shape)
@@ -33,7 +34,7 @@ def main(shapes) -> None:
         V = np.vstack([v for _, v in train])
         lengths = [len(x) for x, _ in train]
         t0 = time.perf_counter()
-        k = select_components(X, V, lengths, max_components=MAX_COMPONENTS)[0]
+        k = select_components(X, V, lengths, max_components=MAX_COMPONENTS, rule=k_rule)[0]
         t1 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SEDSConvergenceWarning)
@@ -54,10 +55,15 @@ def main(shapes) -> None:
         )
     total = np.array([r[2] + r[3] for r in rows])
     print(
-        f"median fit time (selection + fit) {np.median(total):.2f} s per shape; goal ≤ 2 s "
+        f"K by the {k_rule} rule: mean {np.mean([r[1] for r in rows]):.2f}; median fit time "
+        f"(selection + fit) {np.median(total):.2f} s per shape; goal ≤ 2 s "
         f"(ratio {np.median(total) / 2.0:.2f})"
     )
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or list(SINGLE_PATTERN_SHAPES))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("shapes", nargs="*", help="LASA shapes (default: the 26 single ones)")
+    parser.add_argument("--k-rule", choices=["elbow", "minimum"], default="elbow")
+    args = parser.parse_args()
+    main(args.shapes or list(SINGLE_PATTERN_SHAPES), args.k_rule)

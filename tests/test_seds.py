@@ -5,7 +5,12 @@ import pytest
 from scipy.optimize import check_grad
 
 from compliant.models import SEDS
-from compliant.models.seds import SEDSConvergenceWarning, _Problem, select_components
+from compliant.models.seds import (
+    SEDSConvergenceWarning,
+    _Problem,
+    bic_elbow,
+    select_components,
+)
 
 
 def linear_demos(A, target, starts, n_steps=300, dt=0.02):
@@ -181,6 +186,60 @@ def test_select_components_prefers_more_components_for_curved_data(rng):
     assert k > 1
     k2, bic2 = select_components(X, dX, lengths, max_components=2, method="seds", max_iter=30)
     assert bic2.shape == (2,) and k2 in (1, 2)
+
+
+def test_select_components_elbow_rule_reads_the_elbow_of_the_same_bic_curve(rng):
+    X, dX, lengths = curved_demos(rng)
+    k_min, bic_min = select_components(X, dX, lengths, max_components=6, rule="minimum")
+    k_elbow, bic_elbow_curve = select_components(X, dX, lengths, max_components=6, rule="elbow")
+    np.testing.assert_array_equal(bic_min, bic_elbow_curve)
+    assert k_min == int(np.argmin(bic_min)) + 1
+    assert k_elbow == bic_elbow(bic_min)[0]
+    with pytest.raises(ValueError, match="rule: expected one of"):
+        select_components(X, dX, lengths, max_components=3, rule="knee")
+
+
+def two_slope_curve(kink, n=15, steep=40.0, shallow=3.0):
+    """BIC falling by ``steep`` per component up to ``kink``, by ``shallow`` after it."""
+    k = np.arange(1, n + 1, dtype=float)
+    return 1e4 - steep * np.minimum(k, kink) - shallow * np.maximum(k - kink, 0.0)
+
+
+@pytest.mark.parametrize("kink", [3, 5, 9])
+def test_bic_elbow_of_a_two_slope_curve_is_one_past_the_kink(kink):
+    # Farthest from the chord is the kink; the backward second difference c_k − 2c_{k−1} +
+    # c_{k−2} is steep − shallow at k = kink + 1 and 0 elsewhere past k = 2, so K = kink + 1.
+    c = two_slope_curve(kink)
+    assert bic_elbow(c) == (kink + 1, kink, kink + 1)
+    # Neither the units nor the offset of the BIC change the choice.
+    assert bic_elbow(250.0 * c - 3e6) == (kink + 1, kink, kink + 1)
+
+
+@pytest.mark.parametrize("tau", [1.5, 2.5, 4.0])
+def test_bic_elbow_of_an_exponential_decay_is_where_the_slope_matches_the_chord(tau):
+    n = 15
+    k = np.arange(1, n + 1, dtype=float)
+    c = 5e3 * np.exp(-k / tau)
+    # The distance from the chord peaks where c'(k) equals the chord's slope m:
+    # −e^{−k/τ}/τ · 5e3 = m, i.e. k° = −τ ln(−m τ / 5e3).
+    m = (c[-1] - c[0]) / (n - 1)
+    k_star = -tau * np.log(-m * tau / 5e3)
+    k_chosen, k_line, k_peak = bic_elbow(c)
+    assert k_line in (int(np.floor(k_star)), int(np.ceil(k_star)))
+    # Δ²c_k = c_k (1 − e^{1/τ})² falls with k from k = 3 on, and Δ²c_2 = c_2 − c_1 < 0.
+    assert k_peak == 3
+    assert k_chosen == max(k_line, k_peak)
+
+
+def test_bic_elbow_without_a_second_difference_peak_takes_the_line_candidate():
+    assert bic_elbow([7.0]) == (1, 1, 1)
+    assert bic_elbow([7.0, 5.0]) == (1, 1, 1)
+    straight = 100.0 - 7.0 * np.arange(10)  # Δ² = 0 past k = 2: no peak, no distance
+    assert bic_elbow(straight) == (1, 1, 1)
+    with pytest.raises(ValueError, match="bic: holds NaN"):
+        bic_elbow([3.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match="bic: expected the BIC of at least one"):
+        bic_elbow([])
 
 
 def test_bad_input_raises_clear_value_errors(rng):

@@ -888,8 +888,8 @@ def bic_elbow(bic) -> tuple[int, int, int]:
         The chosen K and the two candidates it is the larger of.
     """
     c = as_float_array("bic", bic, ndim=1)
-    if c.size == 0 or not np.all(np.isfinite(c)):
-        raise ValueError(f"bic: expected a non-empty array of finite values, got {c.tolist()}")
+    if c.size == 0:
+        raise ValueError("bic: expected the BIC of at least one candidate, got none")
     n = c.size
     k = np.arange(n, dtype=float)
     span = np.hypot(n - 1.0, c[-1] - c[0])
