@@ -333,3 +333,71 @@ def test_bad_obstacles_are_refused():
 def test_bad_frame_is_refused(arm):
     with pytest.raises(ValueError, match="frame: expected one of"):
         arm.jacobian(arm.q, "hand")
+
+
+# ------------------------------------------------------------- when a run has failed
+def _hold(arm, n_steps: int, tau_extra=None, joint: int = 0) -> None:
+    """Gravity compensation for ``n_steps``, plus ``tau_extra`` [N m] on ``joint``."""
+    for _ in range(n_steps):
+        tau = arm.gravity(arm.q)
+        if tau_extra is not None:
+            tau[joint] += tau_extra
+        arm.step(tau)
+
+
+def test_a_gravity_compensated_hold_is_no_failure():
+    arm = MujocoArm.lwr4()
+    _hold(arm, 500)
+    rep = arm.report()
+    assert rep["mujoco_warnings"] == {} and rep["finite"]
+    assert rep["joint_limit_excess_rad"] == 0.0 and rep["longest_saturation_s"] == 0.0
+    assert arm.failure_reasons() == []
+
+
+def test_an_unstable_integration_is_a_failure_even_after_mujocos_reset():
+    """A 1 MN push: MuJoCo warns, resets its state silently and the arm looks fine again."""
+    arm = MujocoArm.lwr4()
+    arm.apply_wrench("flange", [1e6, 0.0, 0.0], duration=0.005)
+    _hold(arm, 200)
+    assert np.all(np.isfinite(arm.q))  # nothing in the state shows it ...
+    assert arm.report()["mujoco_warnings"].get("mjWARN_BADQACC", 0) >= 1  # ... the counter does
+    assert any("BADQACC" in r for r in arm.failure_reasons())
+    arm.reset()
+    assert arm.report()["mujoco_warnings"] == {} and arm.failure_reasons() == []
+
+
+def test_a_joint_driven_past_its_limit_is_a_failure():
+    from compliant.sim.failure import joint_limit_excess
+
+    arm = MujocoArm.lwr4()
+    Q = []
+    for _ in range(2000):
+        _hold(arm, 1, tau_extra=60.0, joint=0)  # 60 N m on joint 1, within its 176 N m
+        Q.append(arm.q)
+    excess = arm.report()["joint_limit_excess_rad"]
+    assert excess > 0.01
+    assert excess == pytest.approx(joint_limit_excess(Q, arm.joint_limits), rel=1e-12)
+    assert any("past its limit" in r for r in arm.failure_reasons())
+    assert arm.report()["saturated_steps"] == 0  # the limit alone fails it
+
+
+def test_longest_saturation_counts_consecutive_steps_only():
+    arm = MujocoArm.lwr4()
+    # 40 saturated steps, a break, 40 more: never longer than the 50 ms limit.
+    for _ in range(2):
+        _hold(arm, 40, tau_extra=500.0, joint=5)
+        _hold(arm, 5)
+    rep = arm.report()
+    assert rep["saturated_steps"] == 80
+    assert rep["longest_saturation_s"] == pytest.approx(0.040)
+    assert not any("saturated" in r for r in arm.failure_reasons())
+    _hold(arm, 60, tau_extra=500.0, joint=5)
+    assert arm.report()["longest_saturation_s"] == pytest.approx(0.060)
+    assert any("saturated for 0.06 s" in r for r in arm.failure_reasons())
+
+
+def test_refused_commands_make_a_run_failed():
+    arm = MujocoArm.lwr4()
+    with pytest.warns(RuntimeWarning, match="refused"):
+        arm.step(np.full(7, np.nan))
+    assert any("refused" in r for r in arm.failure_reasons())

@@ -28,6 +28,8 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_positive
 from compliant.control.robot import check_rotation, orientation_error
+from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, mujoco_warnings
+from compliant.sim.failure import failure_reasons as _failure_reasons
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 _F64 = np.dtype(np.float64)
@@ -150,6 +152,7 @@ class MujocoArm:
             if m.jnt_limited[j]:
                 lim[m.jnt_dofadr[j]] = m.jnt_range[j]
         self.joint_limits = lim
+        self._joint_lo_hi = (lim[:, 0].copy(), lim[:, 1].copy())
         self._setup_actuators()
         self._setup_sensor()
 
@@ -292,6 +295,10 @@ class MujocoArm:
         self._n_steps = 0
         self._n_saturated_steps = 0
         self._saturated = np.zeros(self.n_joints, dtype=int)
+        self._sat_last = -2  # step index of the last saturated step
+        self._sat_run_start = 0  # and of the first step of its run
+        self._sat_longest = 0  # longest run of consecutive saturated steps
+        self._limit_excess = 0.0  # worst excursion past a joint limit [rad]
         self._n_refused = 0
         self._hold_q = None
         mujoco.mj_forward(m, d)  # everything, so sensors and contacts are valid at t = 0
@@ -332,8 +339,7 @@ class MujocoArm:
                 tau = self._refuse()
             over = np.abs(tau) > lim
             if over.any():
-                self._saturated += over
-                self._n_saturated_steps += 1
+                self._count_saturation(over)
                 tau = np.clip(tau, -lim, lim)
         else:
             self._hold_q = None
@@ -349,8 +355,27 @@ class MujocoArm:
         if d.ncon or self._contacts:
             self._read_contacts()
         mujoco.mj_step1(self.model, d)
+        if d.nl:  # a joint-limit constraint is active: mj_step1 found a joint at its limit
+            self._measure_limit_excess()
         self._n_steps += 1
         self._publish_state()
+
+    def _count_saturation(self, over: np.ndarray) -> None:
+        """Count a step whose torque is clipped (``over``: (n,) bool, joints past the limit)."""
+        self._saturated += over
+        self._n_saturated_steps += 1
+        i = self._n_steps
+        if self._sat_last != i - 1:
+            self._sat_run_start = i
+        self._sat_last = i
+        self._sat_longest = max(self._sat_longest, i - self._sat_run_start + 1)
+
+    def _measure_limit_excess(self) -> None:
+        lo, hi = self._joint_lo_hi
+        q = self._qpos
+        excess = max(float((lo - q).max()), float((q - hi).max()))
+        if excess > self._limit_excess:
+            self._limit_excess = excess
 
     def run(self, controller, n_steps: int) -> None:
         """Step ``n_steps`` times with ``tau = controller(arm)``; a convenience loop."""
@@ -374,22 +399,59 @@ class MujocoArm:
         return self._vec + d.qfrc_bias
 
     def report(self) -> dict:
-        """Counters since the last reset: steps, torque saturation and refused commands.
+        """Counters since the last reset: steps, torque saturation, refused commands, and what
+        :meth:`failure_reasons` judges a run by.
 
         Returns
         -------
         dict
             ``steps`` (int), ``saturated_steps`` (steps with at least one clipped torque),
-            ``saturated_per_joint`` (list of n ints), ``refused_commands`` (non-finite
-            commands replaced by the hold), ``time`` [s].
+            ``saturated_per_joint`` (list of n ints), ``longest_saturation_s`` (longest run of
+            consecutive saturated steps [s]), ``refused_commands`` (non-finite commands
+            replaced by the hold), ``joint_limit_excess_rad`` (farthest a joint went past its
+            range [rad], 0 if none did), ``mujoco_warnings`` (MuJoCo's warning counters that
+            fired, e.g. ``{"mjWARN_BADQACC": 1}``: an unstable integration, after which MuJoCo
+            reset the state), ``finite`` (the state is finite now), ``time`` [s].
         """
         return {
             "steps": self._n_steps,
             "saturated_steps": self._n_saturated_steps,
             "saturated_per_joint": self._saturated.tolist(),
+            "longest_saturation_s": self._sat_longest * self.dt,
             "refused_commands": self._n_refused,
+            "joint_limit_excess_rad": self._limit_excess,
+            "mujoco_warnings": mujoco_warnings(self.data),
+            "finite": bool(np.isfinite(self._qpos).all() and np.isfinite(self._qvel).all()),
             "time": self.time,
         }
+
+    def failure_reasons(self, limits: FailureLimits = DEFAULT_LIMITS) -> list[str]:
+        """Why the run since the last reset failed, by :mod:`compliant.sim.failure`'s limits.
+
+        Judged on what the arm alone knows: a non-finite state, MuJoCo's warnings, a joint
+        past its range by more than ``limits.joint_limit_tolerance_rad``, the torque saturated
+        for longer than ``limits.max_saturation_s``, and refused (non-finite) commands. The
+        deviation from a plan and contact forces belong to the scene: its owner adds them.
+
+        Returns
+        -------
+        list of str
+            Empty for a run that did not fail.
+        """
+        r = self.report()
+        reasons = _failure_reasons(
+            limits,
+            finite=r["finite"],
+            warnings=r["mujoco_warnings"],
+            joint_limit_excess_rad=r["joint_limit_excess_rad"],
+            longest_saturation_s=r["longest_saturation_s"],
+        )
+        if r["refused_commands"]:
+            reasons.append(
+                f"{r['refused_commands']} non-finite torque commands were refused (the arm "
+                "held its position instead)"
+            )
+        return reasons
 
     # ------------------------------------------------------------- external loads
     def apply_wrench(self, target: str, wrench, duration: float) -> None:
