@@ -8,6 +8,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,15 @@ from compliant.data import FIELDS, DemoSet
 from compliant.models import DMP, GMM, SEDS, TPGMM
 from compliant.models.initialization import INITS
 from compliant.models.seds import OBJECTIVES
+from compliant.report import (
+    REPRODUCE_ENTRIES,
+    result_lines,
+    run_record,
+    staged_output,
+    tally,
+    write_result,
+    write_summary,
+)
 from compliant.skills import (
     fit_dmp,
     fit_seds,
@@ -99,7 +109,58 @@ def _components(text: str | None, model: str) -> int | str:
         raise ValueError(f"--components: expected {allowed}, got {text!r}") from None
 
 
+def _check_output_file(out: str, inputs: dict[str, str], force: bool) -> None:
+    """Refuse, before any work, an ``--out`` file that is one of the inputs (compared as files:
+    through symbolic and hard links), that exists without ``--force``, or whose folder is
+    missing or not writable. ``inputs`` maps each input's name (``"DATA"``) to its path."""
+    for name, source in inputs.items():
+        if os.path.exists(out) and os.path.exists(source) and os.path.samefile(out, source):
+            raise ValueError(
+                f"--out: {out!r} is the input {name} file {source!r}; writing there would "
+                "destroy it (even with --force). Choose another name"
+            )
+    if os.path.isdir(out):
+        raise ValueError(f"--out: {out!r} is a folder; expected a file name")
+    if os.path.lexists(out) and not force:
+        raise ValueError(f"--out: {out!r} exists; pass --force to write over it")
+    folder = os.path.dirname(out) or "."
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"--out: cannot write into the folder {folder!r} (missing or read-only)")
+
+
+def _settings(args: argparse.Namespace) -> dict:
+    """The parsed arguments, as recorded in ``run.settings``."""
+    return {k: v for k, v in vars(args).items() if k not in ("func", "argv")}
+
+
+def _run_record(args: argparse.Namespace, seed: int | None) -> dict:
+    """The record every ``metrics.json`` of this command carries (``compliant.report``)."""
+    return run_record(seed=seed, command=getattr(args, "argv", None), settings=_settings(args))
+
+
+def _check_seed(seed: int) -> int:
+    if seed < 0:
+        raise ValueError(f"--seed: expected an integer ≥ 0, got {seed}")
+    return seed
+
+
+def _map_function(args: argparse.Namespace):
+    """``compliant.parallel.map_function`` for ``--backend``, ``--jobs``, ``--address``; its
+    argument errors name the options."""
+    from compliant.parallel import map_function
+
+    try:
+        return map_function(
+            backend=args.backend, n_jobs=args.jobs, address=getattr(args, "address", None)
+        )
+    except ValueError as exc:
+        raise _renamed(
+            exc, {"backend": "--backend", "n_jobs": "--jobs", "address": "--address"}
+        ) from exc
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
+    _check_output_file(args.out, {"DATA": args.data}, args.force)
     _check_fit_options(args)
     components = _components(args.components, args.model) if args.model != "dmp" else None
     demos = load_demos(args.data)
@@ -374,32 +435,37 @@ EXPERIMENTS = ("transport", "stiffness", "nullspace")
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from compliant.parallel import map_function
-    from compliant.report import write_result, write_summary
-
-    map_fn = map_function(backend=args.backend, n_jobs=args.jobs, address=args.address)
+    """Run the experiments into ``--out`` as one run (``compliant.report.staged_output``): the
+    previous reproduction there is replaced as a whole once this one is complete."""
+    # Every argument is checked before the first experiment starts.
+    _check_seed(args.seed)
+    map_fn = _map_function(args)
     experiments = _experiments()
     names = list(experiments) if args.experiment == "all" else [args.experiment]
-    failed, results, durations = [], [], {}
-    for name in names:
-        run, figures = experiments[name]
-        start = time.perf_counter()
-        result = run(args.quick, args.seed, map_fn)
-        folder = write_result(result, args.out, figures(result))
-        if args.video:
-            _videos(result, folder)
-        durations[name] = time.perf_counter() - start
-        results.append(result)
-        print(f"{name}: {durations[name]:.1f} s, wrote {folder}")
-        for claim in result.claims:
-            mark = "holds" if claim.holds else "DOES NOT HOLD"
-            print(f"  [{mark}] {claim.text}: {claim.measured}")
-        failed += [f"{name}: {c.text}" for c in result.claims if not c.holds]
-    if args.experiment == "all":
-        md, page = write_summary(results, args.out, durations)
-        print(f"wrote {md} and {page}")
-    if failed:
-        print(f"{len(failed)} claim(s) do not hold", file=sys.stderr)
+    run = _run_record(args, args.seed)
+    results, durations = [], {}
+    with staged_output(args.out, REPRODUCE_ENTRIES) as stage:
+        for name in names:
+            run_experiment, figures = experiments[name]
+            start = time.perf_counter()
+            result = run_experiment(args.quick, args.seed, map_fn)
+            folder = write_result(result, stage, figures(result), run=run)
+            if args.video:
+                _videos(result, folder)
+            durations[name] = time.perf_counter() - start
+            results.append(result)
+            print(f"{name}: {durations[name]:.1f} s")
+            print("\n".join(result_lines(result)))
+        write_summary(results, stage, durations, run)
+    out = Path(args.out)
+    print(
+        f"wrote {', '.join(str(out / n) for n in names)}, {out / 'report.md'} and "
+        f"{out / 'report.html'}"
+    )
+    count = tally(results)
+    print(f"{count}.")
+    if not count.ok:
+        print(f"not every claim holds or check passes ({count})", file=sys.stderr)
         return 1
     return 0
 
@@ -423,6 +489,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     suffix = Path(args.out).suffix.lower()
     if suffix not in FIGURE_SUFFIXES:
         raise ValueError(f"--out: expected a {', '.join(FIGURE_SUFFIXES)} file, got {args.out!r}")
+    _check_output_file(args.out, {"MODEL": args.path}, args.force)
     model = load_model(args.path)
     # Imported here: matplotlib is only needed by the commands that draw.
     import matplotlib.pyplot as plt
@@ -472,21 +539,46 @@ def _impulse(text: str | None, duration: float | None):
     return Impulse(f, t, DEFAULT_IMPULSE_DURATION if duration is None else duration)
 
 
+#: simulate's Python argument names → its options, for the errors of compliant.skills.
+_SIMULATE_OPTIONS = {
+    "start": "--start",
+    "impulse": "--impulse",
+    "impulse_duration": "--impulse-duration",
+    "duration": "--duration",
+    "start_pose": "--start-pose",
+    "goal_pose": "--goal-pose",
+}
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from compliant import skills
+    """Run a skill into ``--out``/simulate as one run (``compliant.report.staged_output``)."""
     from compliant.plots.models import simulation_figures
-    from compliant.report import write_result
 
     model = load_model(args.path)
-    names = {
-        "start": "--start",
-        "impulse": "--impulse",
-        "impulse_duration": "--impulse-duration",
-        "duration": "--duration",
-        "start_pose": "--start-pose",
-        "goal_pose": "--goal-pose",
-    }
+    try:
+        job = _simulation(args, model)  # every option checked before the output or the run
+    except ValueError as exc:
+        raise _renamed(exc, _SIMULATE_OPTIONS) from exc
     started = time.perf_counter()
+    with staged_output(args.out, ("simulate",), inputs=[args.path]) as stage:
+        try:
+            result = job()
+        except ValueError as exc:
+            raise _renamed(exc, _SIMULATE_OPTIONS) from exc
+        write_result(result, stage, simulation_figures(result), run=_run_record(args, None))
+    folder = Path(args.out) / result.name
+    print(f"simulate: {time.perf_counter() - started:.1f} s, wrote {folder}")
+    print("\n".join(result_lines(result)))
+    print(f"{tally([result])}.")
+    return 0 if result.all_claims_hold else 1
+
+
+def _simulation(args: argparse.Namespace, model):
+    """The simulation ``simulate`` runs, as a function of no argument, after checking every
+    option against the model's kind (SEDS or TP-GMM)."""
+    from compliant import skills
+
+    names = _SIMULATE_OPTIONS
     if isinstance(model, SEDS):
         for option in ("start_pose", "goal_pose"):
             if getattr(args, option) is not None:
@@ -501,19 +593,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     f"--stiffness: expected 0 ≤ SMIN < SMAX [N/m], got {args.stiffness!r}"
                 )
             smap = skills.StiffnessMap(lo, hi, *skills.DEFAULT_STIFFNESS[2:])
-        try:
-            result = skills.run_seds_on_arm(
-                model,
-                smap,
-                start=start,
-                impulse=impulse,
-                duration=args.duration,
-                quick=args.quick,
-                robot=args.robot,
-            )
-        except ValueError as exc:
-            raise _renamed(exc, names) from exc
-    elif isinstance(model, TPGMM):
+        return partial(
+            skills.run_seds_on_arm,
+            model,
+            smap,
+            start=start,
+            impulse=impulse,
+            duration=args.duration,
+            quick=args.quick,
+            robot=args.robot,
+        )
+    if isinstance(model, TPGMM):
         if args.robot != "lwr4":
             raise ValueError(
                 f"--robot: the transport scene is built around the LWR4+; {args.robot!r} runs "
@@ -528,49 +618,60 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for option in ("start_pose", "goal_pose"):
             v = _vector(names[option], getattr(args, option), 3)
             poses[option] = None if v is None else skills.pose(option, v)
-        try:
-            result = skills.run_tpgmm_on_arm(
-                model, poses["start_pose"], poses["goal_pose"], quick=args.quick
-            )
-        except ValueError as exc:
-            raise _renamed(exc, names) from exc
-    else:
-        raise ValueError(
-            f"MODEL: simulate runs a SEDS (+ stiffness) or a TP-GMM skill; {args.path!r} holds "
-            f"a {type(model).__name__}"
+        return partial(
+            skills.run_tpgmm_on_arm,
+            model,
+            poses["start_pose"],
+            poses["goal_pose"],
+            quick=args.quick,
         )
-    folder = write_result(result, args.out, simulation_figures(result))
-    print(f"simulate: {time.perf_counter() - started:.1f} s, wrote {folder}")
-    for claim in result.claims:
-        mark = "holds" if claim.holds else "DOES NOT HOLD"
-        print(f"  [{mark}] {claim.text}: {claim.measured}")
-    return 0 if result.all_claims_hold else 1
+    raise ValueError(
+        f"MODEL: simulate runs a SEDS (+ stiffness) or a TP-GMM skill; {args.path!r} holds "
+        f"a {type(model).__name__}"
+    )
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the LASA benchmark into ``--out``/lasa as one run (``staged_output``)."""
     from compliant.experiments.lasa import run_lasa
-    from compliant.parallel import map_function
     from compliant.plots import lasa as lasa_plots
-    from compliant.report import write_result
 
+    map_fn = _check_bench(args)  # every argument checked before the first fit
     start = time.perf_counter()
-    try:
+    with staged_output(args.out, ("lasa",)) as stage:
         result = run_lasa(
             shapes=args.shapes or None,
             repetitions=args.repetitions,
             n_components=args.components,
             random_state=args.seed,
-            map_fn=map_function(backend=args.backend, n_jobs=args.jobs),
+            map_fn=map_fn,
             k_rule=args.k_rule,
         )
-    except ImportError as exc:
-        raise ValueError(str(exc)) from exc
-    folder = write_result(result, args.out, lasa_plots.figures(result))
-    print(f"lasa: {time.perf_counter() - start:.1f} s, wrote {folder}")
-    for claim in result.claims:
-        mark = "holds" if claim.holds else "DOES NOT HOLD"
-        print(f"  [{mark}] {claim.text}: {claim.measured}")
+        write_result(result, stage, lasa_plots.figures(result), run=_run_record(args, args.seed))
+    print(f"lasa: {time.perf_counter() - start:.1f} s, wrote {Path(args.out) / result.name}")
+    print("\n".join(result_lines(result)))
+    print(f"{tally([result])}.")
     return 0 if result.all_claims_hold else 1
+
+
+def _check_bench(args: argparse.Namespace):
+    """Check ``bench lasa``'s arguments and that the data set is installed; return its
+    ``map_fn``."""
+    from compliant.data.lasa import SHAPES, data_folder
+
+    _check_seed(args.seed)
+    if args.repetitions < 1:
+        raise ValueError(f"--repetitions: expected an integer ≥ 1, got {args.repetitions}")
+    if args.components is not None and args.components < 1:
+        raise ValueError(f"--components: expected an integer ≥ 1, got {args.components}")
+    unknown = [s for s in args.shapes or () if s not in SHAPES]
+    if unknown:
+        raise ValueError(f"--shapes: unknown LASA shapes {unknown}; expected names from {SHAPES}")
+    try:
+        data_folder()
+    except ImportError as exc:
+        raise ValueError(f"bench lasa: {exc}") from exc
+    return _map_function(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -590,6 +691,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="number K (gmm, tpgmm: required; seds: K or 'auto' = by BIC, the default)",
     )
     fit.add_argument("--out", "-o", required=True, help="model file to write (.npz)")
+    fit.add_argument(
+        "--force", action="store_true", help="write over an existing --out file (never an input)"
+    )
     fit.add_argument(
         "--fields",
         help=f"gmm, tpgmm: comma-separated layout, subset of {','.join(FIELDS)} "
@@ -680,6 +784,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("path", help="a .npz written by compliant (GMM, TPGMM, SEDS, DMP, DemoSet)")
     plot.add_argument("--out", "-o", required=True, help="figure to write (.png, .pdf, .svg)")
     plot.add_argument(
+        "--force", action="store_true", help="write over an existing --out file (never the input)"
+    )
+    plot.add_argument(
         "--stiffness",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -760,7 +867,9 @@ def _attach_negative_values(argv: Sequence[str]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_attach_negative_values(argv))
+    args.argv = ["compliant", *argv]  # recorded as run.command in every metrics.json
     if getattr(args, "video", False) and "mujoco" not in sys.modules:
         # MuJoCo picks its OpenGL back end when imported: headless EGL unless told otherwise.
         os.environ.setdefault("MUJOCO_GL", "egl")

@@ -7,8 +7,10 @@ sequential run. Experiments take such a callable as their ``map_fn`` argument.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import os
+import re
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -75,10 +77,10 @@ def parallel_map(
     ``max(1, cpu_count // n_jobs)``: small matrix products run much faster single-threaded,
     and several processes each spawning one BLAS thread per core oversubscribe the machine.
     """
-    check_choice("backend", backend, BACKENDS)
+    check_execution(backend, n_jobs, address)
     items = list(items)
     n_cpu = os.cpu_count() or 1
-    n_jobs = n_cpu if n_jobs is None else check_int("n_jobs", n_jobs)
+    n_jobs = n_cpu if n_jobs is None else int(n_jobs)
     if backend == "ray":
         return _ray_map(fn, items, n_jobs, address)
     n_jobs = min(n_jobs, max(len(items), 1))
@@ -91,6 +93,41 @@ def parallel_map(
     ):
         futures = [pool.submit(fn, item) for item in items]
         return [f.result() for f in futures]
+
+
+#: A Ray cluster address: "auto", "local", "ray://HOST[:PORT]" (Ray Client) or "HOST:PORT".
+_ADDRESS = re.compile(r"auto|local|(ray://)?(?P<host>[^\s:/]+)(:(?P<port>\d{1,5}))?")
+
+
+def check_execution(backend: str, n_jobs: int | None, address: str | None) -> None:
+    """Check :func:`parallel_map`'s execution arguments without starting anything.
+
+    Raises
+    ------
+    ValueError
+        Naming ``backend`` (unknown, or ``"ray"`` without Ray installed), ``n_jobs`` (not an
+        integer ≥ 1) or ``address`` (given without Ray, or not of a form Ray accepts).
+    """
+    check_choice("backend", backend, BACKENDS)
+    if n_jobs is not None:
+        check_int("n_jobs", n_jobs)
+    if address is not None:
+        if backend != "ray":
+            raise ValueError(
+                f"address: a Ray cluster address, only with backend 'ray', got {address!r}"
+            )
+        match = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
+        # A port is optional with ray:// (Ray Client's default 10001), required otherwise.
+        needs_port = match is not None and address not in ("auto", "local")
+        needs_port = needs_port and not address.startswith("ray://")
+        port = match and match.group("port")
+        if match is None or (needs_port and port is None) or not 0 < int(port or 1) < 65536:
+            raise ValueError(
+                "address: expected 'auto', 'local', 'ray://HOST[:PORT]' or 'HOST:PORT', "
+                f"got {address!r}"
+            )
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise ValueError("backend: 'ray' needs the optional extra: pip install 'compliant[ray]'")
 
 
 def _ray_map(fn, items, n_jobs: int, address: str | None) -> list[Any]:
@@ -116,8 +153,11 @@ def map_function(
     backend: str = "local", n_jobs: int | None = None, address: str | None = None
 ) -> Callable:
     """A callable with the signature of the builtin ``map`` (``map_fn(fn, items)``) that runs
-    :func:`parallel_map`; what the experiments take as ``map_fn``."""
-    check_choice("backend", backend, BACKENDS)
+    :func:`parallel_map`; what the experiments take as ``map_fn``.
+
+    The arguments are checked here (:func:`check_execution`), before any work is given to it.
+    """
+    check_execution(backend, n_jobs, address)
     return partial(_map_with, backend=backend, n_jobs=n_jobs, address=address)
 
 

@@ -1,44 +1,207 @@
-"""Write an experiment's results: ``metrics.json``, its PNG figures and ``report.md``."""
+"""Write a run's results: per experiment ``metrics.json``, PNG figures and ``report.md``; the
+summary ``report.md`` and ``report.html`` of a reproduction; and the output folder they go in.
+
+Output folders (:func:`staged_output`): a command writes its whole run into a temporary folder
+beside the output and moves it into place only when complete, so an interrupted or failed run
+leaves the previous output untouched and no partial folder. Each command owns some entries of
+the output folder (:data:`REPRODUCE_ENTRIES`, ``simulate/``, ``lasa/``), and its next run
+replaces all of them as a whole: a folder never holds results of two runs of one command, and a
+summary never speaks of experiments of another run. An entry compliant did not write (a user's
+file, a folder holding a file compliant did not put there) is refused, never deleted.
+
+Every ``metrics.json`` carries the run's record under ``run`` (:func:`run_record`): ``id``,
+``seed``, ``version``, ``command``, ``settings``, ``started_utc``.
+"""
 
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import os
+import shutil
+import sys
+import tempfile
+import uuid
+from collections.abc import Iterable, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from compliant import __version__
 from compliant.data.io import atomic_open
-from compliant.experiments import ExperimentResult
+from compliant.experiments import Claim, ExperimentResult
+
+#: What a reproduction owns in its output folder: one folder per experiment and the summary.
+REPRODUCE_ENTRIES = ("transport", "stiffness", "nullspace", "report.md", "report.html")
+
+#: The list of files compliant wrote into an output entry (moved with it, read on replacing).
+MANIFEST = ".compliant-files.json"
+
+#: First bytes of the summary files, by which an earlier run's summary is recognised.
+SUMMARY_MARKERS = {
+    "report.md": "# compliant: reproduction of the report",
+    "report.html": "<!DOCTYPE html><html><head><meta charset='utf-8'><title>compliant report",
+}
+
+#: Files of an entry written before the manifest existed (compliant 0.1.0 and earlier).
+_LEGACY_FILES = ("metrics.json", "report.md")
+_LEGACY_SUFFIXES = (".png", ".gif")
+
+
+def run_record(
+    seed: int | None = None,
+    command: Sequence[str] | None = None,
+    settings: dict | None = None,
+) -> dict:
+    """The record of one run that every ``metrics.json`` of the run carries under ``run``.
+
+    Parameters
+    ----------
+    seed : int, optional
+        The seed the run's random numbers derive from; ``None`` when it draws none.
+    command : sequence of str, optional
+        The command line, ``["compliant", "reproduce", ...]``; default ``sys.argv``.
+    settings : dict, optional
+        The parsed arguments (JSON-serialisable after :func:`_json_ready`).
+
+    Returns
+    -------
+    dict
+        ``id`` (shared by every folder of the run), ``seed``, ``version`` (of compliant),
+        ``command``, ``settings`` and ``started_utc`` (ISO 8601, seconds, ``Z``).
+    """
+    now = datetime.datetime.now(datetime.UTC).replace(microsecond=0)
+    return {
+        "id": uuid.uuid4().hex[:16],
+        "seed": seed,
+        "version": __version__,
+        "command": [str(a) for a in (sys.argv if command is None else command)],
+        "settings": _json_ready(settings or {}),
+        "started_utc": now.isoformat().replace("+00:00", "Z"),
+    }
 
 
 def _json_ready(value):
-    """numpy scalars and arrays to plain Python; non-finite floats to None (strict JSON)."""
+    """numpy scalars and arrays to plain Python, paths to strings, non-finite floats to None
+    (strict JSON)."""
     if isinstance(value, dict):
         return {str(k): _json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [_json_ready(v) for v in value]
     if hasattr(value, "tolist"):
         return _json_ready(value.tolist())
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
 
 
-def write_result(result: ExperimentResult, out_dir: str | os.PathLike, figures=None) -> Path:
+# ------------------------------------------------------------------------------ tallies
+@dataclass(frozen=True)
+class Tally:
+    """How many claims (findings) hold and how many checks (true by construction) pass."""
+
+    held: int
+    claims: int
+    passed: int
+    checks: int
+
+    @property
+    def ok(self) -> bool:
+        """Every claim holds and every check passes (the run's exit status is 0)."""
+        return self.held == self.claims and self.passed == self.checks
+
+    def __str__(self) -> str:
+        return (
+            f"{self.held} of {self.claims} claims hold; {self.passed} of {self.checks} checks pass"
+        )
+
+
+def tally(results: Iterable[ExperimentResult]) -> Tally:
+    """Count the claims that hold and the checks that pass over ``results``."""
+    results = list(results)
+    claims = [c for r in results for c in r.claims]
+    checks = [c for r in results for c in r.checks]
+    return Tally(
+        sum(c.holds for c in claims), len(claims), sum(c.holds for c in checks), len(checks)
+    )
+
+
+def result_lines(result: ExperimentResult) -> list[str]:
+    """What the command line prints of a result: its claims, then its checks, marked."""
+    lines = [
+        f"  [{'holds' if c.holds else 'DOES NOT HOLD'}] {c.text}: {c.measured}"
+        for c in result.claims
+    ]
+    lines += [
+        f"  [check {'passes' if c.holds else 'FAILS'}] {c.text}: {c.measured}"
+        for c in result.checks
+    ]
+    return lines
+
+
+def _md_table(rows: list[tuple[str, Claim]], kind: str, with_experiment: bool) -> list[str]:
+    """A markdown table of claims (``kind="claim"``) or checks (``kind="check"``)."""
+    if not rows:
+        return []
+    verdict = "holds" if kind == "claim" else "passes"
+    head = ["experiment"] if with_experiment else []
+    lines = ["| " + " | ".join([*head, kind, "measured", verdict]) + " |"]
+    lines.append("|" + "---|" * (len(head) + 3))
+    for name, c in rows:
+        cells = [name] if with_experiment else []
+        cells += [c.text, c.measured, "yes" if c.holds else "NO"]
+        # A "|" inside a cell (|x − x_d|) would end it.
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+    return [*lines, ""]
+
+
+def _run_line(run: dict | None) -> str:
+    if not run:
+        return ""
+    command = " ".join(run.get("command") or [])
+    return (
+        f"Run {run.get('id')}: compliant {run.get('version')}, seed {run.get('seed')}, "
+        f"started {run.get('started_utc')}, `{command}`."
+    )
+
+
+# ------------------------------------------------------------------------------ writers
+def write_result(
+    result: ExperimentResult,
+    out_dir: str | os.PathLike,
+    figures=None,
+    run: dict | None = None,
+) -> Path:
     """Write ``out_dir/<result.name>/`` and return that folder.
 
     Parameters
     ----------
     result : ExperimentResult
+        Its ``metrics`` must not use the key ``run``.
     out_dir : path-like
         Parent folder; created if missing.
     figures : dict of str to matplotlib Figure, optional
         Saved as ``<key>.png`` and closed.
+    run : dict, optional
+        The run's record (:func:`run_record`), written as ``metrics["run"]``; default a record
+        with this process's command line and no seed or settings.
+
+    Raises
+    ------
+    ValueError
+        If ``result.metrics`` already has a ``run`` entry.
     """
+    if "run" in result.metrics:
+        raise ValueError("result.metrics: the key 'run' is reserved for the run's record")
+    run = run_record() if run is None else run
     folder = Path(out_dir) / result.name
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_open(folder / "metrics.json", "w", encoding="utf-8") as fh:
-        json.dump(_json_ready(result.metrics), fh, indent=2, sort_keys=True, allow_nan=False)
+        metrics = _json_ready({**result.metrics, "run": run})
+        json.dump(metrics, fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
     names = []
     for key, fig in (figures or {}).items():
@@ -47,13 +210,12 @@ def write_result(result: ExperimentResult, out_dir: str | os.PathLike, figures=N
         fig.savefig(folder / f"{key}.png", dpi=110, bbox_inches="tight")
         plt.close(fig)
         names.append(f"{key}.png")
-    lines = [f"# {result.name}", "", result.summary.strip(), ""]
-    if result.claims:
-        lines += ["| claim | measured | holds |", "|---|---|---|"]
-        lines += [
-            f"| {c.text} | {c.measured} | {'yes' if c.holds else 'NO'} |" for c in result.claims
-        ]
-        lines.append("")
+    lines = [f"# {result.name}", "", result.summary.strip(), "", f"{tally([result])}.", ""]
+    lines += _md_table([("", c) for c in result.claims], "claim", with_experiment=False)
+    if result.checks:
+        lines += ["Checks (true by construction; not counted among the claims):", ""]
+        lines += _md_table([("", c) for c in result.checks], "check", with_experiment=False)
+    lines += [_run_line(run), ""]
     lines += [f"![{n}]({n})" for n in names]
     with atomic_open(folder / "report.md", "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines).rstrip() + "\n")
@@ -81,16 +243,38 @@ def _format(value) -> str:
     return str(value)
 
 
+def _html_table(rows: list[tuple[str, Claim]], kind: str) -> list[str]:
+    import html
+
+    if not rows:
+        return []
+    verdict = "holds" if kind == "claim" else "passes"
+    parts = [
+        f"<table><tr><th>experiment</th><th>{kind}</th><th>measured</th><th>{verdict}</th></tr>"
+    ]
+    for name, c in rows:
+        mark = "yes" if c.holds else "<span class='no'>NO</span>"
+        parts.append(
+            f"<tr><td>{html.escape(name)}</td><td>{html.escape(c.text)}</td>"
+            f"<td>{html.escape(c.measured)}</td><td>{mark}</td></tr>"
+        )
+    parts.append("</table>")
+    return parts
+
+
 def write_summary(
     results: list[ExperimentResult],
     out_dir: str | os.PathLike,
     durations: dict[str, float] | None = None,
+    run: dict | None = None,
 ) -> tuple[Path, Path]:
     """``out_dir/report.md`` linking each experiment's folder, and a self-contained
     ``out_dir/report.html`` (figures embedded as data URIs, no network resources) with every
-    experiment's metrics and the table of the report's claims: claim, measured value, holds.
+    experiment's metrics, the table of the report's claims (claim, measured value, holds) and,
+    apart, the table of checks (properties true by construction).
 
-    Call after :func:`write_result` for each result (the figures are read from its folder).
+    Call after :func:`write_result` for each result of the same run (the figures are read from
+    its folder); ``run`` is that run's record, stated at the top of both files.
     """
     import base64
     import html
@@ -99,19 +283,15 @@ def write_summary(
     out.mkdir(parents=True, exist_ok=True)
     durations = durations or {}
     claims = [(r.name, c) for r in results for c in r.claims]
-    held = sum(c.holds for _, c in claims)
-    md = [
-        "# compliant: reproduction of the report",
-        "",
-        f"{held} of {len(claims)} claims hold.",
-        "",
-        "| experiment | claim | measured | holds |",
-        "|---|---|---|---|",
-    ]
-    md += [
-        f"| {name} | {c.text} | {c.measured} | {'yes' if c.holds else 'NO'} |" for name, c in claims
-    ]
-    md.append("")
+    checks = [(r.name, c) for r in results for c in r.checks]
+    count = tally(results)
+    md = [SUMMARY_MARKERS["report.md"], "", f"{count}.", ""]
+    if run:
+        md += [_run_line(run) + " Every experiment below is of this run.", ""]
+    md += _md_table(claims, "claim", with_experiment=True)
+    if checks:
+        md += ["Checks (true by construction; not counted among the claims):", ""]
+        md += _md_table(checks, "check", with_experiment=True)
     for r in results:
         took = f" ({durations[r.name]:.0f} s)" if r.name in durations else ""
         md.append(f"- [{r.name}]({r.name}/report.md){took}: {r.summary.strip()[:300]}")
@@ -120,22 +300,20 @@ def write_summary(
 
     esc = html.escape
     parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>compliant report</title>",
+        SUMMARY_MARKERS["report.html"] + "</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;}"
         "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
         "padding:3px 8px;text-align:left}.no{color:#b00;font-weight:bold}"
         "img{max-width:100%}</style></head><body>",
         "<h1>compliant: reproduction of the report</h1>",
-        f"<p>{held} of {len(claims)} claims hold.</p>",
-        "<table><tr><th>experiment</th><th>claim</th><th>measured</th><th>holds</th></tr>",
+        f"<p>{esc(str(count))}.</p>",
     ]
-    for name, c in claims:
-        mark = "yes" if c.holds else "<span class='no'>NO</span>"
-        parts.append(
-            f"<tr><td>{esc(name)}</td><td>{esc(c.text)}</td><td>{esc(c.measured)}"
-            f"</td><td>{mark}</td></tr>"
-        )
-    parts.append("</table>")
+    if run:
+        parts.append(f"<p>{esc(_run_line(run))} Every experiment below is of this run.</p>")
+    parts += _html_table(claims, "claim")
+    if checks:
+        parts.append("<p>Checks (true by construction; not counted among the claims):</p>")
+        parts += _html_table(checks, "check")
     for r in results:
         parts.append(f"<h2>{esc(r.name)}</h2><p>{esc(r.summary.strip())}</p>")
         parts.append("<table><tr><th>metric</th><th>value</th></tr>")
@@ -153,3 +331,213 @@ def write_summary(
     with atomic_open(out / "report.html", "w", encoding="utf-8") as fh:
         fh.write("\n".join(parts))
     return out / "report.md", out / "report.html"
+
+
+# ------------------------------------------------------------------------------ output folders
+@dataclass
+class StagedOutput:
+    """An output folder being written: the run goes to ``staging``, moved into ``path`` by
+    :meth:`commit` (see :func:`staged_output`)."""
+
+    path: Path
+    entries: tuple[str, ...]
+    option: str
+    inputs: tuple[Path, ...]
+    staging: Path = field(init=False)
+    _created: list[Path] = field(default_factory=list, init=False)
+
+    def prepare(self) -> None:
+        """Check the output folder and create the staging folder; raise before any work."""
+        if os.path.lexists(self.path) and not self.path.is_dir():
+            raise ValueError(f"{self.option}: {str(self.path)!r} exists and is not a folder")
+        for name in self.entries:
+            self._check_replaceable(self.path / name)
+        try:
+            self._make_parents()
+            self.staging = Path(
+                tempfile.mkdtemp(prefix=".compliant-staging-", dir=self._staging_parent())
+            )
+            # mkdtemp's folder is private (0700); the output folder it may become should not be.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.staging, 0o777 & ~umask)
+        except OSError as exc:
+            self._remove_created()
+            raise ValueError(
+                f"{self.option}: cannot write the output folder {str(self.path)!r} ({exc})"
+            ) from exc
+
+    def _check_replaceable(self, entry: Path) -> None:
+        if not os.path.lexists(entry):
+            return
+        if not written_by_compliant(entry):
+            raise ValueError(
+                f"{self.option}: {str(entry)!r} holds files compliant did not write; this run "
+                "would replace it. Move it away or choose another output folder"
+            )
+        files = [entry] if entry.is_file() else [p for p in entry.iterdir() if p.is_file()]
+        for path in files:
+            for source in self.inputs:
+                if source.exists() and os.path.samefile(path, source):
+                    raise ValueError(
+                        f"{self.option}: {str(entry)!r} would be replaced, and it holds the "
+                        f"input file {str(source)!r}; choose another output folder"
+                    )
+
+    def _make_parents(self) -> None:
+        missing = []
+        parent = self.path.parent
+        while not parent.exists():
+            missing.append(parent)
+            parent = parent.parent
+        for folder in reversed(missing):
+            folder.mkdir()
+            self._created.append(folder)
+
+    def _staging_parent(self) -> Path:
+        # Beside the output folder, on its file system so that the final moves are renames;
+        # inside it when it is a mount point of another file system.
+        parent = self.path.parent
+        if self.path.is_dir() and os.stat(self.path).st_dev != os.stat(parent).st_dev:
+            return self.path
+        return parent
+
+    def _remove_created(self) -> None:
+        for folder in reversed(self._created):
+            try:
+                folder.rmdir()
+            except OSError:
+                break  # something else was put there meanwhile: leave it
+        self._created.clear()
+
+    def discard(self) -> None:
+        """Remove the staging folder and the parents created for it; the output is untouched."""
+        shutil.rmtree(self.staging, ignore_errors=True)
+        self._remove_created()
+
+    def commit(self) -> None:
+        """Move the staged entries into the output folder, replacing this command's previous
+        entries as a whole; on a failure midway, the moves done are undone."""
+        for child in self.staging.iterdir():
+            if child.is_dir():
+                _write_manifest(child)
+        if not os.path.lexists(self.path):
+            os.rename(self.staging, self.path)
+            return
+        old = Path(tempfile.mkdtemp(prefix=".compliant-replaced-", dir=self.staging.parent))
+        done: list[tuple[Path, Path]] = []
+        try:
+            for name in self.entries:
+                entry = self.path / name
+                if os.path.lexists(entry):
+                    self._check_replaceable(entry)  # again: the run took a while
+                    os.rename(entry, old / name)
+                    done.append((entry, old / name))
+            for child in sorted(self.staging.iterdir()):
+                os.rename(child, self.path / child.name)
+                done.append((child, self.path / child.name))
+        except BaseException:
+            for source, target in reversed(done):
+                os.rename(target, source)
+            shutil.rmtree(old, ignore_errors=True)
+            raise
+        shutil.rmtree(old)
+        self.staging.rmdir()
+
+
+@contextmanager
+def staged_output(
+    out_dir: str | os.PathLike,
+    entries: Sequence[str],
+    option: str = "--out",
+    inputs: Iterable[str | os.PathLike] = (),
+):
+    """Write a run into a temporary folder beside ``out_dir``; move it in when complete.
+
+    Entering checks everything that could stop the run from being written, before any work:
+    ``out_dir`` is a folder or can be created; each of ``entries`` present in it was written by
+    compliant (:func:`written_by_compliant`) and holds none of the ``inputs``; the staging
+    folder can be created. Leaving the block normally moves every staged entry into
+    ``out_dir`` after moving away all of ``entries`` present there (the previous run of the
+    same command, replaced as a whole). An exception leaves ``out_dir`` as it was and removes
+    the staging folder.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The output folder (symbolic links resolved).
+    entries : sequence of str
+        The names in ``out_dir`` this command owns: the run writes only those, and replaces
+        all of them.
+    option : str
+        The option named in error messages.
+    inputs : iterable of path-like
+        The run's input files, which must not be replaced.
+
+    Yields
+    ------
+    Path
+        The staging folder: write ``<entry>`` there as you would in ``out_dir``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``option``, before the block runs, if the output cannot be written.
+    """
+    staged = StagedOutput(
+        Path(os.path.realpath(out_dir)),
+        tuple(entries),
+        option,
+        tuple(Path(p) for p in inputs),
+    )
+    staged.prepare()
+    try:
+        yield staged.staging
+        unknown = sorted(p.name for p in staged.staging.iterdir() if p.name not in staged.entries)
+        if unknown:
+            raise ValueError(f"staged output: {unknown} are not among {list(staged.entries)}")
+        staged.commit()
+    except BaseException:
+        staged.discard()
+        raise
+
+
+def _write_manifest(folder: Path) -> None:
+    files = sorted(p.name for p in folder.iterdir() if p.name != MANIFEST)
+    with atomic_open(folder / MANIFEST, "w", encoding="utf-8") as fh:
+        json.dump({"written_by": "compliant", "version": __version__, "files": files}, fh)
+
+
+def written_by_compliant(entry: str | os.PathLike) -> bool:
+    """Whether ``entry`` (a file or folder of an output folder) is one compliant wrote, and so
+    may be replaced by a later run.
+
+    A folder qualifies when its manifest lists every file in it (and nothing in it is a folder
+    or a link), or, written before manifests existed, when it holds ``metrics.json`` and only
+    ``metrics.json``, ``report.md``, PNG and GIF files. A file qualifies when it is a summary
+    (``report.md``, ``report.html``) starting as compliant writes them. A symbolic link never
+    does.
+    """
+    entry = Path(entry)
+    if entry.is_symlink():
+        return False
+    if entry.is_file():
+        marker = SUMMARY_MARKERS.get(entry.name)
+        if marker is None:
+            return False
+        with open(entry, "rb") as fh:
+            return fh.read(len(marker.encode())).decode("utf-8", "replace") == marker
+    if not entry.is_dir():
+        return False
+    children = list(entry.iterdir())
+    if any(p.is_symlink() or not p.is_file() for p in children):
+        return False
+    names = {p.name for p in children}
+    if MANIFEST in names:
+        try:
+            listed = json.loads((entry / MANIFEST).read_text(encoding="utf-8"))["files"]
+        except (ValueError, KeyError, TypeError, OSError):
+            return False
+        return isinstance(listed, list) and names - {MANIFEST} <= set(map(str, listed))
+    legacy = all(n in _LEGACY_FILES or n.lower().endswith(_LEGACY_SUFFIXES) for n in names)
+    return legacy and "metrics.json" in names
