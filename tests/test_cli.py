@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -5,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from compliant import GMM, TPGMM
+from compliant import GMM, TPGMM, __version__
 from compliant.cli import main
 from compliant.data import two_frame_transport, write_csv
 
@@ -95,9 +96,16 @@ def test_reproduce_and_bench_parsers_offer_the_experiments():
     assert args.shapes == ["Angle"] and args.repetitions == 1
 
 
-def test_reproduce_stiffness_quick_writes_metrics_and_claims(tmp_path, capsys):
-    code = main(["reproduce", "stiffness", "--quick", "--out", str(tmp_path)])
+def test_reproduce_stiffness_quick_writes_metrics_claims_and_the_run(tmp_path, capsys):
+    argv = ["reproduce", "stiffness", "--quick", "--out", str(tmp_path)]
+    code = main(argv)
     out = capsys.readouterr().out
-    assert (tmp_path / "stiffness" / "metrics.json").is_file()
+    metrics = json.loads((tmp_path / "stiffness" / "metrics.json").read_text())
     assert "[holds]" in out or "[DOES NOT HOLD]" in out
     assert code == 0  # every stiffness claim holds at --quick scale
+    run = metrics["run"]
+    assert run["seed"] == 0 and run["version"] == __version__
+    assert run["command"] == ["compliant", *argv]
+    assert run["settings"]["quick"] is True and run["settings"]["experiment"] == "stiffness"
+    assert run["id"] in (tmp_path / "report.md").read_text()
+    assert "checks pass" in out.splitlines()[-1]

@@ -49,6 +49,9 @@ def test_worked_example_fits_plots_and_simulates_with_an_impulse(worked_example)
     assert 0 < metrics["impulse"]["peak_deviation_m"] < 0.05
     assert metrics["impulse"]["force_N"] == [20.0, 0.0, 0.0]
     assert metrics["settings"]["start_from"] == "the first demonstration's start"
+    run = metrics["run"]  # which run wrote this file; simulate draws no random numbers
+    assert run["seed"] is None and run["command"][:3] == ["compliant", "simulate", str(seds)]
+    assert run["settings"]["impulse"] == "20,0,0@0.5" and run["version"]
     low, high = metrics["stiffness_eigenvalue_range_N_per_m"]
     assert 50.0 - 1e-6 <= low < high <= 300.0 + 1e-6
     for name in ("path", "stiffness", "impulse"):
