@@ -45,10 +45,18 @@ def test_learned_behaviour_has_lower_peak_end_effector_error_than_constant_stiff
     assert m["learned"]["ee_error_peak_m"] < m["constant"]["ee_error_peak_m"]
 
 
-def test_learned_behaviour_has_lower_peak_contact_force_than_constant_stiffness(result):
+def test_learned_behaviour_has_a_smaller_contact_impulse_than_constant_stiffness(result):
     m = result.metrics
     assert m["constant"]["contact_force_peak_N"] > 0.0  # the constant stiffness does collide
-    assert m["learned"]["contact_force_peak_N"] < m["constant"]["contact_force_peak_N"]
+    assert m["learned"]["contact_impulse_Ns"] < m["constant"]["contact_impulse_Ns"]
+
+
+def test_no_run_of_the_quick_experiment_failed(result):
+    m = result.metrics
+    assert not m["diverged"]
+    for run in ("constant", "learned", "unobstructed"):
+        assert m[run]["diverged"] is False and m[run]["failure"] == []
+    assert m["rollout_diverged"] == [False] * m["rollouts"] and m["rollouts_diverged"] == 0
 
 
 def test_learned_stiffness_is_lower_near_the_obstacle_than_away_from_it(result):
@@ -73,7 +81,8 @@ def test_constant_baseline_is_the_initial_policy_at_the_stated_stiffness(result)
 
 
 def test_all_claims_hold_and_timings_are_reported(result):
-    assert result.all_claims_hold, [c for c in result.claims if not c.holds]
+    assert result.all_claims_hold, [c for c in result.claims + result.checks if not c.holds]
+    assert len(result.claims) == 5 and len(result.checks) == 3
     assert 0.0 < result.metrics["rollout_time_s"] < result.metrics["wall_time_s"]
 
 
@@ -87,6 +96,8 @@ def test_result_writes_metrics_figures_and_report(result, tmp_path):
     assert isinstance(metrics["learned"]["stiffness_near_over_far"], float)
     assert isinstance(metrics["rollouts"], int) and len(metrics["returns"]) == metrics["rollouts"]
     assert isinstance(metrics["wall_time_s"], float)
+    assert isinstance(metrics["diverged"], bool) and len(metrics["rollout_diverged"]) == 80
+    assert metrics["failure_limits"]["max_force_N"] == 500.0
     for stem in ("fig8_snapshots", "fig9a_task_error", "fig9b_stiffness", "learning_curve"):
         assert (folder / f"{stem}.png").stat().st_size > 10_000
     assert "| claim | measured | holds |" in (folder / "report.md").read_text()

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 
 import mujoco
@@ -65,10 +65,18 @@ from compliant.control import NullSpaceImpedance
 from compliant.control.robot import orientation_error
 from compliant.experiments import Claim, ExperimentResult
 from compliant.learn import PoWER
-from compliant.learn.rewards import nullspace_reward
+from compliant.learn.rewards import nullspace_reward, nullspace_reward_floor
 from compliant.models.dmp import DMP, StiffnessSystem
 from compliant.progress import progress
 from compliant.sim.arm import TOOL_DOWN, MujocoArm, Obstacle
+from compliant.sim.failure import (
+    DEFAULT_LIMITS,
+    FailureLimits,
+    failure_reasons,
+    joint_limit_excess,
+    longest_run_s,
+    mujoco_warnings,
+)
 
 # ----------------------------------------------------------------------------- the scene
 #: Start of the stroke [m]: 0.62 m from the base axis at the azimuth of the report's x(0).
@@ -137,6 +145,10 @@ class NullspaceSettings:
         K_ee [1/s²] and D_ee [1/s] of Eq. 24 (translation and rotation alike).
     return_beta : float
         Greediness of PoWER's ``"exp"`` return transform.
+    limits : FailureLimits
+        When a run has failed (:mod:`compliant.sim.failure`): its peak contact force, the
+        flange's peak distance from its reference, the joints' excursion past their limits,
+        the longest torque saturation and MuJoCo's warnings (see :func:`run_failure`).
     """
 
     n_rollouts: int = 200
@@ -161,8 +173,11 @@ class NullspaceSettings:
     task_stiffness: float = 400.0
     task_damping: float = 40.0
     return_beta: float = 10.0
+    limits: FailureLimits = DEFAULT_LIMITS
 
     def __post_init__(self):
+        if not isinstance(self.limits, FailureLimits):
+            raise ValueError(f"limits: expected a FailureLimits, got {type(self.limits).__name__}")
         for name in ("n_rollouts", "batch_size", "n_basis", "n_best"):
             check_int(name, getattr(self, name))
         for name in (
@@ -224,14 +239,23 @@ def tool_rotation() -> np.ndarray:
     return tilt @ TOOL_DOWN
 
 
-def post_obstacle() -> Obstacle:
-    """The post as an :class:`~compliant.sim.arm.Obstacle` (a capsule standing on the floor)."""
+def post_obstacle(xy=POST_XY) -> Obstacle:
+    """The post as an :class:`~compliant.sim.arm.Obstacle` (a capsule standing on the floor).
+
+    Parameters
+    ----------
+    xy : array_like, shape (2,)
+        Horizontal position of its axis [m]; default the scene's, on the elbow's path.
+    """
+    xy = np.asarray(xy, dtype=float)
+    if xy.shape != (2,) or not np.isfinite(xy).all():
+        raise ValueError(f"xy: expected 2 finite coordinates [m], got {xy!r}")
     half = 0.5 * (POST_TOP - POST_RADIUS)  # cylinder half-length: the foot reaches z = 0 − r
     return Obstacle(
         POST_NAME,
         "capsule",
         (POST_RADIUS, half),
-        (float(POST_XY[0]), float(POST_XY[1]), POST_TOP - POST_RADIUS - half),
+        (float(xy[0]), float(xy[1]), POST_TOP - POST_RADIUS - half),
     )
 
 
@@ -456,10 +480,12 @@ def _arc_end(kin, x, R, q, phi_ok, phi_bad) -> tuple[float, np.ndarray]:
     return phi_ok, q
 
 
-def build_scene(settings: NullspaceSettings) -> NullspaceScene:
+def build_scene(settings: NullspaceSettings, post: Obstacle | None = None) -> NullspaceScene:
     """The stroke, its DMPs, the nominal posture, the reachable swivel arc and the clearances.
 
-    ``dataclasses.replace(scene, obstacle=None)`` is the same stroke without the post.
+    ``post`` (default :func:`post_obstacle`, on the elbow's path) must be named
+    :data:`POST_NAME`. ``dataclasses.replace(scene, obstacle=None)`` is the same stroke
+    without the post.
     """
     R = tool_rotation()
     t_demo, x_demo = stroke(settings)
@@ -468,7 +494,10 @@ def build_scene(settings: NullspaceSettings) -> NullspaceScene:
     _, x_knots, _, _ = ee.rollout(dt=settings.control_dt)
     x_knots = x_knots[:: round(KNOT_DT / settings.control_dt)]
 
-    post = post_obstacle()
+    if post is None:
+        post = post_obstacle()
+    if not isinstance(post, Obstacle) or post.name != POST_NAME:
+        raise ValueError(f"post: expected an Obstacle named {POST_NAME!r}, got {post!r}")
     arm = MujocoArm.lwr4(obstacles=[post])
     kin = SwivelKinematics(arm)
     geom = mujoco.mj_name2id(arm.model, mujoco.mjtObj.mjOBJ_GEOM, POST_NAME)
@@ -620,6 +649,101 @@ def _post_force(contacts) -> float:
     return float(np.linalg.norm(total))
 
 
+def reward_floor(cfg: NullspaceSettings) -> float:
+    """Eq. 29's lowest per-sample reward for these settings (in contact, at ``k_max``)."""
+    return nullspace_reward_floor(cfg.k_max, cfg.w1, cfg.w2)
+
+
+def _first(mask: np.ndarray) -> int | None:
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else None
+
+
+def run_failure(
+    limits: FailureLimits,
+    *,
+    ee_error: np.ndarray,
+    force: np.ndarray,
+    q: np.ndarray,
+    joint_limits: np.ndarray,
+    saturated: np.ndarray,
+    dt: float,
+    warnings: dict[str, int],
+    first_warning: int | None,
+) -> tuple[list[str], int | None]:
+    """Whether a rollout failed, why, and the first control step at which it had.
+
+    A rollout fails (:func:`compliant.sim.failure.failure_reasons`) when a state turns
+    non-finite, MuJoCo warns, the flange leaves its reference by more than
+    ``limits.max_deviation_m``, the post pushes with more than ``limits.max_force_N``, a joint
+    goes past its range by more than the tolerance, or a torque stays clipped for longer than
+    ``limits.max_saturation_s``.
+
+    How a failed rollout is learned from: its rewards up to the failure stand, and every
+    reward sample from the failure on is Eq. 29's floor (:func:`reward_floor`: touching the
+    post at the stiffest). What the simulation does after a failure is no evidence about the
+    policy (MuJoCo resets an unstable state; a joint past its range is a robot that stopped),
+    and the floor is the worst Eq. 29 can give, so a failed rollout never returns more than
+    the same rollout would have had it gone on without failing, and its return-to-go carries
+    the loss back to the exploration that led to the failure. The floor keeps the returns
+    within Eq. 29's range, so PoWER's ``"exp"`` transform, which divides by the span of the
+    returns, keeps its resolution among the ordinary rollouts.
+
+    Parameters
+    ----------
+    limits : FailureLimits
+    ee_error : ndarray, shape (T,)
+        Flange distance from its reference per control step [m].
+    force : ndarray, shape (T,)
+        Force of the post on the arm per control step [N].
+    q : ndarray, shape (T, n)
+        Joint positions per control step [rad].
+    joint_limits : ndarray, shape (n, 2)
+        Joint ranges [rad].
+    saturated : ndarray of bool, shape (T,)
+        Whether the command of the step was clipped (or refused).
+    dt : float
+        Control step [s].
+    warnings : dict
+        MuJoCo's warning counters after the run (:func:`~compliant.sim.failure.mujoco_warnings`).
+    first_warning : int or None
+        First control step after which a warning counter was non-zero.
+
+    Returns
+    -------
+    reasons : list of str
+        Empty for a rollout that did not fail.
+    first_step : int or None
+        First control step at which one of the reasons held; None when ``reasons`` is empty.
+    """
+    finite = bool(np.isfinite(ee_error).all() and np.isfinite(q).all())
+    excess = np.maximum(joint_limits[:, 0] - q, q - joint_limits[:, 1]).max(axis=1)
+    reasons = failure_reasons(
+        limits,
+        finite=finite,
+        warnings=warnings,
+        deviation_m=float(ee_error.max()),
+        peak_force_N=float(force.max()),
+        joint_limit_excess_rad=joint_limit_excess(q, joint_limits),
+        longest_saturation_s=longest_run_s(saturated, dt),
+    )
+    if not reasons:
+        return reasons, None
+    # Length of the saturated run ending at each step, to find where it passed the limit.
+    run = np.zeros(len(saturated), dtype=int)
+    for i in np.flatnonzero(saturated):
+        run[i] = run[i - 1] + 1 if i else 1
+    candidates = [
+        first_warning,
+        _first(~np.isfinite(ee_error) | ~np.isfinite(q).all(axis=1)),
+        _first(~(ee_error <= limits.max_deviation_m)),
+        _first(~(force <= limits.max_force_N)),
+        _first(~(excess <= limits.joint_limit_tolerance_rad)),
+        _first(run * dt > limits.max_saturation_s),
+    ]
+    return reasons, min(c for c in candidates if c is not None)
+
+
 def elbow_reference(scene: NullspaceScene, theta_tra, kin: SwivelKinematics | None = None):
     """The null-space reference of a rollout at the knots.
 
@@ -698,6 +822,11 @@ def rollout(task: RolloutTask) -> RolloutResult:
     err = np.zeros(n_steps + 1)
     rot_err = np.zeros(n_steps + 1)
     force = np.zeros(n_steps + 1)
+    q_log = np.zeros((n_steps + 1, 7))
+    q_log[0] = arm.q
+    saturated = np.zeros(n_steps + 1, dtype=bool)
+    tau_limit = arm.torque_limits
+    first_warning = None  # control step after which MuJoCo first warned
     fromto = np.zeros(6)
     m, data = arm.model, arm.data
 
@@ -738,11 +867,16 @@ def rollout(task: RolloutTask) -> RolloutResult:
             qd_d=qd_d[i],
             qdd_d=qdd_d[i],
         )
+        # NaN compares False: a refused command counts as saturated (the arm holds instead).
+        saturated[i] = not bool(np.all(np.abs(tau) <= tau_limit))
         peak = 0.0
         for _ in range(hold):  # a coarser control step holds the torque over arm steps
             arm.step(tau)
             peak = max(peak, _post_force(arm.contact_forces()))
         force[i + 1] = peak
+        q_log[i + 1] = arm.q
+        if first_warning is None and data.warning.number.any():
+            first_warning = i + 1
         x, R = arm.forward_kinematics(arm.q)
         err[i + 1] = math.sqrt(float((x - x_d[i + 1]) @ (x - x_d[i + 1])))
         rot_err[i + 1] = float(np.linalg.norm(orientation_error(R_d, R)))
@@ -751,9 +885,32 @@ def rollout(task: RolloutTask) -> RolloutResult:
     t_r = t[::every]
     K_r = K[::every]
     unit = cfg.length_unit
-    rewards = nullspace_reward(
-        np.maximum(distance, 0.0) / unit, p / unit, p_d / unit, K_r, cfg.d_s / unit, cfg.w1, cfg.w2
+    failure, failed_step = run_failure(
+        cfg.limits,
+        ee_error=err,
+        force=force,
+        q=q_log,
+        joint_limits=arm.joint_limits,
+        saturated=saturated,
+        dt=dt,
+        warnings=mujoco_warnings(data),
+        first_warning=first_warning,
     )
+    # Samples from the failure on score Eq. 29's floor (see run_failure for why); those before
+    # it saw only states from before the failure, so they are finite.
+    n_ok = n_r if failed_step is None else min(n_r, -(-failed_step // every))
+    rewards = np.full(n_r, reward_floor(cfg))
+    if n_ok:
+        ok = slice(0, n_ok)
+        rewards[ok] = nullspace_reward(
+            np.maximum(distance[ok], 0.0) / unit,
+            p[ok] / unit,
+            p_d[ok] / unit,
+            K_r[ok],
+            cfg.d_s / unit,
+            cfg.w1,
+            cfg.w2,
+        )
     near = distance < cfg.d_s
     k_mean = K_r.mean(axis=1)
     k_near = float(k_mean[near].mean()) if near.any() else float("nan")
@@ -765,7 +922,7 @@ def rollout(task: RolloutTask) -> RolloutResult:
         "contact_force_peak_N": float(force.max()),
         "contact_impulse_Ns": float(force.sum() * dt),
         "contact_time_s": float(np.count_nonzero(force) * dt),
-        "min_distance_m": float(distance.min()),
+        "min_distance_m": float(distance.min()) if geom >= 0 else None,  # None: no post
         "unsafe_time_s": float(np.count_nonzero(near) * cfg.reward_dt),
         "stiffness_near_mean": k_near,
         "stiffness_far_mean": k_far,
@@ -774,6 +931,16 @@ def rollout(task: RolloutTask) -> RolloutResult:
         "swivel_max_deg": float(np.degrees(swivel.max())),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"]),
+        "longest_saturation_s": longest_run_s(saturated, dt),
+        "joint_limit_excess_rad": joint_limit_excess(q_log, arm.joint_limits),
+        "swivel_ref_outside_arc_rad": float(
+            max(0.0, (scene.arc[:, 0] - swivel_ref).max(), (swivel_ref - scene.arc[:, 1]).max())
+        ),
+        "stiffness_min_N_per_m": float(K.min()),
+        "stiffness_max_N_per_m": float(K.max()),
+        "diverged": bool(failure),
+        "failure": failure,
+        "failed_at_s": None if failed_step is None else float(t[failed_step]),
     }
     traces = {}
     if task.record:
@@ -895,19 +1062,153 @@ def learn(
 
 
 # ---------------------------------------------------------------------------- experiment
-def _policy_scores(res: RolloutResult) -> dict:
-    keys = (
-        "ee_error_peak_m",
-        "ee_orientation_error_peak_rad",
-        "contact_force_peak_N",
-        "contact_impulse_Ns",
-        "contact_time_s",
-        "min_distance_m",
-        "unsafe_time_s",
-        "swivel_min_deg",
-        "saturated_steps",
-    )
-    return {**{k: res.scores[k] for k in keys}, "return": res.ret}
+_POLICY_KEYS = (
+    "ee_error_peak_m",
+    "ee_orientation_error_peak_rad",
+    "contact_force_peak_N",
+    "contact_impulse_Ns",
+    "contact_time_s",
+    "min_distance_m",
+    "unsafe_time_s",
+    "swivel_min_deg",
+    "saturated_steps",
+    "longest_saturation_s",
+    "joint_limit_excess_rad",
+    "diverged",
+    "failure",
+    "failed_at_s",
+)
+
+
+def policy_metrics(res: RolloutResult) -> dict:
+    """The ``metrics.json`` entry of one evaluated run: its scores, return and failure.
+
+    ``diverged`` is True when the run failed (:func:`run_failure`); ``failure`` says why.
+    """
+    return {**{k: res.scores[k] for k in _POLICY_KEYS}, "return": res.ret}
+
+
+def learned_metrics(res: RolloutResult) -> dict:
+    """:func:`policy_metrics` plus the stiffness schedule's figures of the learned policy."""
+    sc = res.scores
+    return {
+        **policy_metrics(res),
+        "stiffness_near_over_far": sc["stiffness_near_over_far"],
+        "stiffness_near_mean_N_per_m": sc["stiffness_near_mean"],
+        "stiffness_far_mean_N_per_m": sc["stiffness_far_mean"],
+        "stiffness_min_N_per_m": sc["stiffness_min_N_per_m"],
+        "stiffness_max_N_per_m": sc["stiffness_max_N_per_m"],
+        "swivel_ref_outside_arc_rad": sc["swivel_ref_outside_arc_rad"],
+    }
+
+
+def _ran(*runs: dict) -> tuple[bool, str]:
+    """Whether none of the runs failed, and a note naming those that did and why."""
+    failed = [(name, r) for name, r in runs if r["diverged"]]
+    note = "".join(f"; the {name} run FAILED: {'; '.join(r['failure'])}" for name, r in failed)
+    return not failed, note
+
+
+def nullspace_claims(metrics: dict) -> tuple[list[Claim], list[Claim]]:
+    """The findings and the checks of the experiment, from its metrics alone.
+
+    Findings (each fails for a policy or scene that should fail it, see
+    ``tests/test_nullspace_claims.py``): the collision cannot be avoided in the null space
+    (fails when the post is out of the elbow's way); the learned policy has a lower peak
+    end-effector error and a smaller contact impulse than the constant stiffness (fail when
+    the constant stiffness, or a stiffer one, is put in its place); its stiffness is lower
+    near the post than away from it (fails for a constant stiffness or one raised near the
+    post); the learned mean policy, run afresh, returns more than the initial one (fails
+    without an update or for a worse policy). A claim that uses a run that failed
+    (``diverged``) does not hold.
+
+    Why the impulse and not the peak force: the peak is the first impact (~0.8 s), set by the
+    elbow's speed when it meets the post, and it comes out at 218–228 N for every constant
+    stiffness from 50 to 1000 N/m on the nominal path (1000 N/m: 219 N, *below* 600 N/m's
+    225 N), so a claim on it holds for a stiffer body. The impulse grows with the stiffness
+    (12 N·s at 50 N/m, 91 at 600, 126 at 1000): it measures how hard the body presses on the
+    post, which is what a compliant null space changes.
+
+    Checks (true by construction when the code is right): the learned stiffness stays within
+    [k_min, k_max] (Eq. 28 clips its target, and its first-order system never overshoots),
+    the elbow reference stays inside the reachable swivel arc (it is clipped to it), and the
+    stroke without the post, where Eq. 23–25 is exact, runs without failure.
+
+    Parameters
+    ----------
+    metrics : dict
+        As :func:`run_nullspace` writes it (``scene``, ``constant``, ``learned``,
+        ``unobstructed``, ``stiffness``, ``rollouts``).
+
+    Returns
+    -------
+    claims, checks : list of Claim
+    """
+    sc, c, lrn = metrics["scene"], metrics["constant"], metrics["learned"]
+    ran, note = _ran(("constant", c), ("learned", lrn))
+    ran_l, note_l = _ran(("learned", lrn))
+    ratio = lrn["stiffness_near_over_far"]
+    n = metrics["rollouts"]
+    claims = [
+        Claim(
+            "The collision cannot be avoided in the null space: the best clearance over the "
+            "swivel arc reachable within the joint limits is < 0",
+            f"{sc['best_clearance_m'] * 1000:.1f} mm at t = {sc['best_clearance_time_s']:.2f} s "
+            f"(nominal posture {sc['nominal_clearance_m'] * 1000:.1f} mm)",
+            bool(sc["best_clearance_m"] < 0),
+        ),
+        Claim(
+            "Learned behaviour: lower peak end-effector error than the constant stiffness",
+            f"{lrn['ee_error_peak_m'] * 1000:.1f} mm vs {c['ee_error_peak_m'] * 1000:.1f} mm"
+            + note,
+            bool(ran and lrn["ee_error_peak_m"] < c["ee_error_peak_m"]),
+        ),
+        Claim(
+            "Learned behaviour: a smaller contact impulse (∫‖f‖ dt of the post on the arm) "
+            "than the constant stiffness",
+            f"{lrn['contact_impulse_Ns']:.1f} N·s vs {c['contact_impulse_Ns']:.1f} N·s (peak "
+            f"force {lrn['contact_force_peak_N']:.0f} vs {c['contact_force_peak_N']:.0f} N)" + note,
+            bool(ran and lrn["contact_impulse_Ns"] < c["contact_impulse_Ns"]),
+        ),
+        Claim(
+            "The learned null-space stiffness is lower near the obstacle (d < d_s) than away "
+            "from it",
+            f"near/far = {ratio:.2f} ({lrn['stiffness_near_mean_N_per_m']:.0f} vs "
+            f"{lrn['stiffness_far_mean_N_per_m']:.0f} N/m)" + note_l,
+            bool(ran_l and ratio < 1.0),  # NaN (never or always near) does not hold
+        ),
+        Claim(
+            f"PoWER improves the return of Eq. 29 within {n} ≤ 200 rollouts: the learned mean "
+            "policy, run afresh, returns more than the initial policy",
+            f"{lrn['return']:.1f} (learned mean) vs {c['return']:.1f} (initial policy)" + note,
+            bool(ran and lrn["return"] > c["return"] and n <= 200),
+        ),
+    ]
+    st, free = metrics["stiffness"], metrics["unobstructed"]
+    _, note_f = _ran(("no-post", free))
+    checks = [
+        Claim(
+            "The learned null-space stiffness stays within [k_min, k_max] (Eq. 28)",
+            f"[{lrn['stiffness_min_N_per_m']:.0f}, {lrn['stiffness_max_N_per_m']:.0f}] N/m "
+            f"within [{st['k_min_N_per_m']:g}, {st['k_max_N_per_m']:g}] N/m",
+            bool(
+                st["k_min_N_per_m"] - 1e-9 <= lrn["stiffness_min_N_per_m"]
+                and lrn["stiffness_max_N_per_m"] <= st["k_max_N_per_m"] + 1e-9
+            ),
+        ),
+        Claim(
+            "The learned elbow reference stays inside the reachable swivel arc",
+            f"largest excursion past the arc {np.degrees(lrn['swivel_ref_outside_arc_rad']):.2g}°",
+            bool(lrn["swivel_ref_outside_arc_rad"] <= 1e-9),
+        ),
+        Claim(
+            "Without the post the stroke runs without failure",
+            f"peak end-effector error {free['ee_error_peak_m'] * 1000:.2f} mm, peak contact "
+            f"force {free['contact_force_peak_N']:.0f} N" + (note_f or "; no failure"),
+            not free["diverged"],
+        ),
+    ]
+    return claims, checks
 
 
 def run_nullspace(
@@ -934,9 +1235,12 @@ def run_nullspace(
     -------
     ExperimentResult
         ``name="nullspace"``; metrics ``constant``, ``learned``, ``unobstructed`` (each
-        ``ee_error_peak_m``, ``contact_force_peak_N``, ...), ``learned.stiffness_near_over_far``,
-        ``rollouts``, ``returns``, ``wall_time_s``, ``scene`` (clearances), ``reward`` and
-        ``stiffness`` (the constants).
+        ``ee_error_peak_m``, ``contact_force_peak_N``, ..., ``diverged`` and ``failure``),
+        ``learned.stiffness_near_over_far``, ``rollouts``, ``returns``, ``rollout_diverged``
+        and ``rollout_failure`` (per rollout), ``rollouts_diverged``, ``diverged`` (an
+        evaluated run failed), ``failure_limits``, ``wall_time_s``, ``scene`` (clearances),
+        ``reward`` and ``stiffness`` (the constants). Claims and checks:
+        :func:`nullspace_claims`.
     """
     cfg = (
         settings
@@ -949,7 +1253,7 @@ def run_nullspace(
     tic = time.perf_counter()
     scene = build_scene(cfg)
     scene_s = time.perf_counter() - tic
-    tra, sti, returns, _ = learn(scene, random_state, map_fn)
+    tra, sti, returns, rollouts = learn(scene, random_state, map_fn)
     learn_s = time.perf_counter() - tic - scene_s
     constant_sti = np.full((3, cfg.n_basis), cfg.k0)
     evaluations = [
@@ -960,92 +1264,30 @@ def run_nullspace(
     constant, learned, free = (_checked(r, i) for i, r in enumerate(map_fn(rollout, evaluations)))
     wall = time.perf_counter() - tic
 
-    worst = int(np.argmin(scene.best_clearance))
     metrics = {
-        "constant": {**_policy_scores(constant), "stiffness_N_per_m": cfg.k0},
-        "learned": {
-            **_policy_scores(learned),
-            "stiffness_near_over_far": learned.scores["stiffness_near_over_far"],
-            "stiffness_near_mean_N_per_m": learned.scores["stiffness_near_mean"],
-            "stiffness_far_mean_N_per_m": learned.scores["stiffness_far_mean"],
-            "stiffness_saturation": StiffnessSystem(
-                3, cfg.n_basis, cfg.gamma_sti, cfg.k_min, cfg.k_max
-            ).saturation(free.traces["t_r"], cfg.horizon, sti.mean_),
-        },
-        "unobstructed": {
-            "ee_error_peak_m": free.scores["ee_error_peak_m"],
-            "ee_orientation_error_peak_rad": free.scores["ee_orientation_error_peak_rad"],
-        },
+        **evaluated_metrics(scene, constant, learned, free),
         "rollouts": len(returns),
         "returns": returns,
+        "rollout_diverged": [r.scores["diverged"] for r in rollouts],
+        "rollout_failure": [r.scores["failure"] for r in rollouts],
+        "rollouts_diverged": sum(r.scores["diverged"] for r in rollouts),
         "best_return": float(max(returns)),
         "wall_time_s": wall,
         "scene_time_s": scene_s,
         "learning_time_s": learn_s,
         "rollout_time_s": learn_s / len(returns),
-        "scene": {
-            "best_clearance_m": float(scene.best_clearance[worst]),
-            "best_clearance_time_s": float(scene.knots[worst]),
-            "best_clearance_swivel_deg": float(np.degrees(scene.best_swivel[worst])),
-            "nominal_clearance_m": float(scene.nominal_clearance.min()),
-            "start_clearance_m": float(scene.nominal_clearance[0]),
-            "swivel_arc_deg": np.degrees(scene.arc[worst]).tolist(),
-            "arc_end_clearance_m": scene.arc_end_clearance[worst].tolist(),
-            "post_position_m": [float(POST_XY[0]), float(POST_XY[1])],
-            "post_radius_m": POST_RADIUS,
-            "post_top_m": POST_TOP,
-            "stroke_length_m": STROKE_LENGTH,
-            "tool_tilt_deg": TOOL_TILT_DEG,
-        },
-        "reward": {"d_s_m": cfg.d_s, "w1": cfg.w1, "w2": cfg.w2, "length_unit_m": cfg.length_unit},
-        "stiffness": {
-            "k_min_N_per_m": cfg.k_min,
-            "k_max_N_per_m": cfg.k_max,
-            "k0_N_per_m": cfg.k0,
-            "gamma_sti_per_s": cfg.gamma_sti,
-        },
         "n_basis": cfg.n_basis,
         "batch_size": cfg.batch_size,
     }
-    c, lrn = metrics["constant"], metrics["learned"]
-    ratio = lrn["stiffness_near_over_far"]
-    claims = [
-        Claim(
-            "The collision cannot be avoided in the null space: the best clearance over the "
-            "swivel arc reachable within the joint limits is < 0",
-            f"{metrics['scene']['best_clearance_m'] * 1000:.1f} mm at t = "
-            f"{metrics['scene']['best_clearance_time_s']:.2f} s (nominal posture "
-            f"{metrics['scene']['nominal_clearance_m'] * 1000:.1f} mm)",
-            metrics["scene"]["best_clearance_m"] < 0,
-        ),
-        Claim(
-            "Learned behaviour: lower peak end-effector error than the constant stiffness",
-            f"{lrn['ee_error_peak_m'] * 1000:.1f} mm vs {c['ee_error_peak_m'] * 1000:.1f} mm",
-            lrn["ee_error_peak_m"] < c["ee_error_peak_m"],
-        ),
-        Claim(
-            "Learned behaviour: lower peak contact force than the constant stiffness",
-            f"{lrn['contact_force_peak_N']:.1f} N vs {c['contact_force_peak_N']:.1f} N",
-            lrn["contact_force_peak_N"] < c["contact_force_peak_N"],
-        ),
-        Claim(
-            "The learned null-space stiffness is lower near the obstacle (d < d_s) than away "
-            "from it",
-            f"near/far = {ratio:.2f} ({lrn['stiffness_near_mean_N_per_m']:.0f} vs "
-            f"{lrn['stiffness_far_mean_N_per_m']:.0f} N/m)",
-            bool(ratio < 1.0),
-        ),
-        Claim(
-            f"PoWER improves the return of Eq. 29 within {len(returns)} ≤ 200 rollouts",
-            f"{lrn['return']:.1f} (learned mean) vs {c['return']:.1f} (initial policy)",
-            lrn["return"] > c["return"] and len(returns) <= 200,
-        ),
-    ]
-    summary = _summary(cfg, metrics)
+    metrics["learned"]["stiffness_saturation"] = StiffnessSystem(
+        3, cfg.n_basis, cfg.gamma_sti, cfg.k_min, cfg.k_max
+    ).saturation(free.traces["t_r"], cfg.horizon, sti.mean_)
+    claims, checks = nullspace_claims(metrics)
     return ExperimentResult(
         "nullspace",
         metrics,
         claims,
+        checks,
         data={
             "scene": scene,
             "constant": constant,
@@ -1055,8 +1297,73 @@ def run_nullspace(
             "theta_sti": sti.mean_,
             "settings": cfg,
         },
-        summary=summary,
+        summary=_summary(cfg, metrics),
     )
+
+
+def evaluated_metrics(
+    scene: NullspaceScene, constant: RolloutResult, learned: RolloutResult, free: RolloutResult
+) -> dict:
+    """The metrics :func:`nullspace_claims` reads, for three evaluated runs.
+
+    Parameters
+    ----------
+    scene : NullspaceScene
+    constant, learned, free : RolloutResult
+        The constant baseline, the learned policy and the stroke without the post (any
+        policies: the tests put others in their places).
+
+    Returns
+    -------
+    dict
+        ``constant``, ``learned``, ``unobstructed`` (:func:`policy_metrics`; the learned one
+        :func:`learned_metrics`), ``diverged`` (one of them failed), ``scene``, ``reward``,
+        ``stiffness`` and ``failure_limits``.
+    """
+    cfg = scene.settings
+    runs = {
+        "constant": {**policy_metrics(constant), "stiffness_N_per_m": cfg.k0},
+        "learned": learned_metrics(learned),
+        "unobstructed": policy_metrics(free),
+    }
+    return {
+        **runs,
+        "diverged": any(r["diverged"] for r in runs.values()),
+        "scene": scene_metrics(scene),
+        "reward": {
+            "d_s_m": cfg.d_s,
+            "w1": cfg.w1,
+            "w2": cfg.w2,
+            "length_unit_m": cfg.length_unit,
+            "floor_per_sample": reward_floor(cfg),
+        },
+        "stiffness": {
+            "k_min_N_per_m": cfg.k_min,
+            "k_max_N_per_m": cfg.k_max,
+            "k0_N_per_m": cfg.k0,
+            "gamma_sti_per_s": cfg.gamma_sti,
+        },
+        "failure_limits": asdict(cfg.limits),
+    }
+
+
+def scene_metrics(scene: NullspaceScene) -> dict:
+    """The scene's geometry in ``metrics.json``: clearances, reachable arc, post, stroke."""
+    worst = int(np.argmin(scene.best_clearance))
+    return {
+        "best_clearance_m": float(scene.best_clearance[worst]),
+        "best_clearance_time_s": float(scene.knots[worst]),
+        "best_clearance_swivel_deg": float(np.degrees(scene.best_swivel[worst])),
+        "nominal_clearance_m": float(scene.nominal_clearance.min()),
+        "start_clearance_m": float(scene.nominal_clearance[0]),
+        "swivel_arc_deg": np.degrees(scene.arc[worst]).tolist(),
+        "arc_end_clearance_m": scene.arc_end_clearance[worst].tolist(),
+        "post_position_m": [float(v) for v in scene.obstacle.position[:2]],
+        "post_radius_m": POST_RADIUS,
+        "post_top_m": POST_TOP,
+        "stroke_length_m": STROKE_LENGTH,
+        "tool_tilt_deg": TOOL_TILT_DEG,
+    }
 
 
 def _summary(cfg: NullspaceSettings, metrics: dict) -> str:
@@ -1084,6 +1391,25 @@ def _summary(cfg: NullspaceSettings, metrics: dict) -> str:
         f"[{cfg.k_min:g}, {cfg.k_max:g}] N/m; initial and constant-baseline stiffness "
         f"{cfg.k0:g} N/m on every axis (the baseline is PoWER's initial policy: nominal elbow "
         f"path, constant stiffness). Contact force: the total force of the post on the arm "
-        f"per 1 ms step (MuJoCo's default contact, so the first touch is an impact). "
+        f"per 1 ms step (MuJoCo's default contact, so the first touch is an impact); the "
+        f"contact impulse is its integral over the run. {_failure_sentence(cfg, metrics)} "
         f"Wall time {metrics['wall_time_s']:.0f} s."
+    )
+
+
+def _failure_sentence(cfg: NullspaceSettings, metrics: dict) -> str:
+    lim = cfg.limits
+    failed = [name for name in ("constant", "learned", "unobstructed") if metrics[name]["diverged"]]
+    return (
+        f"A run fails (diverged) on a non-finite state, a MuJoCo warning, a flange error "
+        f"above {lim.max_deviation_m:g} m, a contact force above {lim.max_force_N:g} N, a "
+        f"joint {np.degrees(lim.joint_limit_tolerance_rad):.2g}° past its limit or a torque "
+        f"saturated for over {lim.max_saturation_s:g} s; a failed rollout keeps its rewards "
+        f"up to the failure and scores Eq. 29's floor ({reward_floor(cfg):g} per sample) from "
+        f"then on. {metrics['rollouts_diverged']} of {metrics['rollouts']} rollouts failed; "
+        + (
+            "failed evaluation runs: " + ", ".join(failed) + "."
+            if failed
+            else "no evaluation run failed."
+        )
     )

@@ -63,6 +63,33 @@ def nullspace_reward(distance, p, p_d, k, d_s: float, w1: float = 1.0, w2: float
     return float(r[0]) if scalar else r
 
 
+def nullspace_reward_floor(k_max: float, w1: float = 1.0, w2: float = 1e-3, n_dims: int = 3):
+    """The lowest reward Eq. 29 can give: touching the obstacle with every stiffness at ``k_max``.
+
+    ``−w1 exp(−0) − w2 · n_dims · k_max``: the unsafe branch at ``d = 0``. A sample of a run
+    scored at this value is no better than any sample the reward could give a run that went
+    on.
+
+    Parameters
+    ----------
+    k_max : float
+        Largest stiffness the policy can command [N/m].
+    w1, w2 : float
+        Weights of Eq. 29, as in :func:`nullspace_reward`.
+    n_dims : int
+        Number of stiffness axes summed in Eq. 29.
+
+    Returns
+    -------
+    float
+        The floor [reward units], ≤ 0.
+    """
+    k_max = check_positive("k_max", k_max, allow_zero=True)
+    w1 = check_positive("w1", w1, allow_zero=True)
+    w2 = check_positive("w2", w2, allow_zero=True)
+    return float(-w1 - w2 * n_dims * k_max)
+
+
 def _points(name: str, value, n: int) -> np.ndarray:
     arr = as_float_array(name, value, ndim=(1, 2))
     if arr.ndim == 1:

@@ -26,6 +26,12 @@ _LABELS = {
 _CHAIN = ("shoulder", "elbow", "wrist", "flange")
 
 
+def _label(result: ExperimentResult, policy: str, text: str | None = None) -> str:
+    """The run's legend label (``text``, default its name), marked when the run failed."""
+    failed = result.metrics.get(policy, {}).get("diverged", False)
+    return (text or _LABELS[policy]) + (" (FAILED)" if failed else "")
+
+
 def _intervals(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     """Contiguous spans of ``t`` where ``mask`` holds."""
     spans, start = [], None
@@ -133,7 +139,7 @@ def figure_snapshots(result: ExperimentResult, render: bool = True):
                 ax.set_xticks([])
                 ax.set_yticks([])
                 ax.set_title(f"{name}, t = {t:.2f} s", fontsize=9)
-            axes[r, 0].set_ylabel(_LABELS[policy])
+            axes[r, 0].set_ylabel(_label(result, policy))
     else:
         fig = plt.figure(figsize=(3.4 * n, 6.4))
         for r, policy in enumerate(("constant", "learned")):
@@ -148,7 +154,7 @@ def figure_snapshots(result: ExperimentResult, render: bool = True):
                 _draw_post(ax)
                 ax.set(xlim=(-0.8, 0.1), ylim=(-0.6, 0.3), zlim=(0.0, 0.7))
                 ax.view_init(elev=18, azim=125 - 180)
-                ax.set_title(f"{_LABELS[policy]}: {name}, t = {t:.2f} s", fontsize=8)
+                ax.set_title(f"{_label(result, policy)}: {name}, t = {t:.2f} s", fontsize=8)
                 ax.tick_params(labelsize=6)
     fig.suptitle(
         f"Elbow against the post ({POST_NAME}): constant stiffness (top), learned (bottom)"
@@ -170,7 +176,7 @@ def figure_task_error(result: ExperimentResult):
             ls,
             color=_COLORS[policy],
             lw=1.2,
-            label=_LABELS[policy],
+            label=_label(result, policy),
         )
     ax.set(xlabel="t [s]", ylabel="‖x − x_d‖ [mm]", title="End-effector position error")
     ax.legend(fontsize=8)
@@ -213,8 +219,19 @@ def figure_learning_curve(result: ExperimentResult):
     m = result.metrics
     r = np.asarray(m["returns"])
     b = m["batch_size"]
+    failed = np.asarray(m.get("rollout_diverged", [False] * len(r)), dtype=bool)
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    ax.plot(np.arange(1, len(r) + 1), r, ".", color="0.6", ms=4, label="rollout")
+    index = np.arange(1, len(r) + 1)
+    ax.plot(index[~failed], r[~failed], ".", color="0.6", ms=4, label="rollout")
+    if failed.any():
+        ax.plot(
+            index[failed],
+            r[failed],
+            "x",
+            color="C3",
+            ms=5,
+            label=f"failed rollout ({failed.sum()}; scored at Eq. 29's floor from the failure)",
+        )
     means = [r[i : i + b].mean() for i in range(0, len(r), b)]
     ax.plot(
         np.arange(len(means)) * b + 0.5 * (b + 1),
@@ -229,14 +246,14 @@ def figure_learning_curve(result: ExperimentResult):
         color=_COLORS["constant"],
         ls="--",
         lw=1,
-        label="initial policy (constant)",
+        label=_label(result, "constant", "initial policy (constant)"),
     )
     ax.axhline(
         m["learned"]["return"],
         color=_COLORS["learned"],
         ls="--",
         lw=1,
-        label="learned policy (mean)",
+        label=_label(result, "learned", "learned policy (mean)"),
     )
     ax.set(xlabel="rollout", ylabel="return (Eq. 29)", title="PoWER learning curve")
     ax.legend(fontsize=8)
@@ -265,7 +282,7 @@ def figure_clearance(result: ExperimentResult):
             1000 * tr["distance"],
             color=_COLORS[policy],
             lw=1,
-            label=f"{_LABELS[policy]} (simulated)",
+            label=f"{_label(result, policy)} (simulated)",
         )
     top.axhline(0.0, color="0.3", lw=0.8)
     top.axhline(1000 * result.metrics["reward"]["d_s_m"], color="C1", ls=":", lw=1, label="d_s")
@@ -286,14 +303,14 @@ def figure_clearance(result: ExperimentResult):
             "--",
             color=_COLORS[policy],
             lw=1,
-            label=f"{_LABELS[policy]}: reference",
+            label=f"{_label(result, policy)}: reference",
         )
         bottom.plot(
             tr["t_r"],
             np.degrees(tr["swivel"]),
             color=_COLORS[policy],
             lw=1.5,
-            label=f"{_LABELS[policy]}: actual",
+            label=f"{_label(result, policy)}: actual",
         )
     bottom.set(xlabel="t [s]", ylabel="elbow swivel φ [°]", ylim=(-70, 95))
     bottom.legend(fontsize=7, ncol=2)
@@ -306,7 +323,9 @@ def figure_contact_force(result: ExperimentResult):
     fig, ax = plt.subplots(figsize=(8, 3.4))
     for policy in ("constant", "learned"):
         tr = result.data[policy].traces
-        ax.plot(tr["t"], tr["contact_force"], color=_COLORS[policy], lw=1, label=_LABELS[policy])
+        ax.plot(
+            tr["t"], tr["contact_force"], color=_COLORS[policy], lw=1, label=_label(result, policy)
+        )
     ax.set(xlabel="t [s]", ylabel="|f| [N]", title="Contact force between the post and the arm")
     ax.legend(fontsize=8)
     fig.tight_layout()
