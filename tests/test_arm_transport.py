@@ -225,11 +225,53 @@ def test_learnt_transport_on_the_arm_brings_the_object_to_the_target():
     metrics = run_transport_on_arm(model, scene, [run], quick=True, logs=logs)
     json.dumps(metrics)
     assert metrics["n_reproductions"] == 1 and not metrics["diverged"]
-    assert metrics["target_error_m"] <= 0.03
-    assert 0.0 < metrics["peak_interaction_force_N"] < 40.0
+    assert metrics["placement_error_m"] <= 0.03
+    assert 0.0 < metrics["unpredicted_peak_force_N"] < 40.0
     assert metrics["torque_saturations"] == 0 and metrics["refused_commands"] == 0
     assert metrics["realtime_factor"] > 1.0
     per = metrics["per_reproduction"][0]
     assert per["orientation_error_max_deg"] < 3.0
     log = logs[0]
     assert log.grasped[:, 0].any() and not log.grasped[-1].any()  # grasped, then released
+    assert log.report["failure"] == [] and metrics["failure"] == []
+    assert log.report["joint_limit_excess_rad"] == 0.0 and log.report["mujoco_warnings"] == {}
+
+
+# ------------------------------------------------------------- when a run has failed
+def test_a_hold_that_does_nothing_wrong_is_not_a_failure(world):
+    scene = TransportScene()
+    start = Pose(np.array([0.62, -0.25, 0.0]), 0.0)
+    x0 = pregrasp(scene, start, -1.0)
+    log = simulate_on_arm(scene, start, start, hold(x0), world=world, n_steps=500)
+    assert log.report["failure"] == [] and not log.diverged
+    assert log.report["mujoco_warnings"] == {}
+    assert log.report["object_deviation_m"] < 1e-3  # the object rests as planned
+
+
+def test_a_hand_driven_away_fails_by_joint_limits_saturation_and_the_objects_plan(world):
+    """A controller that throws the hand upwards and never stops: the arm runs into its
+    limits with its motors saturated, and the object, never grasped, stays behind while its
+    plan lifts it."""
+    scene = TransportScene()
+    start = Pose(np.array([0.62, -0.25, 0.0]), 0.0)
+    goal = Pose(np.array([0.3, 0.25, 0.0]), 0.0)
+    log = simulate_on_arm(scene, start, goal, lambda i, x, dx, f: np.array([0.0, 0.0, 30.0]))
+    rep = log.report
+    assert log.diverged
+    assert rep["joint_limit_excess_rad"] > 0.01 and rep["longest_saturation_s"] > 0.05
+    text = " ".join(rep["failure"])
+    assert "past its limit" in text and "saturated" in text and "the object left its plan" in text
+    assert rep["object_deviation_m"] > 0.25  # the planned lift of the resting object
+    json.dumps(rep)
+
+
+def test_the_stated_limits_decide(world):
+    """The same harmless hold fails once the limits are tighter than what it measured."""
+    from compliant.sim.failure import FailureLimits
+
+    scene = TransportScene()
+    start = Pose(np.array([0.62, -0.25, 0.0]), 0.0)
+    x0 = pregrasp(scene, start, -1.0)
+    strict = FailureLimits(max_deviation_m=1e-9)
+    log = simulate_on_arm(scene, start, start, hold(x0), world=world, n_steps=300, limits=strict)
+    assert log.diverged and log.report["failure"][0].startswith("the object left its plan")

@@ -52,11 +52,20 @@ import numpy as np
 from compliant.checks import as_float_array
 from compliant.control.operational_space import OperationalSpace
 from compliant.sim.arm import ASSETS, TOOL_DOWN
+from compliant.sim.failure import (
+    DEFAULT_LIMITS,
+    FailureLimits,
+    failure_reasons,
+    joint_limit_excess,
+    longest_run_s,
+    mujoco_warnings,
+)
 from compliant.sim.transport import (
     Pose,
     TransportLog,
     TransportScene,
     Variation,
+    object_plan,
     partner_plan,
     pregrasp,
 )
@@ -166,7 +175,12 @@ class ArmTransportLog(TransportLog):
     report : dict
         ``steps``, ``saturated_steps`` (steps with at least one clipped torque),
         ``saturated_per_joint``, ``joint_limit_margin_deg`` (smallest distance of a joint to
-        its limit), ``wall_time_s``, ``us_per_step``, ``realtime_factor``.
+        its limit), ``wall_time_s``, ``us_per_step``, ``realtime_factor``, and what the run
+        is judged by (:mod:`compliant.sim.failure`): ``object_deviation_m`` (largest
+        distance of the object's centre from its planned path), ``peak_grasp_force_N``
+        (largest robot grasp force), ``joint_limit_excess_rad``, ``longest_saturation_s``,
+        ``mujoco_warnings`` and ``failure`` (list of str: why the run failed, empty if it
+        did not; also ``log.failure``, and ``diverged`` is set exactly when it is not empty).
     """
 
     q: np.ndarray = field(default_factory=lambda: np.zeros((0, _N_ARM)))
@@ -543,6 +557,7 @@ def simulate_on_arm(
     rotational_stiffness: float = 400.0,
     rotational_damping: float = 40.0,
     friction_compensation: bool = False,
+    limits: FailureLimits = DEFAULT_LIMITS,
 ) -> ArmTransportLog:
     """Run the cooperative transport once with the arm as the robot.
 
@@ -574,12 +589,21 @@ def simulate_on_arm(
         lwr4.xml that damping stands for the friction the robot's joint torque controller
         leaves, a disturbance the MI feedback has to absorb (it slows a free hand moving at
         0.1 m/s by up to ~0.3 m/s² in z); on, the hand renders Eq. 3 to the integration error.
+    limits : FailureLimits
+        When the run counts as failed (:mod:`compliant.sim.failure`): the object's centre
+        farther than ``max_deviation_m`` from its planned path (:func:`object_plan`, with
+        the partner's variation), a robot grasp force above ``max_force_N``, a joint past its
+        range by more than ``joint_limit_tolerance_rad``, the torque saturated for longer
+        than ``max_saturation_s``, any MuJoCo warning. (The robot hand's own plan is its
+        controller's business, not known here.)
 
     Returns
     -------
     ArmTransportLog
-        Rows after a divergence (state beyond 10 m, NaN, or a MuJoCo instability warning)
-        stay zero.
+        ``log.report["failure"]`` lists why the run failed and ``log.diverged`` is True when
+        it is not empty. The run stops early when the state leaves a 10 m box, becomes
+        non-finite or MuJoCo reports an unstable integration (``mjWARN_BADQACC``, after
+        which MuJoCo resets its state); the rows after that stay zero.
     """
     world = world or ArmTransportWorld(scene)
     if world.scene != scene:
@@ -617,7 +641,9 @@ def simulate_on_arm(
     kp, kd = scene.partner_stiffness, scene.partner_damping
     up = np.zeros(3)
     raw_yaw = np.zeros(T)
+    saturated_at = np.zeros(T, dtype=bool)
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+    stopped = ""
     tic = time.perf_counter()
     done = 0
     for i in range(n):
@@ -632,7 +658,7 @@ def simulate_on_arm(
             and np.abs(p_obj).max() < 10.0
             and d.warning[bad_qacc].number == 0
         ):
-            log.diverged = True
+            stopped = _stop_reason(x, p_obj, t[i])
             break
         u = np.asarray(controller(i, x, dx, f), dtype=float)
         tau = osc.torque(world.q, world.qd, u + f, wrench=wrench)
@@ -642,6 +668,7 @@ def simulate_on_arm(
         if over.any():
             saturated += over
             n_saturated += 1
+            saturated_at[i] = True
             tau = np.clip(tau, -lim, lim)
         h, hv = world.partner_state()
         up[2] = lift[i]
@@ -670,6 +697,38 @@ def simulate_on_arm(
     lo, hi = world.joint_limits.T
     qs = log.q[:done]
     margin = float(np.minimum(qs - lo, hi - qs).min()) if done else float("nan")
+    p_plan, _ = object_plan(scene, start, goal, var)
+    judged = {
+        "object_deviation_m": float(
+            np.linalg.norm(log.object_position[:done] - p_plan[:done], axis=1).max()
+            if done
+            else 0.0
+        ),
+        "peak_grasp_force_N": float(
+            np.linalg.norm(log.grasp_force[:done], axis=1).max() if done else 0.0
+        ),
+        "joint_limit_excess_rad": joint_limit_excess(qs, world.joint_limits),
+        "longest_saturation_s": longest_run_s(saturated_at[:done], world.dt),
+        "mujoco_warnings": mujoco_warnings(d),
+    }
+    reasons = [
+        "the object " + r for r in failure_reasons(limits, deviation_m=judged["object_deviation_m"])
+    ] + [
+        "the robot's grasp: " + r
+        for r in failure_reasons(limits, peak_force_N=judged["peak_grasp_force_N"])
+    ]
+    reasons += failure_reasons(
+        limits,
+        warnings=judged["mujoco_warnings"],
+        joint_limit_excess_rad=judged["joint_limit_excess_rad"],
+        longest_saturation_s=judged["longest_saturation_s"],
+    )
+    if stopped:
+        reasons.insert(0, stopped)
+    if osc.n_refused:
+        reasons.append(f"{osc.n_refused} non-finite commands were refused (the arm held instead)")
+    log.diverged = bool(reasons)
+    log.failure, log.steps = reasons, done
     log.report = {
         "steps": done,
         "saturated_steps": n_saturated,
@@ -679,8 +738,19 @@ def simulate_on_arm(
         "wall_time_s": wall,
         "us_per_step": wall / max(done, 1) * 1e6,
         "realtime_factor": done * world.dt / wall if wall > 0 else float("inf"),
+        **judged,
+        "failure": reasons,
     }
     return log
+
+
+def _stop_reason(x: np.ndarray, p_obj: np.ndarray, t: float) -> str:
+    """Why the loop stopped at time ``t`` [s]: a non-finite state or one beyond 10 m."""
+    if not (np.isfinite(x).all() and np.isfinite(p_obj).all()):
+        return f"stopped at t = {t:.3f} s: a state became non-finite"
+    if max(np.abs(x).max(), np.abs(p_obj).max()) >= 10.0:
+        return f"stopped at t = {t:.3f} s: the hand or the object left the 10 m box"
+    return f"stopped at t = {t:.3f} s: MuJoCo reported an unstable integration"
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
