@@ -66,6 +66,8 @@ N_REACH_CHECKS = 12
 TIMING_WINDOW = 250
 #: Duration of a push given without one [s] (the report's 5 ms collision).
 DEFAULT_IMPULSE_DURATION = 0.005
+#: A transport skill's robot handle must end this close to its target [m].
+PLACEMENT_TOLERANCE = 0.03
 #: The transport layout a TP-GMM must have to run on the arm.
 TRANSPORT_FIELDS = ("t", "x", "dx", "f")
 #: The arms a SEDS skill runs on, by their :class:`~compliant.sim.MujocoArm` class method: the
@@ -401,7 +403,8 @@ def _reachable(
 
 
 def _arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
-    """One run at rest from ``q0`` following the reference; flange positions and timing."""
+    """One run at rest from ``q0`` following the reference; flange positions, timing, and
+    why the run failed (:func:`run_failure`)."""
     arm.reset(q0)
     ctrl = ctrl_factory()
     dt = arm.dt
@@ -426,12 +429,38 @@ def _arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
             tic = toc
     X[n_steps] = fk(arm.q, "flange")[0]
     report = arm.report()
+    deviation = float(np.linalg.norm(X - X_ref, axis=1).max())
     return {
         "x": X,
         "windows": np.array(windows) if windows else np.array([np.nan]),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"] + ctrl.n_refused),
+        "longest_saturation_s": float(report["longest_saturation_s"]),
+        "joint_limit_excess_rad": float(report["joint_limit_excess_rad"]),
+        "mujoco_warnings": report["mujoco_warnings"],
+        "failure": run_failure(arm, deviation, ctrl.n_refused),
     }
+
+
+def run_failure(arm, deviation_m: float, controller_refused: int = 0, limits=None) -> list[str]:
+    """Why a run on ``arm`` failed (:mod:`compliant.sim.failure`); empty if it did not.
+
+    The arm's own verdict (:meth:`~compliant.sim.MujocoArm.failure_reasons`: non-finite
+    state, MuJoCo warnings, joint limits, torque saturation, refused commands), the hand's
+    largest distance ``deviation_m`` [m] from its reference, and the commands the controller
+    refused. A push given by ``--impulse`` is the experiment's input, not a measured contact
+    force, so it is not compared with ``limits.max_force_N``.
+    """
+    from compliant.sim.failure import DEFAULT_LIMITS, failure_reasons
+
+    limits = DEFAULT_LIMITS if limits is None else limits
+    reasons = arm.failure_reasons(limits)
+    reasons += ["the flange " + r for r in failure_reasons(limits, deviation_m=deviation_m)]
+    if controller_refused:
+        reasons.append(
+            f"the controller refused {controller_refused} non-finite commands (it held instead)"
+        )
+    return reasons
 
 
 def run_seds_on_arm(
@@ -487,7 +516,7 @@ def run_seds_on_arm(
         arm cannot reach, or an impulse after the end of the run.
     """
     from compliant.control import CartesianImpedance
-    from compliant.experiments.arm_stiffness import StiffnessPolicy, acceleration
+    from compliant.experiments.arm_stiffness import StiffnessPolicy, acceleration, void_claims
     from compliant.sim import MujocoArm
     from compliant.sim.arm import TOOL_DOWN
 
@@ -578,6 +607,11 @@ def run_seds_on_arm(
         "stiffness_eigenvalue_range_N_per_m": [float(s.min()), float(s.max())],
         "saturated_steps": free["saturated_steps"],
         "refused_commands": free["refused_commands"],
+        "longest_saturation_s": free["longest_saturation_s"],
+        "joint_limit_excess_rad": free["joint_limit_excess_rad"],
+        "mujoco_warnings": free["mujoco_warnings"],
+        "diverged": bool(free["failure"]),
+        "failure": list(free["failure"]),
     }
     data: dict[str, Any] = {
         "t": t,
@@ -593,7 +627,7 @@ def run_seds_on_arm(
         Claim(
             f"the flange reaches the model's target (final error ≤ {GOAL_TOLERANCE * 1e3:g} mm)",
             f"{metrics['final_error_m'] * 1e3:.3f} mm after {t[-1]:.2f} s",
-            metrics["final_error_m"] <= GOAL_TOLERANCE,
+            bool(metrics["final_error_m"] <= GOAL_TOLERANCE),
         )
     ]
     if impulse is not None:
@@ -615,6 +649,11 @@ def run_seds_on_arm(
             "final_error_m": float(np.linalg.norm(pushed["x"][-1] - target)),
             "saturated_steps": pushed["saturated_steps"],
             "refused_commands": pushed["refused_commands"],
+            "longest_saturation_s": pushed["longest_saturation_s"],
+            "joint_limit_excess_rad": pushed["joint_limit_excess_rad"],
+            "mujoco_warnings": pushed["mujoco_warnings"],
+            "diverged": bool(pushed["failure"]),
+            "failure": list(pushed["failure"]),
         }
         data.update(
             x_impulse=pushed["x"],
@@ -628,9 +667,16 @@ def run_seds_on_arm(
                 f"(final error ≤ {GOAL_TOLERANCE * 1e3:g} mm)",
                 f"{metrics['impulse']['final_error_m'] * 1e3:.3f} mm; peak deviation "
                 f"{metrics['impulse']['peak_deviation_m'] * 1e3:.2f} mm from the free run",
-                metrics["impulse"]["final_error_m"] <= GOAL_TOLERANCE,
+                bool(metrics["impulse"]["final_error_m"] <= GOAL_TOLERANCE),
             )
         )
+        # The pushed run is judged on its own; the free run's failure voids both claims.
+        claims[1:] = void_claims(claims[1:], pushed["failure"], "the pushed run")
+        metrics["failure"] = [f"free run: {r}" for r in free["failure"]] + [
+            f"pushed run: {r}" for r in pushed["failure"]
+        ]
+        metrics["diverged"] = bool(metrics["failure"])
+    claims = void_claims(claims, free["failure"], "the free run")
     per_step = float(np.nanmin(windows)) if np.isfinite(windows).any() else float("nan")
     metrics["control_us_per_step"] = per_step * 1e6
     metrics["realtime_factor"] = dt / per_step if per_step > 0 else float("nan")
@@ -658,9 +704,16 @@ def run_seds_on_arm(
         f"1 kHz from {np.round(start, 3).tolist()} m ({start_from}) to the target "
         f"{np.round(target, 3).tolist()} m, tool held pointing down; K(x) from Σ̂_x at the "
         f"measured flange position through {smap!r} (σ rescaled along the reference), "
-        f"D with eigenvalues 2√s.{push}"
+        f"D with eigenvalues 2√s.{push}" + _failure_sentence(metrics["failure"])
     )
-    return ExperimentResult("simulate", metrics, claims, data, summary)
+    return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
+
+
+def _failure_sentence(reasons: list[str]) -> str:
+    """The summary's account of a failed run (empty for a run that did not fail)."""
+    if not reasons:
+        return ""
+    return " THE RUN FAILED (diverged), so no claim holds: " + "; ".join(reasons) + "."
 
 
 # -------------------------------------------------------------------- TP-GMM on the arm
@@ -741,11 +794,14 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
     Returns
     -------
     ExperimentResult
-        ``name="simulate"``; metrics those of ``run_transport_on_arm`` plus ``settings``;
-        claim: the object ends within 0.03 m of the target (the transport experiment's arm
-        claim). ``data``: ``log`` (ArmTransportLog), ``zeta_bar`` (T, 9), ``scene``,
+        ``name="simulate"``; metrics those of ``run_transport_on_arm`` plus ``settings``,
+        ``diverged`` and ``failure`` (why the run failed, :mod:`compliant.sim.failure`);
+        claim: the robot's handle is placed within :data:`PLACEMENT_TOLERANCE` of its
+        target (``placement_error_m``); it does not hold for a failed run. ``data``: ``log``
+        (ArmTransportLog), ``zeta_bar`` (T, 9), ``scene``,
         ``start``, ``goal``.
     """
+    from compliant.experiments.arm_stiffness import void_claims
     from compliant.experiments.arm_transport import run_transport_on_arm
     from compliant.experiments.transport import MI_FLOORS, TransportSettings, reference
     from compliant.gains.minimal_intervention import MinimalIntervention
@@ -790,17 +846,31 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         "duration_s": float(scene.duration),
         "dt_s": float(scene.dt),
     }
-    err = metrics["target_error_m"]
+    log = logs[0] if logs else None
+    # The log's own verdict (compliant.sim.failure's limits).
+    failure = list(log.report["failure"]) if log is not None else list(metrics["failure"])
+    metrics["diverged"] = bool(failure)
+    metrics["failure"] = failure
+    err = metrics["placement_error_m"]
+    if np.isfinite(err):
+        measured = f"{err * 1e3:.1f} mm, carry peak force {metrics['carry_peak_force_N']:.1f} N"
+    elif log is not None and log.report["steps"]:
+        # A run stopped early scores inf; say where the object was when it stopped.
+        last = log.object_position[log.report["steps"] - 1]
+        measured = f"the object was {np.linalg.norm(last - goal.position) * 1e3:.1f} mm from "
+        measured += "the target when the run stopped"
+    else:
+        measured = "not measured"
     claims = [
         Claim(
-            "the object ends within 0.03 m of the target",
-            f"{err * 1e3:.1f} mm, peak interaction force "
-            f"{metrics['peak_interaction_force_N']:.1f} N",
-            bool(err <= 0.03),
+            f"the robot's handle is placed within {PLACEMENT_TOLERANCE * 1e3:g} mm of its target",
+            measured,
+            bool(err <= PLACEMENT_TOLERANCE),
         )
     ]
+    claims = void_claims(claims, failure, "the run")
     data = {
-        "log": logs[0] if logs else None,
+        "log": log,
         "zeta_bar": zeta_bar,
         "scene": scene,
         "start": start,
@@ -810,5 +880,6 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         "A TP-GMM + minimal-intervention transport skill on the simulated LWR4+: the model "
         "adapted to the object's initial and target poses (Eq. 1), GMR on time, the MI plan "
         "through the operational-space law, the partner on its nominal plan."
+        + _failure_sentence(failure)
     )
-    return ExperimentResult("simulate", metrics, claims, data, summary)
+    return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)

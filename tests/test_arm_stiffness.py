@@ -68,6 +68,57 @@ def test_claims_mirror_the_expected_outcome(run):
     assert all(c.holds for c in claims), claims
 
 
+def test_no_run_of_the_experiment_fails(run):
+    metrics, _ = run
+    assert metrics["diverged"] is False
+    for name in ("variable", "constant"):
+        assert metrics[name]["failure"] == [] and metrics[name]["diverged"] is False
+
+
+# ------------------------------------------- each claim fails for a controller that should
+def _holds(metrics) -> list[bool]:
+    return [c.holds for c in arm_claims(metrics)]
+
+
+def test_a_model_with_the_wrong_target_fails_both_reach_the_goal():
+    """SEDS learned on the demonstrations moved 2 cm along y: both arms end there."""
+    from compliant.data import Demonstration, DemoSet
+    from compliant.data.synthetic import point_to_point_3d
+    from compliant.experiments.arm_stiffness import MAX_ITER_QUICK, N_COMPONENTS, REG, fit_seds
+
+    shift = np.array([0.0, 0.02, 0.0])
+    moved = DemoSet([Demonstration(d.t, d.x + shift, dx=d.dx) for d in point_to_point_3d()])
+    wrong = fit_seds(moved, N_COMPONENTS, MAX_ITER_QUICK, 0, REG)
+    metrics, _ = run_stiffness_on_arm(wrong, arm_stiffness_map(), quick=True)
+    assert not metrics["diverged"]  # a sound run, just to the wrong place
+    assert metrics["constant"]["final_error_m"] > 0.015
+    assert _holds(metrics)[0] is False
+
+
+def test_a_constant_arm_softer_than_the_variable_one_fails_the_tracking_and_fig7_claims(seds):
+    """Roles swapped: K = 30 N/m is below the variable arm's smallest stiffness (50 N/m)."""
+    metrics, _ = run_stiffness_on_arm(seds, arm_stiffness_map(), quick=True, constant_stiffness=30)
+    assert not metrics["diverged"]
+    assert _holds(metrics)[1:] == [False, False, False]
+
+
+def test_a_variable_stiffness_that_is_not_more_compliant_fails_both_fig7_claims(seds):
+    """s ∈ [300, 600] N/m: everywhere at least as stiff as the constant 300 N/m."""
+    stiff = StiffnessMap(300.0, 600.0, 1.0, 4.0)
+    metrics, _ = run_stiffness_on_arm(seds, stiff, quick=True)
+    assert not metrics["diverged"]
+    assert _holds(metrics)[2:] == [False, False]
+
+
+def test_a_failed_run_voids_every_claim(run):
+    """The same measurements, but one run hit a MuJoCo warning: no claim holds, each says why."""
+    metrics = json.loads(json.dumps(run[0]))
+    metrics["constant"]["failure"] = ["pushed run: MuJoCo warned: mjWARN_BADQACC ×1"]
+    claims = arm_claims(metrics)
+    assert [c.holds for c in claims] == [False] * 4
+    assert all("constant arm, pushed run: MuJoCo warned" in c.measured for c in claims)
+
+
 # -------------------------------------------------------------------- how it is run
 def test_impulse_is_the_only_difference_before_it_starts(run):
     _, data = run
@@ -156,7 +207,7 @@ def test_metrics_json_and_figures_are_written(run, tmp_path):
     metrics, data = run
     figs = figures(data)
     assert set(figs) == {"fig6_error_norm", "fig7_impulse"}
-    result = ExperimentResult("stiffness", metrics, arm_claims(metrics), data)
+    result = ExperimentResult("stiffness", metrics, arm_claims(metrics), data=data)
     folder = write_result(result, tmp_path, figs)
     saved = json.loads((folder / "metrics.json").read_text())
     for name in ("variable", "constant"):

@@ -52,6 +52,8 @@ def test_worked_example_fits_plots_and_simulates_with_an_impulse(worked_example)
     run = metrics["run"]  # which run wrote this file; simulate draws no random numbers
     assert run["seed"] is None and run["command"][:3] == ["compliant", "simulate", str(seds)]
     assert run["settings"]["impulse"] == "20,0,0@0.5" and run["version"]
+    assert metrics["diverged"] is False and metrics["failure"] == []
+    assert metrics["impulse"]["diverged"] is False and metrics["mujoco_warnings"] == {}
     low, high = metrics["stiffness_eigenvalue_range_N_per_m"]
     assert 50.0 - 1e-6 <= low < high <= 300.0 + 1e-6
     for name in ("path", "stiffness", "impulse"):
@@ -153,8 +155,37 @@ def test_simulate_a_transport_tpgmm_from_the_recorded_frames(tmp_path):
     assert len(TPGMM.load(model).info["first_demo_frames"]) == 2
     assert main(["simulate", str(model), "--out", str(out)]) == 0
     metrics = json.loads((out / "simulate" / "metrics.json").read_text())
-    assert metrics["target_error_m"] <= 0.03 and metrics["n_reproductions"] == 1
+    assert metrics["placement_error_m"] <= 0.03 and metrics["n_reproductions"] == 1
+    assert metrics["diverged"] is False and metrics["failure"] == []
     assert (out / "simulate" / "paths.png").read_bytes().startswith(PNG)
+
+
+def test_a_push_that_blows_the_simulation_up_is_a_failed_run(worked_example, tmp_path, capsys):
+    """1 MN for 5 ms: MuJoCo warns, resets its state silently and the arm ends near the
+    target again — the run is still a failure, and the command says so with exit 1."""
+    out = tmp_path / "out"
+    argv = ["simulate", str(worked_example[1]), "--quick", "--impulse", "1e6,0,0@0.5"]
+    assert main(argv + ["--out", str(out)]) == 1
+    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
+    assert metrics["diverged"] is True and metrics["impulse"]["diverged"] is True
+    assert metrics["impulse"]["mujoco_warnings"]["mjWARN_BADQACC"] >= 1
+    assert any("pushed run: MuJoCo warned: mjWARN_BADQACC" in r for r in metrics["failure"])
+    assert "DOES NOT HOLD] after the push" in capsys.readouterr().out
+    assert "THE RUN FAILED" in (out / "simulate" / "report.md").read_text()
+
+
+def test_the_bundled_transport_example_fitted_as_a_tpgmm_is_a_failed_run(tmp_path, capsys):
+    """The kinematic stand-in of examples/transport_demos.csv drives the arm past its joint
+    limits with its motors saturated: the run is reported failed (exit 1), not fine."""
+    model, out = tmp_path / "tp.npz", tmp_path / "out"
+    data = ROOT / "examples" / "transport_demos.csv"
+    assert main(["fit", "tpgmm", str(data), "-k", "6", "--out", str(model)]) == 0
+    assert main(["simulate", str(model), "--quick", "--out", str(out)]) == 1
+    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
+    assert metrics["diverged"] is True
+    failure = " ".join(metrics["failure"])
+    assert "past its limit" in failure and "saturated" in failure
+    assert "DOES NOT HOLD" in capsys.readouterr().out
 
 
 @pytest.fixture

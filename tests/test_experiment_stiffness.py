@@ -19,6 +19,11 @@ def test_quick_stiffness_experiment_meets_the_report_claims(result):
     assert m["fig5"]["stiffness_time_correlation"] >= 0.8
     assert m["fig4"]["max_eig_sym_A"] < 0 and m["fig5"]["max_eig_sym_A"] < 0
     assert result.all_claims_hold, result.claims
+    # SEDS's stability holds by construction: a check, apart from the findings.
+    (check,) = result.checks
+    assert check.holds and check.text.startswith("Fig. 4–5: the learned systems are stable")
+    assert not any("stable" in c.text for c in result.claims)
+    assert len(result.claims) == 6 and m["diverged"] is False
     s = result.data["fig5"]["stiffness_eigenvalues"]
     assert s.min() >= 0.0 and s.max() <= 1.0
 

@@ -65,11 +65,13 @@ import warnings
 import numpy as np
 from scipy.linalg import lapack
 
+from compliant.checks import check_positive
 from compliant.control import CartesianImpedance
 from compliant.data.synthetic import POINT_TO_POINT_GOAL, POINT_TO_POINT_START, point_to_point_3d
 from compliant.experiments import Claim
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS, SEDSConvergenceWarning
+from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, failure_reasons
 
 #: Settings of the Fig. 5 fit, the same as ``compliant.experiments.stiffness`` (K = 2,
 #: likelihood objective, reg = 1e-6 m², 200 iterations with ``quick``, else 500).
@@ -366,8 +368,17 @@ def _controller(arm) -> CartesianImpedance:
     return CartesianImpedance(arm, frame=FRAME, orientation=TOOL_DOWN, posture=arm.home)
 
 
-def _run(arm, policy: StiffnessPolicy, n_steps: int, constant=None, impulse: bool = False):
-    """One run from home at rest; flange positions, the reference and timing windows.
+def _run(
+    arm,
+    policy: StiffnessPolicy,
+    n_steps: int,
+    constant=None,
+    impulse: bool = False,
+    limits: FailureLimits = DEFAULT_LIMITS,
+):
+    """One run from home at rest; flange positions, the reference, timing windows, and why
+    the run failed (``failure``: the arm's :meth:`~compliant.sim.MujocoArm.failure_reasons`
+    plus the flange's largest distance from the reference, by ``limits``).
 
     Parameters
     ----------
@@ -410,6 +421,11 @@ def _run(arm, policy: StiffnessPolicy, n_steps: int, constant=None, impulse: boo
     Xd[n_steps] = x_d
     Q[n_steps] = arm.q
     report = arm.report()
+    failure = arm.failure_reasons(limits)
+    deviation = float(np.linalg.norm(X - Xd, axis=1).max())
+    failure += ["the flange " + r for r in failure_reasons(limits, deviation_m=deviation)]
+    if ctrl.n_refused:
+        failure.append(f"the controller refused {ctrl.n_refused} non-finite commands")
     return {
         "x": X,
         "x_d": Xd,
@@ -417,6 +433,7 @@ def _run(arm, policy: StiffnessPolicy, n_steps: int, constant=None, impulse: boo
         "windows": np.array(windows),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"] + ctrl.n_refused),
+        "failure": failure,
     }
 
 
@@ -432,7 +449,13 @@ def acceleration(X: np.ndarray, dt: float) -> np.ndarray:
     return a
 
 
-def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
+def run_stiffness_on_arm(
+    seds: SEDS,
+    smap: StiffnessMap,
+    quick: bool = False,
+    constant_stiffness: float = K_CONSTANT,
+    limits: FailureLimits = DEFAULT_LIMITS,
+):
     """Report §2.4 on the LWR4+: variable vs constant stiffness, free and with a collision.
 
     Parameters
@@ -445,15 +468,21 @@ def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
         :func:`arm_stiffness_map`.
     quick : bool
         Runs of 8 s instead of 10 s of simulated time.
+    constant_stiffness : float
+        Stiffness of the constant arm [N/m] (the report's 300; the tests give it others to
+        show the claims failing).
+    limits : FailureLimits
+        When a run counts as failed (:mod:`compliant.sim.failure`).
 
     Returns
     -------
     metrics : dict
         JSON-serialisable: ``variable`` and ``constant`` (``final_error_m``,
-        ``tracking_error_rms_m``, ...), ``collision.variable`` and ``collision.constant``
-        (``peak_deviation_m``, ``peak_acceleration_mps2``, ...), ``control_us_per_step``,
-        ``realtime_factor`` and ``arm`` (settings and timing details). Definitions in the
-        module docstring.
+        ``tracking_error_rms_m``, ..., ``diverged`` and ``failure``: why that arm's free or
+        pushed run failed), ``collision.variable`` and ``collision.constant``
+        (``peak_deviation_m``, ``peak_acceleration_mps2``, ...), ``diverged`` (any run
+        failed), ``control_us_per_step``, ``realtime_factor`` and ``arm`` (settings and
+        timing details). Definitions in the module docstring.
     data : dict
         For :func:`compliant.plots.arm_stiffness.figures`: ``t`` (T,) [s]; ``x_d`` (T, 3) [m];
         ``goal`` (3,) [m]; ``impulse`` (start, end) [s]; ``impulse_force`` (3,) [N];
@@ -469,15 +498,15 @@ def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
     n_steps = round((DURATION_QUICK if quick else DURATION) / dt)
     reference = reference_trajectory(seds, POINT_TO_POINT_START, dt, n_steps)
     policy = StiffnessPolicy.calibrate(seds, smap, reference)
-    K_c = K_CONSTANT * np.eye(3)
+    K_c = check_positive("constant_stiffness", constant_stiffness) * np.eye(3)
     constant = (K_c, smap.damping(K_c))
     goal = np.asarray(POINT_TO_POINT_GOAL, dtype=float)
 
     runs = {}
     for name, gains in (("variable", None), ("constant", constant)):
         runs[name] = {
-            "free": _run(arm, policy, n_steps, gains),
-            "impulse": _run(arm, policy, n_steps, gains, impulse=True),
+            "free": _run(arm, policy, n_steps, gains, limits=limits),
+            "impulse": _run(arm, policy, n_steps, gains, impulse=True, limits=limits),
         }
 
     t = dt * np.arange(n_steps + 1)
@@ -505,7 +534,10 @@ def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
             "tracking_error_max_m": float(err.max()),
             "saturated_steps": free["saturated_steps"] + imp["saturated_steps"],
             "refused_commands": free["refused_commands"] + imp["refused_commands"],
+            "failure": [f"free run: {r}" for r in free["failure"]]
+            + [f"pushed run: {r}" for r in imp["failure"]],
         }
+        metrics[name]["diverged"] = bool(metrics[name]["failure"])
         metrics["collision"][name] = {
             "peak_deviation_m": float(dev[i0:].max()),
             "peak_deviation_time_s": float(t[i0 + int(np.argmax(dev[i0:]))]),
@@ -532,6 +564,7 @@ def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
 
     windows = np.concatenate([runs["variable"][k]["windows"] for k in ("free", "impulse")])
     per_step = float(windows.min())
+    metrics["diverged"] = metrics["variable"]["diverged"] or metrics["constant"]["diverged"]
     metrics["control_us_per_step"] = per_step * 1e6
     metrics["realtime_factor"] = dt / per_step
     metrics["arm"] = {
@@ -540,49 +573,93 @@ def run_stiffness_on_arm(seds: SEDS, smap: StiffnessMap, quick: bool = False):
         "dt_s": dt,
         "sigma_range_m": list(policy.sigma_range),
         "stiffness_map": repr(smap),
-        "constant_stiffness_N_per_m": K_CONSTANT,
+        "constant_stiffness_N_per_m": float(constant_stiffness),
         "reference_vs_seds_predict_max_m": float(np.abs(x_d - reference).max()),
     }
     return metrics, data
 
 
+def void_claims(claims: list[Claim], reasons: list[str], what: str = "the run") -> list[Claim]:
+    """The claims of a failed run: none holds, and each says why (``reasons``, from
+    :mod:`compliant.sim.failure`). Unchanged when ``reasons`` is empty.
+
+    A run that blew up, hit its joint limits or saturated its motors measured nothing the
+    report claims, whatever its final numbers say (MuJoCo resets an unstable state silently,
+    so such a run can end near its goal).
+    """
+    if not reasons:
+        return list(claims)
+    why = f" — {what} failed: " + "; ".join(reasons)
+    return [Claim(c.text, c.measured + why, False) for c in claims]
+
+
 def arm_claims(metrics: dict) -> list[Claim]:
     """The Fig. 6–7 claims of report §2.4 checked on ``metrics`` of :func:`run_stiffness_on_arm`.
+
+    Each is a finding that a wrong controller fails (tested): a model with a wrong target
+    fails "both reach the goal", a constant arm softer than the variable one fails "the
+    constant arm tracks more closely", and a variable stiffness that is not more compliant
+    than the constant one fails both Fig. 7 claims. If any of the four runs failed
+    (``diverged``), none of the claims holds.
 
     The loop's speed is a goal of ours, not a claim of the report: it is measured in
     ``benchmarks/bench_arm_loop.py`` (and reported here as ``realtime_factor``), never asserted
     by a run whose machine may be busy.
     """
-    v, c = metrics["variable"], metrics["constant"]
-    cv, cc = metrics["collision"]["variable"], metrics["collision"]["constant"]
-    return [
-        Claim(
-            f"Fig. 6: both arms reach the goal (final error ≤ {GOAL_TOLERANCE * 1e3:g} mm)",
-            f"variable {v['final_error_m'] * 1e3:.3f} mm, constant "
-            f"{c['final_error_m'] * 1e3:.3f} mm",
-            bool(max(v["final_error_m"], c["final_error_m"]) <= GOAL_TOLERANCE),
-        ),
-        Claim(
-            "Fig. 6: the constant stiff arm tracks the DS reference more closely (RMS |x − x_d|)",
-            f"constant {c['tracking_error_rms_m'] * 1e3:.2f} mm, variable "
-            f"{v['tracking_error_rms_m'] * 1e3:.2f} mm",
-            bool(c["tracking_error_rms_m"] < v["tracking_error_rms_m"]),
-        ),
-        Claim(
-            "Fig. 7: after the impulse the variable-stiffness arm deviates more "
-            "(peak |x − x_free|)",
-            f"variable {cv['peak_deviation_m'] * 1e3:.2f} mm, constant "
-            f"{cc['peak_deviation_m'] * 1e3:.2f} mm",
-            bool(cv["peak_deviation_m"] > cc["peak_deviation_m"]),
-        ),
-        Claim(
-            "Fig. 7: after the impulse the variable-stiffness arm accelerates less (peak "
-            "|a − a_free| once the push has ended)",
-            f"variable {cv['peak_acceleration_mps2']:.2f} m/s², constant "
-            f"{cc['peak_acceleration_mps2']:.2f} m/s²",
-            bool(cv["peak_acceleration_mps2"] < cc["peak_acceleration_mps2"]),
-        ),
+    claims = [
+        reach_claim(metrics),
+        tracking_claim(metrics),
+        deviation_claim(metrics),
+        acceleration_claim(metrics),
     ]
+    reasons = [
+        f"{name} arm, {r}" for name in ("variable", "constant") for r in metrics[name]["failure"]
+    ]
+    return void_claims(claims, reasons, "a run")
+
+
+def reach_claim(metrics: dict) -> Claim:
+    """Fig. 6: both arms end within :data:`GOAL_TOLERANCE` of the goal (free runs)."""
+    v, c = metrics["variable"], metrics["constant"]
+    return Claim(
+        f"Fig. 6: both arms reach the goal (final error ≤ {GOAL_TOLERANCE * 1e3:g} mm)",
+        f"variable {v['final_error_m'] * 1e3:.3f} mm, constant {c['final_error_m'] * 1e3:.3f} mm",
+        bool(max(v["final_error_m"], c["final_error_m"]) <= GOAL_TOLERANCE),
+    )
+
+
+def tracking_claim(metrics: dict) -> Claim:
+    """Fig. 6: the constant stiff arm's RMS |x − x_d| is the smaller one."""
+    v, c = metrics["variable"], metrics["constant"]
+    return Claim(
+        "Fig. 6: the constant stiff arm tracks the DS reference more closely (RMS |x − x_d|)",
+        f"constant {c['tracking_error_rms_m'] * 1e3:.2f} mm, variable "
+        f"{v['tracking_error_rms_m'] * 1e3:.2f} mm",
+        bool(c["tracking_error_rms_m"] < v["tracking_error_rms_m"]),
+    )
+
+
+def deviation_claim(metrics: dict) -> Claim:
+    """Fig. 7: the push moves the variable arm farther from its own free run."""
+    cv, cc = metrics["collision"]["variable"], metrics["collision"]["constant"]
+    return Claim(
+        "Fig. 7: after the impulse the variable-stiffness arm deviates more (peak |x − x_free|)",
+        f"variable {cv['peak_deviation_m'] * 1e3:.2f} mm, constant "
+        f"{cc['peak_deviation_m'] * 1e3:.2f} mm",
+        bool(cv["peak_deviation_m"] > cc["peak_deviation_m"]),
+    )
+
+
+def acceleration_claim(metrics: dict) -> Claim:
+    """Fig. 7: once the push has ended the variable arm's reaction accelerates it less."""
+    cv, cc = metrics["collision"]["variable"], metrics["collision"]["constant"]
+    return Claim(
+        "Fig. 7: after the impulse the variable-stiffness arm accelerates less (peak "
+        "|a − a_free| once the push has ended)",
+        f"variable {cv['peak_acceleration_mps2']:.2f} m/s², constant "
+        f"{cc['peak_acceleration_mps2']:.2f} m/s²",
+        bool(cv["peak_acceleration_mps2"] < cc["peak_acceleration_mps2"]),
+    )
 
 
 def arm_summary(metrics: dict) -> str:
@@ -595,5 +672,14 @@ def arm_summary(metrics: dict) -> str:
         "with K = diag(300, 300, 300) N/m. A 20 N push along x₁ for 5 ms at t = 0.5 s "
         "tests the collision; deviation and acceleration are measured against the same "
         f"arm's run without the push. Loop: {metrics['control_us_per_step']:.1f} µs per step, "
-        f"{metrics['realtime_factor']:.1f}× real time."
+        f"{metrics['realtime_factor']:.1f}× real time." + _failure_sentence(metrics)
     )
+
+
+def _failure_sentence(metrics: dict) -> str:
+    reasons = [
+        f"{name} arm, {r}" for name in ("variable", "constant") for r in metrics[name]["failure"]
+    ]
+    if not reasons:
+        return " No run failed (no MuJoCo warning, joint limit, saturation or divergence)."
+    return " A RUN FAILED (diverged), so the arm's claims do not hold: " + "; ".join(reasons) + "."

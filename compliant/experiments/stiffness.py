@@ -69,8 +69,10 @@ def _fig3() -> dict:
     return {"sigma": sigma, "curves": curves, "s_min": 50.0, "s_max": 300.0}
 
 
-def _fig4(quick: bool, random_state) -> tuple[dict, dict]:
-    demos = constrained_ends_2d(random_state=random_state)
+def _fig4(quick: bool, random_state, demos=None) -> tuple[dict, dict]:
+    """Fig. 4 on ``demos`` (default :func:`constrained_ends_2d`): fit, reproduce from the
+    mean start, stiffness along the reproduction, ends / middle ratio."""
+    demos = constrained_ends_2d(random_state=random_state) if demos is None else demos
     ds = fit_seds(demos, 3, 200 if quick else 500, random_state, REG_FIG4)
     x0 = np.mean([d.x[0] for d in demos], axis=0)
     traj = _reproduce(ds, x0, 2000)
@@ -104,10 +106,12 @@ def _fig4(quick: bool, random_state) -> tuple[dict, dict]:
     return metrics, data
 
 
-def _fig5(quick: bool, random_state) -> tuple[dict, dict]:
-    demos = point_to_point_3d(random_state=random_state)
+def _fig5(quick: bool, random_state, demos=None, start=POINT_TO_POINT_START) -> tuple[dict, dict]:
+    """Fig. 5 on ``demos`` (default :func:`point_to_point_3d`): fit, reproduce from
+    ``start``, normalised stiffness along the motion, ρ(time, smallest eigenvalue)."""
+    demos = point_to_point_3d(random_state=random_state) if demos is None else demos
     ds = fit_seds(demos, 2, 200 if quick else 500, random_state, REG_FIG5)
-    traj = _reproduce(ds, POINT_TO_POINT_START, 3000)
+    traj = _reproduce(ds, start, 3000)
     t = DT * np.arange(len(traj))
     cov = ds.position_covariance(traj)
     smap = StiffnessMap(0.0, 1.0, 1.0, 4.0)
@@ -134,6 +138,49 @@ def _fig5(quick: bool, random_state) -> tuple[dict, dict]:
     return metrics, data
 
 
+def fig4_claim(m4: dict) -> Claim:
+    """Fig. 4's finding on the metrics of :func:`_fig4`: stiffer at the constrained ends.
+
+    Demonstrations whose spread is the same everywhere fail it (tested).
+    """
+    return Claim(
+        f"Fig. 4: stiffer at the constrained ends than in the middle (smallest stiffness "
+        f"eigenvalue, ends / middle ≥ {FIG4_MIN_RATIO:g})",
+        f"{m4['stiffness_ends_over_middle']:.2f} (midpoint centre "
+        f"{m4['stiffness_ends_over_middle_midpoint_centre']:.2f})",
+        bool(m4["stiffness_ends_over_middle"] >= FIG4_MIN_RATIO),
+    )
+
+
+def fig5_claim(m5: dict) -> Claim:
+    """Fig. 5's finding on the metrics of :func:`_fig5`: the stiffness grows along the motion.
+
+    Demonstrations whose spread grows towards the goal fail it (tested).
+    """
+    return Claim(
+        f"Fig. 5: stiffness grows as the motion converges (Spearman ρ of time and the "
+        f"smallest stiffness eigenvalue ≥ {FIG5_MIN_CORRELATION:g})",
+        f"{m5['stiffness_time_correlation']:.3f}",
+        bool(m5["stiffness_time_correlation"] >= FIG5_MIN_CORRELATION),
+    )
+
+
+def learning_check(m4: dict, m5: dict) -> Claim:
+    """A check, not a finding: SEDS is stable by construction (A_k + A_kᵀ ≺ 0, Eq. 15), so
+    its reproductions converge to the target; this confirms the code keeps that promise."""
+    return Claim(
+        "Fig. 4–5: the learned systems are stable (max eig(A_k + A_kᵀ) < 0) and their "
+        "reproductions end within 1 mm of the target",
+        f"max eig(A+Aᵀ) {max(m4['max_eig_sym_A'], m5['max_eig_sym_A']):.3g} 1/s; target "
+        f"errors {m4['target_error_m']:.1e} m, {m5['target_error_m']:.1e} m",
+        bool(
+            max(m4["max_eig_sym_A"], m5["max_eig_sym_A"]) < 0
+            and m4["target_error_m"] < 1e-3
+            and m5["target_error_m"] < 1e-3
+        ),
+    )
+
+
 def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResult:
     """The learning half of report §2.4: Fig. 3, 4 and 5 analogues (module docstring).
 
@@ -153,31 +200,8 @@ def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResul
     m4, d4 = _fig4(quick, random_state)
     m5, d5 = _fig5(quick, random_state)
     metrics = {"fig4": m4, "fig5": m5, "fig3": {"k0": list(FIG3_K0)}, "quick": bool(quick)}
-    claims = [
-        Claim(
-            f"Fig. 4: stiffer at the constrained ends than in the middle (smallest stiffness "
-            f"eigenvalue, ends / middle ≥ {FIG4_MIN_RATIO:g})",
-            f"{m4['stiffness_ends_over_middle']:.2f} (midpoint centre "
-            f"{m4['stiffness_ends_over_middle_midpoint_centre']:.2f})",
-            bool(m4["stiffness_ends_over_middle"] >= FIG4_MIN_RATIO),
-        ),
-        Claim(
-            f"Fig. 5: stiffness grows as the motion converges (Spearman ρ of time and the "
-            f"smallest stiffness eigenvalue ≥ {FIG5_MIN_CORRELATION:g})",
-            f"{m5['stiffness_time_correlation']:.3f}",
-            bool(m5["stiffness_time_correlation"] >= FIG5_MIN_CORRELATION),
-        ),
-        Claim(
-            "Fig. 4–5: the learned systems are stable and reach the target",
-            f"max eig(A+Aᵀ) {max(m4['max_eig_sym_A'], m5['max_eig_sym_A']):.3g} 1/s; target "
-            f"errors {m4['target_error_m']:.1e} m, {m5['target_error_m']:.1e} m",
-            bool(
-                max(m4["max_eig_sym_A"], m5["max_eig_sym_A"]) < 0
-                and m4["target_error_m"] < 1e-3
-                and m5["target_error_m"] < 1e-3
-            ),
-        ),
-    ]
+    claims = [fig4_claim(m4), fig5_claim(m5)]
+    checks = [learning_check(m4, m5)]
     summary = (
         "SEDS (likelihood objective, Eq. 15) learned from synthetic demonstrations; Σ̂_x of "
         "Eq. 16 along the reproduced motion mapped to stiffness by Eq. 17–20 (report's tanh "
@@ -195,4 +219,6 @@ def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResul
     claims += arm_claims(m_arm)
     data["arm"] = d_arm
     summary += " " + arm_summary(m_arm)
-    return ExperimentResult("stiffness", metrics, claims, data, summary)
+    return ExperimentResult(
+        "stiffness", metrics, claims=claims, checks=checks, data=data, summary=summary
+    )
