@@ -354,9 +354,7 @@ class StagedOutput:
             self._check_replaceable(self.path / name)
         try:
             self._make_parents()
-            self.staging = Path(
-                tempfile.mkdtemp(prefix=".compliant-staging-", dir=self._staging_parent())
-            )
+            self.staging = self._make_staging()
             # mkdtemp's folder is private (0700); the output folder it may become should not be.
             umask = os.umask(0)
             os.umask(umask)
@@ -394,13 +392,19 @@ class StagedOutput:
             folder.mkdir()
             self._created.append(folder)
 
-    def _staging_parent(self) -> Path:
+    def _make_staging(self) -> Path:
         # Beside the output folder, on its file system so that the final moves are renames;
-        # inside it when it is a mount point of another file system.
+        # inside it when it is a mount point of another file system or its parent is not
+        # writable (--out . in a home folder).
         parent = self.path.parent
         if self.path.is_dir() and os.stat(self.path).st_dev != os.stat(parent).st_dev:
-            return self.path
-        return parent
+            parent = self.path
+        try:
+            return Path(tempfile.mkdtemp(prefix=".compliant-staging-", dir=parent))
+        except PermissionError:
+            if parent == self.path or not self.path.is_dir():
+                raise
+            return Path(tempfile.mkdtemp(prefix=".compliant-staging-", dir=self.path))
 
     def _remove_created(self) -> None:
         for folder in reversed(self._created):

@@ -107,16 +107,18 @@ def test_plot_never_writes_over_its_model_and_over_a_figure_only_with_force(
 
 
 # ------------------------------------------------------------------ cheap experiments
-def fake_experiments(calls: list, fail_in: str | None = None, check_holds: bool = True):
+def fake_experiments(
+    calls: list, fail_in: str | None = None, check_holds: bool = True, error=KeyboardInterrupt
+):
     """Experiments with the interface of ``cli._experiments`` that record their calls; the
-    one named ``fail_in`` raises (an interruption), the others return one claim and one
-    check."""
+    one named ``fail_in`` raises ``error`` (Ctrl-C by default), the others return one claim
+    and one check."""
 
     def make(name):
         def run(quick, seed, map_fn):
             calls.append(name)
             if name == fail_in:
-                raise KeyboardInterrupt(f"interrupted in {name}")
+                raise error(f"interrupted in {name}")
             return ExperimentResult(
                 name,
                 {"error_m": 0.001 * len(calls), "seed": seed},
@@ -212,13 +214,26 @@ def test_map_function_refuses_bad_arguments_when_made_not_when_used():
             map_function(**kwargs)
 
 
-def test_an_interrupted_run_leaves_the_previous_output_intact(experiments, tmp_path):
+def test_an_interrupted_run_leaves_the_previous_output_intact(experiments, tmp_path, capsys):
     calls, install = experiments
     out = tmp_path / "out"
     assert main(["reproduce", "all", "--out", str(out)]) == 0
     before = tree(out)
     install(fail_in="stiffness")  # the second experiment
-    with pytest.raises(KeyboardInterrupt):
+    assert main(["reproduce", "all", "--seed", "1", "--out", str(out)]) == 130
+    assert "interrupted; no output written" in capsys.readouterr().err
+    assert calls == ["transport", "stiffness"]
+    assert tree(out) == before
+    assert leftovers(out) == []
+
+
+def test_a_run_that_raises_leaves_the_previous_output_intact(experiments, tmp_path):
+    calls, install = experiments
+    out = tmp_path / "out"
+    assert main(["reproduce", "all", "--out", str(out)]) == 0
+    before = tree(out)
+    install(fail_in="stiffness", error=RuntimeError)
+    with pytest.raises(RuntimeError, match="interrupted in stiffness"):
         main(["reproduce", "all", "--seed", "1", "--out", str(out)])
     assert calls == ["transport", "stiffness"]
     assert tree(out) == before
@@ -229,8 +244,7 @@ def test_an_interrupted_first_run_leaves_no_folder(experiments, tmp_path):
     _, install = experiments
     out = tmp_path / "new" / "out"
     install(fail_in="stiffness")
-    with pytest.raises(KeyboardInterrupt):
-        main(["reproduce", "all", "--out", str(out)])
+    assert main(["reproduce", "all", "--out", str(out)]) == 130
     assert not (tmp_path / "new").exists()
 
 
