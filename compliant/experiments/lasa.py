@@ -522,13 +522,9 @@ def _summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
         "| published SEDS | {rmse_train:g} | {rmse_test:g} | – | {edot_test:g} | "
         "{dtwd_train:g} | {dtwd_test:g} |".format(**PUBLISHED_SEDS),
         "",
-        "Checks (true by construction, not findings): "
-        + "; ".join(
-            f"{c['text']}: {c['measured']} ({'holds' if c['holds'] else 'FAILS'})"
-            for c in metrics["checks"]
-        )
-        + f". Median fit time {metrics['fit_time_s_median']:.2f} s per shape (K selection "
-        "included; speed is measured in benchmarks/bench_lasa.py).",
+        f"Median fit time {metrics['fit_time_s_median']:.2f} s per shape (K selection "
+        "included; a speed goal, measured in benchmarks/bench_lasa.py, not a finding). "
+        "Stability and finite scores hold by construction: they are checks, listed apart.",
         "",
         "Retreat [mm]: how far the training demonstrations move away from the target "
         "(mean over them), which no SEDS can follow; Spearman ρ(DTWD train, retreat) over the "

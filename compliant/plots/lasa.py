@@ -57,14 +57,17 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40):
 
 
 def metrics_bars(result: ExperimentResult):
-    """Mean metrics next to the published SEDS values."""
-    mean, ref = result.metrics["mean"], result.metrics["published_seds"]
+    """Mean metrics and mean K next to the published SEDS values."""
+    m = result.metrics
+    mean, ref = dict(m["mean"]), dict(m["published_seds"])
+    if "published_mean_n_components" in m:
+        mean["K"], ref["K"] = m["mean_n_components"], m["published_mean_n_components"]
     keys = list(ref)
     fig, axes = plt.subplots(1, len(keys), figsize=(3 * len(keys), 3))
     for ax, key in zip(axes, keys, strict=True):
         ax.bar(["this", "published"], [mean[key], ref[key]], color=["tab:red", "0.6"])
-        ax.set_title(key)
-    fig.suptitle("SEDS on LASA: means over shapes (lower is better)")
+        ax.set_title("mean K" if key == "K" else key)
+    fig.suptitle("SEDS on LASA: means over shapes (lower is better, except K)")
     fig.tight_layout()
     return fig
 
