@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 
@@ -874,7 +877,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # MuJoCo picks its OpenGL back end when imported: headless EGL unless told otherwise.
         os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        return args.func(args)
+        with _terminate_as_interrupt():
+            return args.func(args)
     except (ValueError, TypeError) as exc:
         print(f"compliant {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -882,6 +886,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The run was staged (compliant.report.staged_output): nothing of it was kept.
         print(f"compliant {args.command}: interrupted; no output written", file=sys.stderr)
         return 130
+
+
+@contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM (``kill``, a batch system's time limit) raises KeyboardInterrupt like Ctrl-C,
+    so that a staged run is cleaned up instead of left beside the output."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 if __name__ == "__main__":

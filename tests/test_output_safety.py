@@ -227,6 +227,30 @@ def test_an_interrupted_run_leaves_the_previous_output_intact(experiments, tmp_p
     assert leftovers(out) == []
 
 
+def test_a_terminated_run_is_cleaned_up_and_leaves_the_previous_output(
+    experiments, tmp_path, monkeypatch
+):
+    import signal
+
+    calls, _ = experiments
+    out = tmp_path / "out"
+    assert main(["reproduce", "all", "--out", str(out)]) == 0
+    before = tree(out)
+    run, figures = cli._experiments()["stiffness"]
+
+    def killed(quick, seed, map_fn):
+        os.kill(os.getpid(), signal.SIGTERM)  # as `kill PID` or a batch time limit would
+        return run(quick, seed, map_fn)
+
+    fakes = {**cli._experiments(), "stiffness": (killed, figures)}
+    monkeypatch.setattr(cli, "_experiments", lambda: fakes)
+    handler = signal.getsignal(signal.SIGTERM)
+    assert main(["reproduce", "all", "--seed", "2", "--out", str(out)]) == 130
+    assert calls[3:] == ["transport"]  # stopped in the second experiment
+    assert tree(out) == before and leftovers(out) == []
+    assert signal.getsignal(signal.SIGTERM) is handler
+
+
 def test_a_run_that_raises_leaves_the_previous_output_intact(experiments, tmp_path):
     calls, install = experiments
     out = tmp_path / "out"
@@ -375,6 +399,21 @@ def test_simulate_refuses_an_output_folder_holding_its_model(
     model.write_bytes(small_seds.read_bytes())
     assert main(["simulate", str(model), "--out", str(out), "--quick"]) == 2
     assert "--out:" in capsys.readouterr().err
+    assert model.read_bytes() == small_seds.read_bytes()
+
+
+def test_a_folder_holding_the_input_is_never_replaced(small_seds, tmp_path, capsys, monkeypatch):
+    from compliant import skills
+
+    monkeypatch.setattr(skills, "run_seds_on_arm", lambda *a, **k: pytest.fail("simulated"))
+    out = tmp_path / "out"
+    earlier = out / "simulate"  # looks like compliant's (metrics.json and PNG files only)
+    earlier.mkdir(parents=True)
+    (earlier / "metrics.json").write_text("{}")
+    model = earlier / "model.png"
+    model.write_bytes(small_seds.read_bytes())
+    assert main(["simulate", str(model), "--out", str(out), "--quick"]) == 2
+    assert f"holds the input file {str(model)!r}" in capsys.readouterr().err
     assert model.read_bytes() == small_seds.read_bytes()
 
 
