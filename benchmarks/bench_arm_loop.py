@@ -24,7 +24,10 @@ models' public batched methods (``SEDS.predict``, ``SEDS.position_covariance``,
 ``StiffnessMap.eigenvalues``, ``StiffnessMap.damping``) are printed as a second reference.
 
 Timings are the minimum over repeats (the least disturbed run); BLAS is single-threaded, as
-tiny matrices gain nothing from threads.
+tiny matrices gain nothing from threads. ``MujocoArm.step`` includes what a run is judged by
+(:meth:`MujocoArm.failure_reasons`): the longest torque saturation, counted on saturated steps
+only, and the joint-limit excess, measured only on steps where MuJoCo found a joint at its
+limit (``MjData.nl``); MuJoCo's warning counters are read once, by ``report()``.
 
     python benchmarks/bench_arm_loop.py
 """
@@ -182,6 +185,7 @@ def main() -> None:
     print(f"loop / bare mj_step            : {t_loop / t_bare:7.1f}x")
     print(f"tracking error after the runs  : {err * 1e3:7.2f} mm")
     print(f"arm report                     : {run.arm.report()}")
+    print(f"failure reasons                : {run.arm.failure_reasons() or 'none'}")
 
     # ------------------------------------------------------------------ the real loop
     seds = point_to_point_model(quick=True)
@@ -210,6 +214,7 @@ def main() -> None:
     print(f"real loop / bare mj_step       : {t_real / t_bare:7.1f}x")
     print(f"tracking error after the runs  : {err_real * 1e3:7.2f} mm")
     print(f"arm report                     : {real.arm.report()}")
+    print(f"failure reasons                : {real.arm.failure_reasons() or 'none'}")
 
 
 if __name__ == "__main__":
