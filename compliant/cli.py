@@ -454,7 +454,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             result = run_experiment(args.quick, args.seed, map_fn)
             folder = write_result(result, stage, figures(result), run=run)
             if args.video:
-                _videos(result, folder)
+                _videos(result, folder, Path(args.out) / name)
             durations[name] = time.perf_counter() - start
             results.append(result)
             print(f"{name}: {durations[name]:.1f} s")
@@ -473,7 +473,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _videos(result, folder) -> None:
+def _videos(result, folder, final) -> None:
+    """GIFs of ``result`` into the staged ``folder``, named as they will be in ``final``."""
     from compliant.video import experiment_videos
 
     try:
@@ -482,7 +483,7 @@ def _videos(result, folder) -> None:
         print(f"  video skipped: {exc}")
         return
     for path in written:
-        print(f"  video {path}")
+        print(f"  video {Path(final) / Path(path).name}")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
