@@ -1,67 +1,168 @@
-"""The collaborative-transport experiment at --quick scale: the issue's expected outcome."""
+"""The collaborative-transport experiment at --quick scale: its claims, and that they can fail."""
 
 import json
+from functools import partial
 
 import numpy as np
 import pytest
 
-from compliant.experiments.transport import run_transport
+from compliant.experiments.transport import (
+    _simulate_task,
+    arm_claim,
+    failure_claim,
+    run_transport,
+    tradeoff,
+    tradeoff_claim,
+)
+from compliant.parallel import parallel_map
 from compliant.plots import transport as transport_plots
 from compliant.report import write_result
+from compliant.sim.transport_scores import aggregate, score_transport
+
+FORCE_KEYS = (
+    "placement_error_m",
+    "carry_peak_force_N",
+    "carry_rms_force_N",
+    "peak_force_N",
+    "unpredicted_peak_force_N",
+    "diverged",
+)
 
 
 @pytest.fixture(scope="module")
 def result():
-    return run_transport(quick=True, random_state=0)
+    return run_transport(quick=True, random_state=0, map_fn=partial(parallel_map, n_jobs=2))
 
 
-def test_mi_brings_object_to_target_in_every_reproduction(result):
-    per = result.metrics["mi"]["per_reproduction"]
-    assert len(per) >= 3
-    assert all(not p["diverged"] for p in per)
-    assert result.metrics["mi"]["target_error_m"] <= 0.02  # extrapolation included
+def _constant_in_mis_place(result, stiffness: float) -> dict:
+    """A constant impedance run on MI's reproductions and scored like MI."""
+    scene = result.data["scene"]
+    scores = []
+    for run in result.data["runs"]:
+        task = (scene, run["start"], run["goal"], stiffness, run["zeta_bar"], run["partner"])
+        scores.append(score_transport(_simulate_task(task), scene, run["goal"], run["zeta_bar"]))
+    return aggregate(scores)
 
 
-def test_mi_interaction_force_below_stiff_baseline(result):
-    m = result.metrics
-    assert m["mi"]["peak_interaction_force_N"] < m["stiff"]["peak_interaction_force_N"]
+# ----------------------------------------------------------------------------- the claim logic
+def test_tradeoff_refuses_a_dominated_point():
+    sweep = [[1.0, 10.0], [2.0, 5.0], [4.0, 2.0]]
+    at = tradeoff([2.5, 6.0], sweep)
+    assert at["dominated_by"] == [1] and not at["holds"]
 
 
-def test_mi_target_error_below_compliant_baseline(result):
-    m = result.metrics
-    assert m["mi"]["target_error_m"] < m["compliant"]["target_error_m"]
+def test_tradeoff_accepts_a_point_inside_the_sweeps_knee():
+    sweep = [[1.0, 10.0], [2.0, 5.0], [4.0, 2.0]]
+    at = tradeoff([1.5, 3.0], sweep)
+    # utopia (1, 2), spans (3, 8): distance √((0.5/3)² + (1/8)²)
+    assert at["distance"] == pytest.approx(np.hypot(0.5 / 3, 1 / 8))
+    assert at["dominated_by"] == [] and at["holds"]
 
 
-def test_stiffness_follows_demonstrated_variability(result):
-    assert result.metrics["gain_variability_correlation"] <= -0.5
+def test_tradeoff_of_a_sweep_point_itself_does_not_hold():
+    sweep = [[1.0, 10.0], [2.0, 5.0], [4.0, 2.0]]
+    assert not tradeoff([2.0, 5.0], sweep)["holds"]
 
 
-def test_riccati_residual_and_plan_speed_are_reported(result):
-    assert result.metrics["care_residual_max"] <= 1e-9
-    assert result.metrics["plan_us_per_step"] > 0
+def test_tradeoff_counts_a_coordinate_beyond_utopia_as_zero():
+    at = tradeoff([0.5, 2.0], [[1.0, 10.0], [4.0, 2.0]])
+    assert at["distance"] == 0.0 and at["holds"]
 
 
-def test_baselines_use_the_extreme_stiffness_mi_used(result):
-    stiff = result.metrics["stiff"]["stiffness"]
-    compliant = result.metrics["compliant"]["stiffness"]
-    for run, ks, kc in zip(result.data["runs"], stiff, compliant, strict=True):
-        sym = 0.5 * (run["plan"].KP + np.swapaxes(run["plan"].KP, 1, 2))
-        eig = np.linalg.eigvalsh(sym)
-        assert ks == pytest.approx(eig.max()) and kc == pytest.approx(eig.min())
+def test_tradeoff_of_an_unmeasured_point_does_not_hold():
+    assert not tradeoff([np.inf, 1.0], [[1.0, 10.0], [4.0, 2.0]])["holds"]
 
 
-def test_result_writes_metrics_figures_and_report(result, tmp_path):
+# ------------------------------------------------------------------------------ the findings
+def test_mi_is_undominated_and_nearest_the_utopia_point(result):
+    claim = result.claims[0]
+    assert claim.holds, claim.measured
+    assert result.metrics["tradeoff"]["holds"]
+
+
+def test_a_constant_impedance_in_mis_place_fails_the_tradeoff_claim(result):
+    sweep = result.metrics["sweep"]
+    # Between two sweep points (the geometric mean of the middle pair) and at a sweep point.
+    mid = len(sweep) // 2
+    between = float(np.sqrt(sweep[mid - 1]["stiffness"] * sweep[mid]["stiffness"]))
+    for k in (between, sweep[mid]["stiffness"]):
+        constant = _constant_in_mis_place(result, k)
+        claim = tradeoff_claim(constant, sweep, who=f"constant k = {k:.0f}")
+        assert not claim.holds, claim.measured
+
+
+def test_sweep_spans_the_stiffness_mi_used_log_spaced_and_critically_damped(result):
+    sweep = result.metrics["sweep"]
+    assert len(sweep) >= 8
+    k = np.array([p["stiffness"] for p in sweep])
+    np.testing.assert_allclose(np.diff(np.log(k)), np.log(k[1] / k[0]), rtol=1e-9)
+    np.testing.assert_allclose([p["damping"] for p in sweep], 2 * np.sqrt(k))
+    eig = np.concatenate(
+        [
+            np.linalg.eigvalsh(0.5 * (r["plan"].KP + np.swapaxes(r["plan"].KP, 1, 2))).ravel()
+            for r in result.data["runs"]
+        ]
+    )
+    assert k[0] == pytest.approx(eig.min()) and k[-1] == pytest.approx(eig.max())
+
+
+def test_the_sweep_trades_placement_for_carry_force(result):
+    """The physical premise of the claim: a stiffer constant robot pushes harder on the carry."""
+    carry = [p["carry_peak_force_N"] for p in result.metrics["sweep"]]
+    assert carry[-1] > carry[0] + 3.0
+
+
+def test_a_failed_run_fails_the_failure_claim():
+    ok = {"diverged": False, "failure": []}
+    bad = {"diverged": True, "failure": ["the object left its plan by 0.4 m (limit 0.25 m)"]}
+    assert failure_claim(aggregate_like([ok, ok]), 2).holds
+    claim = failure_claim(aggregate_like([ok, bad]), 2)
+    assert not claim.holds and "left its plan" in claim.measured
+
+
+def aggregate_like(scores):
+    return {
+        "diverged": any(s["diverged"] for s in scores),
+        "failure": sorted({r for s in scores for r in s["failure"]}),
+    }
+
+
+def test_arm_claim_fails_for_a_failed_or_misplaced_arm_run(result):
+    arm = result.metrics["arm"]
+    assert arm_claim(arm).holds
+    assert not arm_claim({**arm, "diverged": True, "failure": ["MuJoCo warned"]}).holds
+    worse = {**arm, "worst": {**arm["worst"], "placement_error_m": 0.02}}
+    assert not arm_claim(worse).holds
+
+
+def test_checks_are_kept_apart_from_the_findings(result):
+    texts = [c.text for c in result.checks]
+    assert any("Riccati" in t for t in texts) and any("Spearman" in t for t in texts)
+    assert not any("Riccati" in c.text or "Spearman" in c.text for c in result.claims)
+    assert all(c.holds for c in result.checks)
+
+
+def test_eq5_verbatim_is_reported_with_its_failures(result):
+    coupled = result.metrics["coupled"]
+    assert coupled["kf_max_eigenvalue"] > 1.0
+    assert coupled["diverged"] == bool(coupled["failed_reproductions"])
+
+
+# ------------------------------------------------------------------------------ the outputs
+def test_metrics_json_has_the_physical_force_keys_per_controller(result, tmp_path):
     folder = write_result(result, tmp_path, transport_plots.figures(result))
     metrics = json.loads((folder / "metrics.json").read_text())
-    for key in ("target_error_m", "peak_interaction_force_N"):
-        for name in ("mi", "stiff", "compliant"):
-            assert isinstance(metrics[name][key], float)
-    for key in ("gain_variability_correlation", "care_residual_max", "plan_us_per_step"):
-        assert isinstance(metrics[key], float)
-    assert (folder / "fig1_paths.png").stat().st_size > 10_000
-    assert (folder / "fig2_gains.png").stat().st_size > 10_000
-    report = (folder / "report.md").read_text()
-    assert "| claim | measured | holds |" in report
+    for controller in [metrics["mi"], *metrics["sweep"]]:
+        for key in FORCE_KEYS:
+            assert key in controller
+        assert isinstance(controller["placement_error_m"], float)
+    for point in metrics["sweep"]:
+        assert isinstance(point["stiffness"], float)
+    for body in ("robot", "partner"):
+        assert set(metrics["mi"]["forces"][body]) == {"grasp", "carry", "place"}
+    for stem in ("fig1_paths", "fig2_gains", "grasp_forces", "tradeoff"):
+        assert (folder / f"{stem}.png").stat().st_size > 10_000
+    assert "| claim | measured | holds |" in (folder / "report.md").read_text()
 
 
 def test_online_command_with_moving_target_frame_follows_the_frame(result):
@@ -96,9 +197,10 @@ def test_online_command_with_moving_target_frame_follows_the_frame(result):
     assert np.mean(u_moved[late, 1] - u_static[late, 1]) > 0
 
 
-def test_arm_reproductions_reach_the_target(result):
+def test_arm_reproductions_are_scored_like_the_task_space_ones(result):
     arm = result.metrics["arm"]
     assert arm["n_reproductions"] == len(result.data["runs"])
     assert not arm["diverged"]
-    assert arm["target_error_m"] <= 0.03
-    assert np.isfinite(arm["peak_interaction_force_N"])
+    for key in FORCE_KEYS:
+        assert key in arm
+    assert arm["worst"]["placement_error_m"] <= 0.01

@@ -48,7 +48,38 @@ def test_robot_hand_obeys_eq3_unit_mass_dynamics():
 
 def test_run_that_leaves_the_workspace_is_flagged_as_diverged():
     log = simulate(SCENE, START, GOAL, lambda i, x, dx, f: np.array([0.0, 0.0, 1e4]))
+    assert log.diverged and log.failure[0].startswith("stopped at")
+    assert log.steps < len(log.t)
+
+
+def _dragging(offset):
+    """The teacher's guidance toward a plan displaced by ``offset`` [m] once grasped."""
+    guide = teacher(SCENE, START, GOAL, Variation())
+
+    def control(i, x, dx, f):
+        shift = offset if SCENE.t_lift <= i * SCENE.dt < SCENE.t_place else 0.0
+        return guide(i, x - shift, dx, f)
+
+    return control
+
+
+def test_object_dragged_off_its_plan_inside_the_workspace_is_a_failed_run():
+    """The 10 m box alone missed runs like Eq. 5's that end metres from the goal."""
+    var = Variation()
+    log = simulate(SCENE, START, GOAL, _dragging(np.array([0.0, 0.0, 0.8])), var)
+    assert log.steps == len(log.t)  # it ran to the end: nothing left the 10 m box
     assert log.diverged
+    assert any("left its plan" in r for r in log.failure)
+
+
+def test_force_above_the_bound_is_a_failed_run():
+    from compliant.sim.failure import FailureLimits
+
+    var = Variation()
+    tight = FailureLimits(max_force_N=5.0)  # below the half weight each hand carries
+    log = simulate(SCENE, START, GOAL, teacher(SCENE, START, GOAL, var), var, limits=tight)
+    assert log.diverged and any("a grasp: a force reached" in r for r in log.failure)
+    assert not simulate(SCENE, START, GOAL, teacher(SCENE, START, GOAL, var), var).diverged
 
 
 def test_demonstrations_record_frames_of_initial_and_placed_pose():

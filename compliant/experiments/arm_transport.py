@@ -22,6 +22,7 @@ from compliant.models import TPGMM
 from compliant.progress import progress
 from compliant.sim.arm_transport import ArmTransportLog, ArmTransportWorld, simulate_on_arm
 from compliant.sim.transport import TransportScene, pregrasp
+from compliant.sim.transport_scores import aggregate, score_transport
 
 #: Reproductions run on the arm at ``quick`` scale: the first ones and the last.
 QUICK_REPRODUCTIONS = 3
@@ -64,16 +65,17 @@ def run_transport_on_arm(
     Returns
     -------
     dict
-        JSON-serialisable: ``target_error_m`` (worst over the reproductions, [m]: distance
-        from the object's final centre to the goal), ``target_yaw_error_deg``,
-        ``peak_interaction_force_N`` (worst ``max ‖f − f̄‖`` while the robot grasps, f from
-        the wrist sensor), ``tracking_rms_m``, ``per_reproduction`` (list of dicts, the same
+        JSON-serialisable: the scores of
+        :func:`~compliant.sim.transport_scores.score_transport` averaged over the
+        reproductions (:func:`~compliant.sim.transport_scores.aggregate`:
+        ``placement_error_m``, ``carry_peak_force_N``, ..., ``worst``, ``diverged``,
+        ``failure``; f from the wrist sensor), ``per_reproduction`` (list of dicts, the same
         scores and the arm's: ``orientation_error_max_deg``, ``joint_limit_margin_deg``,
-        ``saturated_steps``, ``us_per_step``, ``task_space_target_error_m``,
+        ``saturated_steps``, ``us_per_step``, ``task_space_placement_error_m``,
         ``partner_variation``), ``torque_saturations`` (steps with a clipped torque, all
         reproductions), ``refused_commands``, ``realtime_factor`` (simulated / wall-clock
-        time of the control loops), ``us_per_step``, ``diverged``, ``n_reproductions``,
-        ``base_position_m``.
+        time of the control loops), ``us_per_step``, ``n_reproductions``,
+        ``base_position_m``. A pose the arm cannot reach is a failed reproduction.
     """
     # Imported here: run_transport calls this function, so a module-level import would be
     # circular. The controller and the scores are those of the task-space reproductions.
@@ -82,7 +84,6 @@ def run_transport_on_arm(
         TransportSettings,
         mi_controller,
         reference,
-        score_run,
     )
     from compliant.gains.minimal_intervention import MinimalIntervention
 
@@ -123,7 +124,7 @@ def run_transport_on_arm(
             friction_compensation=friction_compensation,
         )
         rep = log.report
-        score = score_run(log, zeta_bar, goal)
+        score = score_transport(log, scene, goal, zeta_bar)
         done = rep["steps"]
         score.update(
             {
@@ -137,11 +138,9 @@ def run_transport_on_arm(
                 "partner_variation": "nominal" if partner is None else "as in the task space",
             }
         )
-        task_log = run.get("logs", {}).get("mi")
-        if task_log is not None and not task_log.diverged:
-            score["task_space_target_error_m"] = float(
-                np.linalg.norm(task_log.object_position[-1] - goal.position)
-            )
+        task_score = run.get("scores", {}).get("mi")
+        if task_score is not None:
+            score["task_space_placement_error_m"] = task_score["placement_error_m"]
         per.append(score)
         total_steps += done
         total_wall += rep["wall_time_s"]
@@ -155,24 +154,13 @@ def run_transport_on_arm(
             stacklevel=2,
         )
 
-    def worst(key: str) -> float:
-        return float(max(p[key] for p in per))
-
     return {
-        "target_error_m": worst("target_error_m"),
-        "target_yaw_error_deg": worst("target_yaw_error_deg")
-        if all("target_yaw_error_deg" in p for p in per)
-        else float("inf"),
-        "peak_interaction_force_N": worst("peak_interaction_force_N"),
-        "tracking_rms_m": worst("tracking_rms_m")
-        if all("tracking_rms_m" in p for p in per)
-        else float("inf"),
+        **aggregate(per),
         "per_reproduction": per,
         "torque_saturations": int(sum(p["saturated_steps"] for p in per)),
         "refused_commands": int(sum(p["refused_commands"] for p in per)),
         "realtime_factor": total_steps * world.dt / total_wall if total_wall > 0 else 0.0,
         "us_per_step": total_wall / max(total_steps, 1) * 1e6,
-        "diverged": any(p["diverged"] for p in per),
         "n_reproductions": len(per),
         "base_position_m": [float(v) for v in world.base],
     }
@@ -181,12 +169,21 @@ def run_transport_on_arm(
 def _unreachable(reason: str) -> dict:
     inf = float("inf")
     return {
-        "diverged": False,
-        "unreachable": reason,
-        "target_error_m": inf,
-        "target_yaw_error_deg": inf,
-        "peak_interaction_force_N": inf,
-        "tracking_rms_m": inf,
+        "diverged": True,
+        "failure": [f"unreachable: {reason}"],
+        **dict.fromkeys(
+            (
+                "placement_error_m",
+                "object_error_m",
+                "object_yaw_error_deg",
+                "carry_peak_force_N",
+                "carry_rms_force_N",
+                "peak_force_N",
+                "unpredicted_peak_force_N",
+                "tracking_rms_m",
+            ),
+            inf,
+        ),
         "saturated_steps": 0,
         "refused_commands": 0,
     }

@@ -3,8 +3,16 @@
 A teacher guides the robot's hand while a simulated partner carries an object with it; the
 robot learns [t, x, ẋ, f] in the frames of the object's initial and target poses, and
 reproduces the cooperation for new poses, one of them outside the demonstrated range, with the
-partner following its own plan. The minimal-intervention (MI) controller is compared with two
-constant-impedance baselines on the same reproductions.
+partner following its own plan. The minimal-intervention (MI) controller is compared with a
+sweep of constant, critically damped impedances over the range of stiffness MI used, on the
+same reproductions.
+
+The report's claim, stated so that it can fail: MI combines the accuracy of a stiff robot where
+the demonstrations agree (the placement) with the compliance of a soft one where they vary (the
+carry). On the plane (robot handle's placement error, peak grasp force during the carry) no
+constant impedance of the sweep is better than MI on both axes, and MI lies nearer the utopia
+point (the sweep's best value on each axis) than every sweep point does, distances normalised
+by the sweep's range on each axis (:func:`tradeoff`).
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from compliant.experiments.arm_transport import run_transport_on_arm
 from compliant.gains.minimal_intervention import MinimalIntervention, MIPlan
 from compliant.models import TPGMM
 from compliant.progress import progress
+from compliant.sim.failure import DEFAULT_LIMITS
 from compliant.sim.transport import (
     GOAL_BOX,
     MAX_YAW,
@@ -32,6 +41,7 @@ from compliant.sim.transport import (
     record_demonstrations,
     simulate,
 )
+from compliant.sim.transport_scores import aggregate, score_transport
 
 FIELDS = ("t", "x", "dx", "f")
 
@@ -40,6 +50,10 @@ FIELDS = ("t", "x", "dx", "f")
 #: people differ in speed by more than 3 cm/s between repetitions of the same path; trusting
 #: a smaller velocity spread makes K^V several hundred 1/s (see the closing note of issue 3).
 MI_FLOORS = np.array([1e-6] * 3 + [9e-4] * 3 + [0.04] * 3)
+
+#: The arm claim's bound on the robot handle's placement error [m]: the spread of the grip
+#: offsets with which the teacher's hand closed on the handle in the demonstrations is ~1 cm.
+ARM_PLACEMENT_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -52,6 +66,7 @@ class TransportSettings:
     gmm_reg: float = 1e-5  # variance units of [t, x, ẋ, f]: s², m², m²/s², N²
     r: float = 0.01  # R_t = r I, as in the report
     partner_end_error: float = 0.015  # m, std of the partner's placement error
+    n_sweep: int = 8  # constant impedances, log-spaced over the K^P range MI used
 
     @classmethod
     def quick(cls) -> TransportSettings:
@@ -88,9 +103,10 @@ def mi_controller(plan: MIPlan):
 
 
 def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
-    """Constant impedance: u = −k e − √(2k) ė + x̄̈ − f̄ (the LQR damping rule of a double
-    integrator, the reference's acceleration and the expected force as feed-forward)."""
-    damping = np.sqrt(2.0 * stiffness)
+    """Constant impedance, critically damped for the unit apparent mass of Eq. 3:
+    u = −k e − 2√k ė + x̄̈ − f̄, with the reference's acceleration and the expected force as
+    feed-forward (what MI's Eq. 9 term reduces to for these references, to 1e-3 m/s²)."""
+    damping = 2.0 * np.sqrt(stiffness)
     acc = np.gradient(zeta_bar[:, 3:6], dt, axis=0, edge_order=2)
     ff = acc - zeta_bar[:, 6:9]
 
@@ -100,42 +116,142 @@ def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
     return control
 
 
-def score_run(log: TransportLog, zeta_bar: np.ndarray, goal: Pose) -> dict:
-    """Target error [m], yaw error [deg], peak ‖f − f̄‖ while grasped [N], tracking RMS [m]."""
-    if log.diverged:
-        return {
-            "diverged": True,
-            "target_error_m": float("inf"),
-            "peak_interaction_force_N": float("inf"),
-        }
-    held = log.grasped[:, 0]
-    unexpected = np.linalg.norm(log.f - zeta_bar[:, 6:9], axis=1)
-    return {
-        "diverged": False,
-        "target_error_m": float(np.linalg.norm(log.object_position[-1] - goal.position)),
-        "target_yaw_error_deg": float(np.rad2deg(abs(log.object_yaw[-1] - goal.yaw))),
-        "peak_interaction_force_N": float(unexpected[held].max()) if held.any() else 0.0,
-        "tracking_rms_m": float(np.sqrt(np.mean(np.sum((log.x - zeta_bar[:, :3]) ** 2, 1)))),
-    }
+def tradeoff(point, sweep) -> dict:
+    """Where a controller stands against a sweep on the plane (placement error, carry force).
+
+    Parameters
+    ----------
+    point : array_like, shape (2,)
+        The controller's (placement error [m], carry peak force [N]).
+    sweep : array_like, shape (n, 2)
+        The same for each constant impedance of the sweep.
+
+    Returns
+    -------
+    dict
+        ``dominated_by`` (indices of sweep points at least as good on both axes and better on
+        one), ``distance`` (the point's normalised distance to the utopia point),
+        ``sweep_distances`` (n,), ``holds`` (not dominated and strictly nearer the utopia point
+        than every sweep point). The utopia point is the sweep's best value on each axis; each
+        axis is divided by the sweep's range on it, and a coordinate better than the utopia
+        point counts as zero.
+    """
+    point = np.asarray(point, dtype=float)
+    sweep = np.asarray(sweep, dtype=float)
+    best, worst = sweep.min(axis=0), sweep.max(axis=0)
+    span = np.where(worst > best, worst - best, 1.0)
+
+    def distance(q):
+        return float(np.linalg.norm(np.maximum(q - best, 0.0) / span))
+
+    dominated = [int(i) for i, q in enumerate(sweep) if np.all(q <= point) and np.any(q < point)]
+    d_sweep = [distance(q) for q in sweep]
+    d = distance(point)
+    holds = bool(np.isfinite(point).all() and not dominated and d < min(d_sweep))
+    return {"dominated_by": dominated, "distance": d, "sweep_distances": d_sweep, "holds": holds}
 
 
-def run_transport(quick: bool = False, random_state: int = 0) -> ExperimentResult:
+def tradeoff_claim(mi: dict, sweep: list[dict], who: str = "MI") -> Claim:
+    """The report's claim on MI against the sweep (see the module docstring)."""
+    axes = ("placement_error_m", "carry_peak_force_N")
+    failed = mi["diverged"] or any(p["diverged"] for p in sweep)
+    at = tradeoff([mi[a] for a in axes], [[p[a] for a in axes] for p in sweep])
+    i = int(np.argmin(at["sweep_distances"]))
+    nearest = sweep[i]
+    measured = (
+        f"{who}: {mi['placement_error_m'] * 1e3:.1f} mm, {mi['carry_peak_force_N']:.1f} N, "
+        f"distance {at['distance']:.2f}; nearest sweep point k = {nearest['stiffness']:.0f} "
+        f"1/s²: {nearest['placement_error_m'] * 1e3:.1f} mm, "
+        f"{nearest['carry_peak_force_N']:.1f} N, distance {at['sweep_distances'][i]:.2f}"
+    )
+    if at["dominated_by"]:
+        ks = ", ".join(f"{sweep[j]['stiffness']:.0f}" for j in at["dominated_by"])
+        measured += f"; dominated by k = {ks}"
+    if failed:
+        measured += "; a run failed"
+    return Claim(
+        f"{who} is stiff where the demonstrations agree and compliant where they vary: no "
+        f"constant impedance of the sweep ({len(sweep)} stiffnesses over the range {who} used, "
+        "critically damped) has both a smaller placement error of the robot's handle and a "
+        f"smaller carry peak force (means over the reproductions), and {who} is nearer the "
+        "utopia point than every sweep point",
+        measured,
+        at["holds"] and not failed,
+    )
+
+
+def failure_claim(scores: dict, n_runs: int, who: str = "MI") -> Claim:
+    """No run of ``who`` failed; ``scores`` as :func:`aggregate` gives them."""
+    return Claim(
+        f"{who}'s reproductions do not fail (the object stays within "
+        f"{DEFAULT_LIMITS.max_deviation_m:g} m of its plan, grasp forces stay below "
+        f"{DEFAULT_LIMITS.max_force_N:g} N)",
+        "; ".join(scores["failure"]) if scores["diverged"] else f"{n_runs} of {n_runs} completed",
+        not scores["diverged"],
+    )
+
+
+def arm_claim(arm: dict) -> Claim:
+    """MI on the LWR4+: no run fails and the handle is placed within the tolerance."""
+    worst = arm["worst"]["placement_error_m"]
+    measured = f"worst {worst * 1e3:.1f} mm; carry peak force {arm['carry_peak_force_N']:.1f} N"
+    if arm["diverged"]:
+        measured += "; failed: " + "; ".join(arm["failure"])
+    return Claim(
+        "On the LWR4+ (MI acceleration through the operational-space law, f from the wrist "
+        "sensor) no reproduction fails and the robot's handle is placed within "
+        f"{ARM_PLACEMENT_TOLERANCE * 1e3:g} mm of its target in every one",
+        measured,
+        not arm["diverged"] and worst <= ARM_PLACEMENT_TOLERANCE,
+    )
+
+
+def sweep_stiffnesses(plans: list[MIPlan], n: int) -> np.ndarray:
+    """``n`` stiffnesses [1/s²], log-spaced from the smallest to the largest eigenvalue of the
+    symmetric part of K^P over all steps of all ``plans``."""
+    eig = np.concatenate(
+        [np.linalg.eigvalsh(0.5 * (p.KP + np.swapaxes(p.KP, 1, 2))) for p in plans]
+    )
+    return np.geomspace(max(float(eig.min()), 1e-3), float(eig.max()), n)
+
+
+def _simulate_task(task) -> TransportLog:
+    """One run of the task-space world; ``task`` = (scene, start, goal, controller, ζ̄,
+    partner) with the controller an :class:`MIPlan` or a constant stiffness [1/s²] (module
+    level, so that a process pool can run it)."""
+    scene, start, goal, spec, zeta_bar, partner = task
+    if isinstance(spec, MIPlan):
+        control = mi_controller(spec)
+    else:
+        control = impedance_controller(spec, zeta_bar, scene.dt)
+    return simulate(scene, start, goal, control, partner)
+
+
+def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> ExperimentResult:
     """Run the collaborative-transport experiment.
 
     Parameters
     ----------
     quick : bool
-        Fewer demonstrations and reproductions (≤ 60 s on a 2-core machine).
+        Fewer demonstrations and reproductions.
     random_state : int
         Seed of the demonstrations, the new poses and the partner's variability.
+    map_fn : callable
+        ``map``-like; runs the task-space simulations (every controller on every
+        reproduction), e.g. in parallel with :func:`compliant.parallel.parallel_map`.
 
     Returns
     -------
     ExperimentResult
-        ``name="transport"``; metrics ``mi``, ``stiff``, ``compliant`` (each
-        ``target_error_m``, ``peak_interaction_force_N``, ...), ``coupled`` (Eq. 5 with the
-        full covariance), ``gain_variability_correlation``, ``care_residual_max``,
-        ``plan_us_per_step``.
+        ``name="transport"``; metrics ``mi`` (scores of :func:`score_transport` averaged over
+        the reproductions, by :func:`aggregate`: ``placement_error_m``,
+        ``carry_peak_force_N``, ``carry_rms_force_N``, ``peak_force_N``,
+        ``unpredicted_peak_force_N``, ``object_error_m``, ..., ``worst``, ``diverged``,
+        ``failure``, ``per_reproduction``), ``sweep`` (a list, one entry per constant
+        stiffness: ``stiffness`` [1/s²], ``damping`` [1/s] and the same scores), ``tradeoff``
+        (:func:`tradeoff` of MI against the sweep), ``coupled`` (Eq. 5 with the full
+        covariance, first reproduction), ``gain_variability_correlation``,
+        ``care_residual_max``, ``plan_us_per_step``, ``arm``.
     """
     cfg = TransportSettings.quick() if quick else TransportSettings()
     rng = np.random.default_rng(random_state)
@@ -153,66 +269,71 @@ def run_transport(quick: bool = False, random_state: int = 0) -> ExperimentResul
         for _ in range(cfg.n_reproductions - 1)
     ]
     poses.append(extrapolation_poses())
+    partners = [random_variation(rng, end_error_std=cfg.partner_end_error) for _ in poses]
     mi = MinimalIntervention(dim=3, r=cfg.r, reg=MI_FLOORS, couple_force=False)
     coupled = MinimalIntervention(dim=3, r=cfg.r, reg=MI_FLOORS, couple_force=True)
 
-    runs, plan_time, plan_steps, residuals, corr_std, corr_kp = [], 0.0, 0, [], [], []
-    for n, (start, goal) in enumerate(progress(poses, "transport reproductions")):
+    runs, plan_time, plan_steps = [], 0.0, 0
+    for start, goal in poses:
         zeta_bar, cov = reference(model, scene, start, goal)
         tic = time.perf_counter()
         plan = mi.plan(zeta_bar, cov, scene.dt)
         plan_time += time.perf_counter() - tic
         plan_steps += len(zeta_bar)
-        residuals.append(float(plan.residual.max()))
-        sym = 0.5 * (plan.KP + np.swapaxes(plan.KP, 1, 2))
-        eig = np.linalg.eigvalsh(sym)
-        k_stiff, k_compliant = float(eig.max()), float(eig.min())
-        partner = random_variation(rng, end_error_std=cfg.partner_end_error)
-        logs = {
-            "mi": simulate(scene, start, goal, mi_controller(plan), partner),
-            "stiff": simulate(
-                scene, start, goal, impedance_controller(k_stiff, zeta_bar, scene.dt), partner
-            ),
-            "compliant": simulate(
-                scene, start, goal, impedance_controller(k_compliant, zeta_bar, scene.dt), partner
-            ),
-        }
-        if n == 0:  # Eq. 5 verbatim, once: it diverges with a rigid grasp (see MinimalIntervention)
-            full = coupled.plan(zeta_bar, cov, scene.dt)
-            logs["coupled"] = simulate(scene, start, goal, mi_controller(full), partner)
-            kf_full = float(np.linalg.eigvals(full.KF).real.max())
-        corr_std.append(np.sqrt(np.diagonal(cov[:, :3, :3], axis1=1, axis2=2)).ravel())
-        corr_kp.append(np.diagonal(plan.KP, axis1=1, axis2=2).ravel())
-        runs.append(
-            {
-                "start": start,
-                "goal": goal,
-                "zeta_bar": zeta_bar,
-                "cov": cov,
-                "plan": plan,
-                "logs": logs,
-                "k_stiff": k_stiff,
-                "k_compliant": k_compliant,
-                "partner": partner,
-                "scores": {k: score_run(v, zeta_bar, goal) for k, v in logs.items()},
-            }
-        )
+        runs.append({"start": start, "goal": goal, "zeta_bar": zeta_bar, "cov": cov, "plan": plan})
+    stiffnesses = sweep_stiffnesses([r["plan"] for r in runs], cfg.n_sweep)
 
-    def worst(controller: str, key: str) -> float:
-        return max(r["scores"][controller][key] for r in runs if controller in r["scores"])
-
-    rho = float(spearmanr(np.concatenate(corr_std), np.concatenate(corr_kp)).statistic)
-    metrics = {
-        name: {
-            "target_error_m": worst(name, "target_error_m"),
-            "peak_interaction_force_N": worst(name, "peak_interaction_force_N"),
-            "per_reproduction": [r["scores"][name] for r in runs],
+    tasks, keys = [], []
+    for n, (run, partner) in enumerate(zip(runs, partners, strict=True)):
+        # Eq. 5 verbatim: it can make the rigid grasp diverge (see MinimalIntervention).
+        full = coupled.plan(run["zeta_bar"], run["cov"], scene.dt)
+        run.update(partner=partner, kf_max_coupled=float(np.linalg.eigvals(full.KF).real.max()))
+        specs = {"mi": run["plan"], "coupled": full}
+        specs.update({f"k{j}": float(k) for j, k in enumerate(stiffnesses)})
+        for name, spec in specs.items():
+            tasks.append((scene, run["start"], run["goal"], spec, run["zeta_bar"], partner))
+            keys.append((n, name))
+    logs = list(map_fn(_simulate_task, progress(tasks, "transport runs")))
+    for (n, name), log in zip(keys, logs, strict=True):
+        runs[n].setdefault("logs", {})[name] = log
+    for run in runs:
+        run["scores"] = {
+            k: score_transport(v, scene, run["goal"], run["zeta_bar"])
+            for k, v in run["logs"].items()
         }
-        for name in ("mi", "stiff", "compliant")
+
+    metrics = {"mi": aggregate([r["scores"]["mi"] for r in runs])}
+    metrics["mi"]["per_reproduction"] = [r["scores"]["mi"] for r in runs]
+    metrics["sweep"] = [
+        {
+            "stiffness": float(k),
+            "damping": float(2.0 * np.sqrt(k)),
+            **aggregate([r["scores"][f"k{j}"] for r in runs]),
+        }
+        for j, k in enumerate(stiffnesses)
+    ]
+    axes = ("placement_error_m", "carry_peak_force_N")
+    metrics["tradeoff"] = tradeoff(
+        [metrics["mi"][a] for a in axes], [[p[a] for a in axes] for p in metrics["sweep"]]
+    )
+    kf_full = max(r["kf_max_coupled"] for r in runs)
+    metrics["coupled"] = {
+        **aggregate([r["scores"]["coupled"] for r in runs]),
+        "failed_reproductions": [
+            i for i, r in enumerate(runs) if r["scores"]["coupled"]["diverged"]
+        ],
+        "kf_max_eigenvalue": kf_full,
     }
-    metrics["stiff"]["stiffness"] = [r["k_stiff"] for r in runs]
-    metrics["compliant"]["stiffness"] = [r["k_compliant"] for r in runs]
-    metrics["coupled"] = {**runs[0]["scores"]["coupled"], "kf_max_eigenvalue": kf_full}
+
+    residuals = [float(r["plan"].residual.max()) for r in runs]
+    rho = float(
+        spearmanr(
+            np.concatenate(
+                [np.sqrt(np.diagonal(r["cov"][:, :3, :3], axis1=1, axis2=2)).ravel() for r in runs]
+            ),
+            np.concatenate([np.diagonal(r["plan"].KP, axis1=1, axis2=2).ravel() for r in runs]),
+        ).statistic
+    )
     metrics.update(
         {
             "gain_variability_correlation": rho,
@@ -228,36 +349,18 @@ def run_transport(quick: bool = False, random_state: int = 0) -> ExperimentResul
     )
     # The same reproductions with the simulated LWR4+ as the robot (report §1.3 on an arm).
     metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick)
-    arm_err = metrics["arm"]["target_error_m"]
-    mi_err, mi_f = metrics["mi"]["target_error_m"], metrics["mi"]["peak_interaction_force_N"]
+    arm = metrics["arm"]
     claims = [
+        tradeoff_claim(metrics["mi"], metrics["sweep"]),
+        failure_claim(metrics["mi"], len(runs)),
+        arm_claim(arm),
+    ]
+    checks = [
         Claim(
-            "MI brings the object within 0.02 m of the target in every reproduction, "
-            "the extrapolation included",
-            f"{mi_err * 1000:.1f} mm (worst)",
-            mi_err <= 0.02,
-        ),
-        Claim(
-            "MI's peak interaction force is below the constant stiff baseline's",
-            f"{mi_f:.1f} N vs {metrics['stiff']['peak_interaction_force_N']:.1f} N",
-            mi_f < metrics["stiff"]["peak_interaction_force_N"],
-        ),
-        Claim(
-            "MI's target error is below the constant compliant baseline's",
-            f"{mi_err * 1000:.1f} mm vs {metrics['compliant']['target_error_m'] * 1000:.1f} mm",
-            mi_err < metrics["compliant"]["target_error_m"],
-        ),
-        Claim(
-            "The stiffness follows the variability: Spearman ρ(σ_x, diag K^P) ≤ −0.5",
+            "The stiffness follows the variability: Spearman ρ(σ_x, diag K^P) ≤ −0.5 (Q_t = "
+            "Σ̂_t⁻¹ makes this so unless the solver or the floors are wrong)",
             f"ρ = {rho:.2f}",
             rho <= -0.5,
-        ),
-        Claim(
-            "On the LWR4+ (MI acceleration through the operational-space law, f from the wrist "
-            "sensor) the object ends within 0.03 m of the target in every reproduction",
-            f"{arm_err * 1000:.1f} mm (worst), peak interaction force "
-            f"{metrics['arm']['peak_interaction_force_N']:.1f} N",
-            arm_err <= 0.03,
         ),
         Claim(
             "The Riccati equation is solved to a relative residual ≤ 1e-9",
@@ -265,6 +368,7 @@ def run_transport(quick: bool = False, random_state: int = 0) -> ExperimentResul
             max(residuals) <= 1e-9,
         ),
     ]
+    sweep = metrics["sweep"]
     summary = (
         f"{cfg.n_demos} kinesthetic demonstrations of a {scene.object_mass:g} kg object carried "
         f"with a simulated partner, TP-GMM with K = {cfg.n_components} in the initial and target "
@@ -272,20 +376,31 @@ def run_transport(quick: bool = False, random_state: int = 0) -> ExperimentResul
         f"range) with the partner following its own plan (path bump, placement error "
         f"σ = {cfg.partner_end_error * 1000:.0f} mm). MI gains from Eq. 4–9 with R = "
         f"{cfg.r:g} I; the kinematic–force cross-covariance is left out of Q_t "
-        f"(couple_force=False) because Eq. 5 verbatim gives force gains with eigenvalues up to "
-        f"{kf_full:.1f}, which make the rigid grasp diverge "
-        f"(diverged: {metrics['coupled']['diverged']}). Baselines: constant stiffness at the "
-        f"largest and smallest K^P eigenvalue MI used, damping √(2k), the same feed-forward of "
-        f"the reference's acceleration and expected force. Interaction force = |f − f̄|, the "
-        f"sensed force at the robot's grasp that the demonstrations did not predict. On the "
-        f"arm (MuJoCo LWR4+, base at {metrics['arm']['base_position_m']} m) MI's command u + f "
-        f"is a desired acceleration of the grip point, realised by the operational-space law; "
-        f"the object is a free 4 kg body on a table and f comes from the wrist F/T sensor."
+        f"(couple_force=False): Eq. 5 verbatim gives force gains with eigenvalues up to "
+        f"{kf_full:.1f}"
+        + f"; it failed in {len(metrics['coupled']['failed_reproductions'])} of {len(runs)} "
+        "reproductions"
+        + (
+            ": " + "; ".join(metrics["coupled"]["failure"])
+            if metrics["coupled"]["diverged"]
+            else ""
+        )
+        + f". Baselines: {len(sweep)} constant impedances k = {sweep[0]['stiffness']:.0f} … "
+        f"{sweep[-1]['stiffness']:.0f} 1/s² (log-spaced over the eigenvalues of K^P that MI "
+        "used), damping 2√k, the same feed-forward of the reference's acceleration and expected "
+        "force. Placement error = distance of the robot's handle from its place at the goal "
+        "pose, just before release; carry peak force = largest magnitude of the force at the "
+        "robot's grasp between lift-off and placement (it includes the robot's share of the "
+        "weight); unpredicted force = ‖f − f̄‖. On the arm (MuJoCo LWR4+, base at "
+        f"{arm['base_position_m']} m) MI's command u + f is a desired acceleration of the grip "
+        "point, realised by the operational-space law; the object is a free 4 kg body on a "
+        "table and f comes from the wrist F/T sensor."
     )
     return ExperimentResult(
         "transport",
         metrics,
         claims,
+        checks=checks,
         data={
             "demos": demos,
             "demo_poses": demo_poses,

@@ -8,7 +8,7 @@ import numpy as np
 from compliant.experiments import ExperimentResult
 from compliant.sim.transport import handle_points
 
-_COLORS = {"mi": "C0", "stiff": "C3", "compliant": "C2", "coupled": "C7"}
+_COLORS = {"mi": "C0", "coupled": "C7"}
 
 
 def _object_outline(ax, scene, pose, color, style="-"):
@@ -84,24 +84,64 @@ def figure_gains(result: ExperimentResult, index: int = 0):
 
 
 def figure_forces(result: ExperimentResult, index: int = 0):
-    """Unexpected interaction force |f − f̄| over time for the three controllers."""
+    """Force at the robot's grasp over time: MI and the stiffest and softest sweep points."""
     run = result.data["runs"][index]
-    zeta_bar = run["zeta_bar"]
+    sweep = result.metrics["sweep"]
+    last = f"k{len(sweep) - 1}"
+    shown = {
+        "mi": ("MI", "C0"),
+        "k0": (f"constant k = {sweep[0]['stiffness']:.0f} 1/s²", "C2"),
+        last: (f"constant k = {sweep[-1]['stiffness']:.0f} 1/s²", "C3"),
+    }
+    scene = result.data["scene"]
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for name, log in run["logs"].items():
+    for name, (label, color) in shown.items():
+        log = run["logs"][name]
         if log.diverged:
-            continue
-        ax.plot(
-            log.t,
-            np.linalg.norm(log.f - zeta_bar[:, 6:9], axis=1),
-            color=_COLORS[name],
-            label=name,
-            lw=1,
-        )
+            label += " (failed)"
+        ax.plot(log.t, np.linalg.norm(log.f, axis=1), color=color, label=label, lw=1)
+    for t in (scene.t_lift, scene.t_place):
+        ax.axvline(t, color="0.6", lw=0.8, ls=":")
     ax.set(
         xlabel="t [s]",
-        ylabel="|f − f̄| [N]",
-        title="Interaction force not predicted by the demonstrations",
+        ylabel="‖f‖ [N]",
+        title="Force at the robot's grasp (dotted: lift-off and placement)",
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def figure_tradeoff(result: ExperimentResult):
+    """MI against the sweep of constant impedances: placement error vs carry peak force."""
+    m = result.metrics
+    sweep = m["sweep"]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    px = [p["placement_error_m"] * 1e3 for p in sweep]
+    py = [p["carry_peak_force_N"] for p in sweep]
+    ax.plot(px, py, "o-", color="0.45", label="constant impedance (2√k damping)")
+    for p, x, y in zip(sweep, px, py, strict=True):
+        ax.annotate(
+            f"{p['stiffness']:.0f}",
+            (x, y),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=7,
+            color="0.35",
+        )
+    ax.plot(min(px), min(py), "*", color="C2", ms=12, label="utopia point (best of the sweep)")
+    ax.plot(
+        m["mi"]["placement_error_m"] * 1e3,
+        m["mi"]["carry_peak_force_N"],
+        "o",
+        color="C0",
+        ms=9,
+        label="minimal intervention",
+    )
+    ax.set(
+        xlabel="placement error of the robot's handle [mm] (mean over reproductions)",
+        ylabel="carry peak force at the robot's grasp [N]",
+        title="Accuracy where the demonstrations agree vs compliance where they vary",
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -113,5 +153,6 @@ def figures(result: ExperimentResult) -> dict:
     return {
         "fig1_paths": figure_paths(result),
         "fig2_gains": figure_gains(result),
-        "interaction_forces": figure_forces(result),
+        "grasp_forces": figure_forces(result),
+        "tradeoff": figure_tradeoff(result),
     }

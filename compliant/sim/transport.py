@@ -14,6 +14,7 @@ unilateral spring–damper with viscous friction.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from compliant.checks import as_float_array, as_generator
 from compliant.data import Demonstration, DemoSet, Frame
+from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, failure_reasons
 
 GRAVITY = 9.81  # m/s²
 
@@ -181,8 +183,9 @@ class TransportLog:
     grasp [N]; u : (T, 3) robot input [m/s²]; object_position : (T, 3) [m]; object_yaw : (T,)
     [rad]; partner : (T, 3) partner's hand [m]; partner_force : (T, 3) force on the partner's
     hand from its grasp [N]; grasped : (T, 2) bool, robot and partner grasp closed;
-    diverged : True if the run was stopped because the state left a 10 m box (the rows after
-    that step stay zero).
+    failure : list of str, why the run failed (:mod:`compliant.sim.failure`), empty if it did
+    not; diverged : ``bool(failure)``; steps : rows recorded. A run that left a 10 m box or
+    became non-finite was stopped there: ``steps < T`` and the rows after it stay zero.
     """
 
     t: np.ndarray
@@ -196,6 +199,8 @@ class TransportLog:
     partner_force: np.ndarray
     grasped: np.ndarray
     diverged: bool = False
+    failure: list[str] = field(default_factory=list)
+    steps: int = 0
 
     @classmethod
     def zeros(cls, t: np.ndarray, **extra):
@@ -244,6 +249,7 @@ def simulate(
     controller: Controller,
     partner_variation: Variation | None = None,
     robot_start=None,
+    limits: FailureLimits = DEFAULT_LIMITS,
 ) -> TransportLog:
     """Run the cooperative transport once.
 
@@ -258,6 +264,9 @@ def simulate(
         The partner's own departure from the nominal plan (path bump, placement error, timing).
     robot_start : array_like, shape (3,), optional
         Where the robot hand starts at rest [m]; its pre-grasp pose by default.
+    limits : FailureLimits
+        When the run counts as failed: the object leaving its planned path (the partner's
+        plan, bump included) or a grasp force past the bound (see :func:`judge`).
 
     Returns
     -------
@@ -281,12 +290,14 @@ def simulate(
     grip = [np.zeros(3), np.zeros(3)]
     weight = np.array([0.0, 0.0, -scene.object_mass * GRAVITY])
     kg, dg = scene.grasp_stiffness, scene.grasp_damping
+    stopped, done = "", 0
+    zero = np.zeros(3)
     for i in range(n):
-        c, s = np.cos(yaw), np.sin(yaw)
-        axis = np.array([c, s, 0.0])
-        rates = w * np.array([-s, c, 0.0])  # d(axis)/dt
-        r_rob, r_par = -scene.handle_offset * axis, scene.handle_offset * axis
-        hr, hp = p + r_rob, p + r_par
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        r_par = scene.handle_offset * R[:, 0]
+        rates = w * R[:, 1]  # d(axis)/dt
+        hr, hp = p - r_par, p + r_par
         hr_v, hp_v = pv - scene.handle_offset * rates, pv + scene.handle_offset * rates
         grasp_window = scene.t_grasp <= t[i] < scene.t_release
         for j, (hand, handle) in enumerate(((x, hr), (h, hp))):
@@ -296,25 +307,26 @@ def simulate(
                 # The hand grips the handle where it touches it: the spring's rest offset is
                 # the offset at closing, expressed in the object frame so that it turns along.
                 closed[j] = True
-                grip[j] = rot_z(yaw).T @ (hand - handle)
+                grip[j] = R.T @ (hand - handle)
+        # Grasp springs between each hand and its gripped point (anchored in the object frame).
+        f, fh, a_rob, a_par = zero, zero, zero, zero
         if closed[0]:
-            anchor = rot_z(yaw) @ grip[0]
+            anchor = R @ grip[0]
+            a_rob = anchor - r_par
             f = kg * (hr + anchor - x) + dg * (
                 hr_v + w * np.array([-anchor[1], anchor[0], 0.0]) - v
             )
-        else:
-            f = np.zeros(3)
         if closed[1]:
-            anchor = rot_z(yaw) @ grip[1]
+            anchor = R @ grip[1]
+            a_par = anchor + r_par
             fh = kg * (hp + anchor - h) + dg * (
                 hp_v + w * np.array([-anchor[1], anchor[0], 0.0]) - hv
             )
-        else:
-            fh = np.zeros(3)
 
         if not (np.all(np.isfinite(x)) and np.abs(x).max() < 10.0 and np.abs(p).max() < 10.0):
-            log.diverged = True
+            stopped = f"stopped at t = {t[i]:.3f} s: the state left a 10 m box or became non-finite"
             break
+        done = i + 1
         u = np.asarray(controller(i, x, v, f), dtype=float)
         log.x[i], log.dx[i], log.f[i], log.u[i] = x, v, f, u
         log.object_position[i], log.object_yaw[i] = p, yaw
@@ -323,10 +335,8 @@ def simulate(
 
         # Object: grasp reactions, weight, table support and friction.
         force = weight - f - fh
-        torque = (
-            np.cross(r_rob + rot_z(yaw) @ grip[0], -f)[2]
-            + np.cross(r_par + rot_z(yaw) @ grip[1], -fh)[2]
-        )
+        # z of (lever × reaction) for each grasp; the reactions on the object are −f, −fh.
+        torque = (a_rob[1] * f[0] - a_rob[0] * f[1]) + (a_par[1] * fh[0] - a_par[0] * fh[1])
         depth = scene.table_height - p[2]
         if depth > 0:
             normal = max(0.0, scene.table_stiffness * depth - scene.table_damping * pv[2])
@@ -349,7 +359,26 @@ def simulate(
         p = p + dt * pv
         w = w + dt * torque / scene.yaw_inertia
         yaw = yaw + dt * w
+    log.steps = done
+    log.failure = judge(log, object_plan(scene, start, goal, var)[0], done, limits)
+    if stopped:
+        log.failure.insert(0, stopped)
+    log.diverged = bool(log.failure)
     return log
+
+
+def judge(log: TransportLog, object_path: np.ndarray, done: int, limits: FailureLimits):
+    """Why the first ``done`` rows of ``log`` make a failed run (empty list if they do not):
+    the object farther than ``limits.max_deviation_m`` from ``object_path`` (T, 3) [m], or a
+    grasp force, the robot's or the partner's, above ``limits.max_force_N``."""
+    if not done:
+        return []
+    deviation = np.linalg.norm(log.object_position[:done] - object_path[:done], axis=1).max()
+    forces = np.concatenate([log.f[:done], log.partner_force[:done]])
+    return [f"the object {r}" for r in failure_reasons(limits, deviation_m=float(deviation))] + [
+        f"a grasp: {r}"
+        for r in failure_reasons(limits, peak_force_N=float(np.linalg.norm(forces, axis=1).max()))
+    ]
 
 
 def teacher(scene: TransportScene, start: Pose, goal: Pose, variation: Variation) -> Controller:
