@@ -219,3 +219,15 @@ def test_metrics_json_and_figures_are_written(run, tmp_path):
     assert saved["realtime_factor"] == pytest.approx(1e3 / saved["control_us_per_step"])
     for stem in figs:
         assert (folder / f"{stem}.png").stat().st_size > 10_000
+
+
+def test_runs_are_judged_by_the_stated_limits(seds):
+    """With a 1 mm bound on the flange's distance from its reference, the variable arm's
+    14 mm lag is a failure: the experiment is diverged and none of its claims holds."""
+    from compliant.sim.failure import FailureLimits
+
+    strict = FailureLimits(max_deviation_m=1e-3)
+    metrics, _ = run_stiffness_on_arm(seds, arm_stiffness_map(), quick=True, limits=strict)
+    assert metrics["diverged"] and metrics["variable"]["diverged"]
+    assert any("the flange left its plan" in r for r in metrics["variable"]["failure"])
+    assert not any(c.holds for c in arm_claims(metrics))
