@@ -355,6 +355,17 @@ def test_output_written_before_manifests_is_recognised_by_its_files(tmp_path):
     assert not written_by_compliant(manifested)
 
 
+def test_an_output_folder_given_through_a_link_is_written_where_it_points(experiments, tmp_path):
+    real = tmp_path / "disk" / "results"
+    real.mkdir(parents=True)
+    link = tmp_path / "out"
+    os.symlink(real, link)
+    assert main(["reproduce", "all", "--out", str(link)]) == 0
+    assert main(["reproduce", "all", "--out", str(link)]) == 0
+    assert link.is_symlink() and (real / "transport" / "metrics.json").is_file()
+    assert leftovers(real) == [] and leftovers(link) == []
+
+
 def test_output_folders_get_ordinary_permissions(experiments, tmp_path):
     out = tmp_path / "out"
     assert main(["reproduce", "transport", "--out", str(out)]) == 0
