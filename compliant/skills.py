@@ -713,7 +713,8 @@ def _failure_sentence(reasons: list[str]) -> str:
     """The summary's account of a failed run (empty for a run that did not fail)."""
     if not reasons:
         return ""
-    return " THE RUN FAILED (diverged), so no claim holds: " + "; ".join(reasons) + "."
+    why = "; ".join(reasons)
+    return f" THE RUN FAILED (diverged: true), and the claims of a failed run do not hold: {why}."
 
 
 # -------------------------------------------------------------------- TP-GMM on the arm
