@@ -22,7 +22,7 @@ from compliant.models import DMP, GMM, SEDS, TPGMM
 from compliant.models.initialization import INITS
 from compliant.models.seds import OBJECTIVES
 from compliant.report import (
-    REPRODUCE_ENTRIES,
+    SUMMARY_FILES,
     result_lines,
     run_record,
     staged_output,
@@ -447,7 +447,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     names = list(experiments) if args.experiment == "all" else [args.experiment]
     run = _run_record(args, args.seed)
     results, durations = [], {}
-    with staged_output(args.out, REPRODUCE_ENTRIES) as stage:
+    # The output folder holds one reproduction: all its experiments' folders and summary are
+    # replaced, whichever of them this run writes.
+    with staged_output(args.out, (*EXPERIMENTS, *SUMMARY_FILES)) as stage:
         for name in names:
             run_experiment, figures = experiments[name]
             start = time.perf_counter()

@@ -4,7 +4,8 @@ summary ``report.md`` and ``report.html`` of a reproduction; and the output fold
 Output folders (:func:`staged_output`): a command writes its whole run into a temporary folder
 beside the output and moves it into place only when complete, so an interrupted or failed run
 leaves the previous output untouched and no partial folder. Each command owns some entries of
-the output folder (:data:`REPRODUCE_ENTRIES`, ``simulate/``, ``lasa/``), and its next run
+the output folder (``reproduce`` its experiments' folders and :data:`SUMMARY_FILES`,
+``simulate`` ``simulate/``, ``bench lasa`` ``lasa/``), and its next run
 replaces all of them as a whole: a folder never holds results of two runs of one command, and a
 summary never speaks of experiments of another run. An entry compliant did not write (a user's
 file, a folder holding a file compliant did not put there) is refused, never deleted.
@@ -32,8 +33,8 @@ from compliant import __version__
 from compliant.data.io import atomic_open
 from compliant.experiments import Claim, ExperimentResult
 
-#: What a reproduction owns in its output folder: one folder per experiment and the summary.
-REPRODUCE_ENTRIES = ("transport", "stiffness", "nullspace", "report.md", "report.html")
+#: The summary of a reproduction in its output folder (beside one folder per experiment).
+SUMMARY_FILES = ("report.md", "report.html")
 
 #: The list of files compliant wrote into an output entry (moved with it, read on replacing).
 MANIFEST = ".compliant-files.json"
@@ -44,7 +45,7 @@ SUMMARY_MARKERS = {
     "report.html": "<!DOCTYPE html><html><head><meta charset='utf-8'><title>compliant report",
 }
 
-#: Files of an entry written before the manifest existed (compliant 0.1.0 and earlier).
+#: The only files of an entry compliant wrote before it wrote manifests.
 _LEGACY_FILES = ("metrics.json", "report.md")
 _LEGACY_SUFFIXES = (".png", ".gif")
 
