@@ -176,7 +176,9 @@ def test_a_push_that_blows_the_simulation_up_is_a_failed_run(worked_example, tmp
 
 def test_the_bundled_transport_example_fitted_as_a_tpgmm_is_a_failed_run(tmp_path, capsys):
     """The kinematic stand-in of examples/transport_demos.csv drives the arm past its joint
-    limits with its motors saturated: the run is reported failed (exit 1), not fine."""
+    limits with its motors saturated: the run is reported failed (exit 1), not fine. (When
+    the example file is replaced by physically recorded demonstrations, this test needs a
+    model built to fail instead.)"""
     model, out = tmp_path / "tp.npz", tmp_path / "out"
     data = ROOT / "examples" / "transport_demos.csv"
     assert main(["fit", "tpgmm", str(data), "-k", "6", "--out", str(model)]) == 0
