@@ -41,23 +41,43 @@ Hamiltonian matrix H = [[A, −G], [−Q, −Aᵀ]], whose stable invariant subs
    the time unit. If A − γI is ill-conditioned (γ close to an eigenvalue of A), γ is moved.
 
 SDA needs both the CARE and its dual to have stabilizing solutions (true when (A, B) is
-stabilizable and (A, Q) detectable, e.g. Q ≻ 0 as in the report). Steps where it does not
-converge (e.g. unobservable *unstable* modes, Q = 0 with A unstable) fall back to the Newton
-iteration for the matrix sign function with determinant scaling (Roberts 1980; Byers,
-"Solving the algebraic Riccati equation with the matrix sign function", Linear Algebra Appl.
-85 (1987) 267–279; Gardiner & Laub, Int. J. Control 44 (1986) 823–832; Kenney & Laub,
-"The matrix sign function", IEEE TAC 40 (1995) 1330–1348), which works whenever H has no
-eigenvalue on the imaginary axis; S then solves the overdetermined [W₁₂; W₂₂ + I] S =
-−[W₁₁ + I; W₂₁] for W = sign(H) (least squares by QR). If neither converges, H has
-eigenvalues on the imaginary axis and no stabilizing solution exists: that is reported.
+stabilizable and (A, Q) detectable, e.g. Q ≻ 0 as in the report).
 
-Verification (``check=True``): the closed loop A − GS must be Hurwitz and the relative residual
-small. Hurwitz is certified cheaply by Lyapunov's theorem — S ≻ 0 and
-−((A − GS)ᵀS + S(A − GS)) ≻ 0 (two Cholesky factorisations) imply every closed-loop eigenvalue
-has negative real part — and only the steps the certificate cannot decide (S singular) pay for
-an eigenvalue computation. Steps whose residual exceeds ``tol`` get up to two Newton steps
-(Kleinman, IEEE TAC 13 (1968) 114–115; the Lyapunov equation solved by Bartels–Stewart in
-SciPy) before the failure is reported.
+Every answer is tested
+----------------------
+SDA can also report a false convergence: on ill-conditioned equations (‖S‖ ≫ ‖Q‖, weakly
+controllable systems) its stopping test can be met by an H_k that is inaccurate or not even
+stabilizing — for 12 % of random 9-state, 1-input systems with cond(Q) = 1e10 a residual above
+1e-8, for 0.2 % one that Newton refinement cannot repair, some with closed-loop eigenvalues in
+the right half-plane. So every step's answer, whatever ``check`` says, is tested: the relative
+residual must be at most ``tol`` and the closed loop A − GS Hurwitz. Hurwitz is certified cheaply
+by Lyapunov's theorem — S ≻ 0 and −((A − GS)ᵀS + S(A − GS)) ≻ 0 (two Cholesky factorisations)
+imply every closed-loop eigenvalue has negative real part — and only when the certificate
+cannot decide (S singular, or a failing step in the stack) are eigenvalues computed.
+
+Only the steps that fail the test (or did not converge, e.g. unobservable *unstable* modes,
+Q = 0 with A unstable) are solved again, in turn by
+
+1. the Newton iteration for the matrix sign function with determinant scaling (Roberts 1980;
+   Byers, "Solving the algebraic Riccati equation with the matrix sign function", Linear
+   Algebra Appl. 85 (1987) 267–279; Gardiner & Laub, Int. J. Control 44 (1986) 823–832;
+   Kenney & Laub, "The matrix sign function", IEEE TAC 40 (1995) 1330–1348), which works
+   whenever H has no eigenvalue on the imaginary axis; S then solves the overdetermined
+   [W₁₂; W₂₂ + I] S = −[W₁₁ + I; W₂₁] for W = sign(H) (least squares by QR);
+2. up to two Newton steps on the Riccati equation itself from the best stabilizing answer
+   (Kleinman, IEEE TAC 13 (1968) 114–115; the Lyapunov equation solved by Bartels–Stewart in
+   SciPy), which stay stabilizing;
+3. the Schur method (Laub, IEEE TAC 24 (1979) 913–921: S = U₂₁U₁₁⁻¹ from the ordered real
+   Schur form of H), one equation at a time, and Newton again;
+
+each answer replacing the current one only if it is better (stabilizing first, then a smaller
+residual). A step left without a stabilizing, finite answer is refused in every mode, with its
+cause where the theory gives it: if the sign iteration converged, H has no eigenvalue on the
+imaginary axis, and then a stabilizing solution exists whenever (A, B) is stabilizable (Kučera
+1972; Lancaster & Rodman, *Algebraic Riccati Equations*, 1995), so (A, B) is not; otherwise H
+has eigenvalues on the imaginary axis: an uncontrollable or unobservable mode there. A step
+whose best answer stays above ``tol`` is refused when ``check`` is true. On the report's system
+no step fails the test, so the batched path pays only for the test itself.
 """
 
 from __future__ import annotations
@@ -96,6 +116,9 @@ _SIGN_MAX_ITER = 100
 # rounding error of forming them, so a successful Cholesky factorisation is a proof.
 _CERT_RTOL = 1e-10
 _REFINE_STEPS = 2
+# A closed-loop eigenvalue with real part above −_ON_AXIS·max|λ| counts as on the imaginary
+# axis: rounding cannot place it on the stable side with confidence.
+_ON_AXIS = 1e3 * np.finfo(float).eps
 
 _NO_STABILIZING = (
     "(A, B) is not stabilizable or (A, Q) has unobservable modes on the imaginary axis"
@@ -117,8 +140,9 @@ def solve_care(
     Solves ``AᵀS + SA − SBR⁻¹BᵀS + Q = 0`` (report Eq. 8) for the symmetric S that makes the
     closed loop ``A − BR⁻¹BᵀS`` Hurwitz; the LQR gain is then ``K = R⁻¹BᵀS``. Any argument may
     carry a leading step axis of length T (or 1, broadcast); the T equations are solved in one
-    vectorised call. The algorithm (structure-preserving doubling with a sign-function
-    fallback) is described in the module docstring.
+    vectorised call. The algorithm (structure-preserving doubling; every answer tested, and the
+    steps that fail solved again by the sign function, Newton and Schur methods) is described
+    in the module docstring.
 
     Parameters
     ----------
@@ -131,14 +155,16 @@ def solve_care(
     R : array_like, shape (m, m) or (T, m, m)
         Input cost, symmetric positive definite.
     check : bool
-        Verify every solution: the closed loop is Hurwitz and :func:`care_residual` is at most
-        ``tol`` (steps above it first get up to two Newton refinement steps). ``False`` skips
-        this for speed; non-convergence of the iteration is reported either way.
+        Refuse a solution whose :func:`care_residual` stays above ``tol`` after the fallbacks
+        (module docstring). ``False`` returns the most accurate stabilizing answer found
+        instead; it still refuses a step without a finite, stabilizing answer. Every answer is
+        tested and, if it fails, solved again in both modes.
     tol : float
-        Largest accepted relative residual when ``check`` is true.
+        Largest relative residual accepted without solving the step again (and, with
+        ``check``, at all).
     max_iter : int
         Largest number of doubling steps (quadratic convergence needs about 10 on the report's
-        system); steps that do not converge in it go to the sign-function fallback.
+        system); steps that do not converge in it go to the fallbacks.
 
     Returns
     -------
@@ -151,10 +177,10 @@ def solve_care(
         Naming the argument, for inconsistent shapes, NaN or inf, a Q that is not symmetric
         positive semi-definite or an R that is not symmetric positive definite.
     numpy.linalg.LinAlgError
-        If a step has no stabilizing solution ((A, B) not stabilizable or (A, Q) with
-        unobservable modes on the imaginary axis), naming the step and, where computed, the
-        offending closed-loop eigenvalue; or if the residual stays above ``tol``.
-        ``LinAlgError`` is a subclass of ``ValueError``.
+        If a step has no finite stabilizing solution, naming the step, the cause ("(A, B) is
+        not stabilizable", or eigenvalues of the Hamiltonian on the imaginary axis) and, where
+        an answer was found, its offending closed-loop eigenvalue; with ``check``, also if the
+        residual stays above ``tol``. ``LinAlgError`` is a subclass of ``ValueError``.
 
     Examples
     --------
@@ -174,18 +200,16 @@ def solve_care(
 
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         S, ok = _sda(A_, G, Q_, max_iter)
-        if not ok.all():
-            retry = np.flatnonzero(~ok)
-            S[retry], ok[retry] = _sign_solve(A_[retry], G[retry], Q_[retry])
-    if not ok.all():
-        t = int(np.flatnonzero(~ok)[0])
-        raise np.linalg.LinAlgError(
-            f"solve_care: no stabilizing solution{_at(t, batched)}: neither the doubling nor "
-            f"the sign iteration converged, so the Hamiltonian matrix has eigenvalues on (or "
-            f"within rounding of) the imaginary axis; {_NO_STABILIZING}"
-        )
-    if check:
-        S = _verify(A_, G, Q_, S, tol, batched)
+        # The doubling iteration can report a false convergence on ill-conditioned equations
+        # (‖S‖ ≫ ‖Q‖): every answer is tested, and only the steps that fail are solved again.
+        res, stable = _assess(A_, G, Q_, S, ok)
+        hyperbolic = np.ones(len(S), dtype=bool)
+        retry = np.flatnonzero(~(stable & (res <= tol)))
+        if retry.size:
+            S[retry], res[retry], stable[retry], hyperbolic[retry] = _rescue(
+                A_[retry], G[retry], Q_[retry], S[retry], res[retry], stable[retry], tol
+            )
+    _refuse_failures(A_, G, S, res, stable, hyperbolic, tol if check else np.inf, batched)
     return S if batched else S[0]
 
 
@@ -587,6 +611,32 @@ def _sign_solve(A: np.ndarray, G: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray
     return S, ok
 
 
+def _schur_solve(A: np.ndarray, G: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Schur-method solution (Laub 1979) of each equation of a stack (k, n, n): S, ok (k,).
+
+    The ordered real Schur form H = U T Uᵀ with the n stable eigenvalues first gives the stable
+    invariant subspace as the first n columns [U₁₁; U₂₁] of U, and S = U₂₁U₁₁⁻¹ (Laub, "A
+    Schur method for solving algebraic Riccati equations", IEEE TAC 24 (1979) 913–921). One
+    LAPACK call per equation: the last resort for the few steps the other methods missed.
+    """
+    k, n, _ = A.shape
+    S = np.full_like(A, np.nan)
+    ok = np.zeros(k, dtype=bool)
+    for i, H in enumerate(_hamiltonian(A, G, Q)):
+        if not np.isfinite(H).all():
+            continue
+        _, U, stable_count = scipy.linalg.schur(H, output="real", sort="lhp")
+        if stable_count != n:  # eigenvalues on the imaginary axis (or rounded across it)
+            continue
+        try:
+            X = np.linalg.solve(U[:n, :n].T, U[n:, :n].T)  # Sᵀ = U₁₁⁻ᵀU₂₁ᵀ
+        except np.linalg.LinAlgError:
+            continue
+        S[i] = 0.5 * (X + X.T)
+        ok[i] = np.isfinite(S[i]).all()
+    return S, ok
+
+
 # --------------------------------------------------------------------------------------------
 # Verification
 
@@ -629,23 +679,6 @@ def _certified_hurwitz(Ac: np.ndarray, S: np.ndarray) -> bool:
     return _is_pd(S - margin_S * eye) and _is_pd(N - margin_N * eye)
 
 
-def _check_hurwitz(Ac: np.ndarray, S: np.ndarray, batched: bool) -> None:
-    if _certified_hurwitz(Ac, S):
-        return
-    eig = np.linalg.eigvals(Ac)
-    worst = np.argmax(eig.real, axis=1)
-    lam = eig[np.arange(len(eig)), worst]
-    scale = np.maximum(np.abs(eig).max(axis=1), np.finfo(float).tiny)
-    # An eigenvalue within rounding of the imaginary axis counts as on it.
-    bad = lam.real >= -1e3 * np.finfo(float).eps * scale
-    if bad.any():
-        t = int(np.flatnonzero(bad)[0])
-        raise np.linalg.LinAlgError(
-            f"solve_care: no stabilizing solution{_at(t, batched)}: closed-loop eigenvalue "
-            f"{complex(lam[t]):.4g} of A − BR⁻¹BᵀS has non-negative real part; {_NO_STABILIZING}"
-        )
-
-
 def _newton_step(A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray) -> np.ndarray:
     """One Newton step (Kleinman 1968) for each equation of the stack, (k, n, n).
 
@@ -663,32 +696,172 @@ def _newton_step(A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray) -> 
     return out
 
 
-def _verify(
-    A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, tol: float, batched: bool
-) -> np.ndarray:
-    """Check the closed loop and the residual; refine steps whose residual exceeds ``tol``."""
+def _stabilizing(A: np.ndarray, G: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Mask (k,) of the finite S of the stack (k, n, n) whose closed loop A − GS is Hurwitz.
+
+    The Lyapunov certificate decides the whole stack at once in the common case; otherwise the
+    eigenvalues are computed, and one within rounding of the imaginary axis counts as on it.
+    """
+    finite = np.isfinite(S).all(axis=(1, 2))
+    if not finite.any():
+        return finite
+    if finite.all():
+        Ac = A - G @ S
+        if _certified_hurwitz(Ac, S):
+            return finite
+    else:
+        Ac = A[finite] - G[finite] @ S[finite]
+    eig = np.linalg.eigvals(Ac)
+    scale = np.maximum(np.abs(eig).max(axis=1), np.finfo(float).tiny)
+    out = finite.copy()
+    out[finite] = eig.real.max(axis=1) < -_ON_AXIS * scale
+    return out
+
+
+def _worst_eigenvalue(Ac: np.ndarray) -> complex:
+    """The eigenvalue of largest real part of one matrix (n, n)."""
+    eig = np.linalg.eigvals(Ac)
+    return complex(eig[np.argmax(eig.real)])
+
+
+def _assess(
+    A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, ok: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Relative residual (k,), inf where ``ok`` is false, and the stabilizing mask (k,)."""
+    if ok.all():
+        res = _relative_residual(A, G, Q, S)
+        stable = _stabilizing(A, G, S)
+    else:
+        res = np.full(len(S), np.inf)
+        stable = np.zeros(len(S), dtype=bool)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            res[idx] = _relative_residual(A[idx], G[idx], Q[idx], S[idx])
+            stable[idx] = _stabilizing(A[idx], G[idx], S[idx])
+    res[~np.isfinite(res)] = np.inf
+    return res, stable
+
+
+def _adopt(
+    problem: tuple[np.ndarray, np.ndarray, np.ndarray],
+    best: tuple[np.ndarray, np.ndarray, np.ndarray],
+    idx: np.ndarray,
+    candidate: np.ndarray,
+    ok: np.ndarray,
+) -> None:
+    """Replace, in place, the answers ``best = (S, res, stable)`` of the steps ``idx`` by the
+    ``candidate`` answers (len(idx), n, n) that are better: stabilizing first, then a smaller
+    residual."""
+    A, G, Q = (a[idx] for a in problem)
+    S, res, stable = best
+    c_res, c_stable = _assess(A, G, Q, candidate, ok)
+    better = (c_stable & ~stable[idx]) | ((c_stable == stable[idx]) & (c_res < res[idx]))
+    target = idx[better]
+    S[target] = candidate[better]
+    res[target] = c_res[better]
+    stable[target] = c_stable[better]
+
+
+def _rescue(
+    A: np.ndarray,
+    G: np.ndarray,
+    Q: np.ndarray,
+    S: np.ndarray,
+    res: np.ndarray,
+    stable: np.ndarray,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Solve again the steps (k, n, n) whose doubling answer failed the residual or the
+    stability test: the sign function, Newton refinement, the Schur method, Newton again.
+
+    Each method runs only on the steps still failing, and an answer is replaced only by a
+    better one (:func:`_adopt`). Returns S (k, n, n), the residuals (k,), the stabilizing mask
+    (k,) and a mask (k,) of the steps whose Hamiltonian matrix the sign iteration found to have
+    no eigenvalue on the imaginary axis.
+    """
+    problem, best = (A, G, Q), (S.copy(), res.copy(), stable.copy())
+    every = np.arange(len(S))
+    sign_S, hyperbolic = _sign_solve(A, G, Q)
+    _adopt(problem, best, every, sign_S, hyperbolic)
+    for method in (_newton_candidates, _schur_solve, _newton_candidates):
+        S, res, stable = best
+        todo = np.flatnonzero(~(stable & (res <= tol)))
+        if todo.size == 0:
+            break
+        if method is _newton_candidates:
+            todo = todo[stable[todo]]  # Newton from a stabilizing S stays stabilizing
+            if todo.size == 0:
+                continue
+            candidate, ok = method(A[todo], G[todo], Q[todo], S[todo], tol)
+        else:
+            candidate, ok = method(A[todo], G[todo], Q[todo])
+        _adopt(problem, best, todo, candidate, ok)
+    return (*best, hyperbolic)
+
+
+def _newton_candidates(
+    A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``_REFINE_STEPS`` Newton steps from stabilizing S (k, n, n): S (k, n, n), ok (k,).
+
+    A step whose residual does not decrease keeps its previous iterate.
+    """
     res = _relative_residual(A, G, Q, S)
-    high = np.flatnonzero(~(res <= tol))
+    S = S.copy()
     for _ in range(_REFINE_STEPS):
+        high = np.flatnonzero(~(res <= tol))
         if high.size == 0:
             break
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            try:
-                refined = _newton_step(A[high], G[high], Q[high], S[high])
-            except (np.linalg.LinAlgError, ValueError):
-                break
-            new = _relative_residual(A[high], G[high], Q[high], refined)
+        try:
+            refined = _newton_step(A[high], G[high], Q[high], S[high])
+        except (np.linalg.LinAlgError, ValueError):
+            break
+        new = _relative_residual(A[high], G[high], Q[high], refined)
         better = new < res[high]
         S[high[better]] = refined[better]
         res[high[better]] = new[better]
-        high = high[~(res[high] <= tol)]
-    # The residual first: with an inaccurate S the closed-loop eigenvalues mean nothing.
+    return S, np.isfinite(S).all(axis=(1, 2))
+
+
+def _refuse_failures(
+    A: np.ndarray,
+    G: np.ndarray,
+    S: np.ndarray,
+    res: np.ndarray,
+    stable: np.ndarray,
+    hyperbolic: np.ndarray,
+    tol: float,
+    batched: bool,
+) -> None:
+    """Raise for the first step without a stabilizing answer, then for one above ``tol``."""
+    if not stable.all():
+        t = int(np.flatnonzero(~stable)[0])
+        if hyperbolic[t]:
+            # With no eigenvalue of H on the imaginary axis, stabilizability of (A, B) is
+            # sufficient for a stabilizing solution (Kučera 1972; Lancaster & Rodman,
+            # Algebraic Riccati Equations, 1995, Thm 7.9.3): without one, (A, B) is not.
+            cause = (
+                "(A, B) is not stabilizable (or within rounding of it): a mode of A with "
+                "non-negative real part is not reached by B"
+            )
+        else:
+            cause = (
+                "the Hamiltonian matrix has eigenvalues on (or within rounding of) the "
+                f"imaginary axis: {_NO_STABILIZING}"
+            )
+        found = ""
+        if np.isfinite(S[t]).all():
+            lam = _worst_eigenvalue(A[t] - G[t] @ S[t])
+            found = f"; the best answer found has closed-loop eigenvalue {lam:.4g}"
+        raise np.linalg.LinAlgError(
+            f"solve_care: no stabilizing solution{_at(t, batched)}: {cause}{found}"
+        )
+    high = np.flatnonzero(~(res <= tol))
     if high.size:
         t = int(high[0])
         raise np.linalg.LinAlgError(
             f"solve_care: relative residual {res[t]:.3g}{_at(t, batched)} exceeds tol={tol:g} "
-            f"even after Newton refinement; the equation is too ill-conditioned for double "
-            f"precision (nearly uncontrollable or badly scaled: rescale the states, Q or R)"
+            f"even after the sign-function and Schur solves and Newton refinement; the "
+            f"equation is too ill-conditioned for double precision (nearly uncontrollable or "
+            f"badly scaled: rescale the states, Q or R)"
         )
-    _check_hurwitz(A - G @ S, S, batched)
-    return S

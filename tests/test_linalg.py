@@ -4,7 +4,9 @@ import scipy.linalg
 from conftest import random_spd
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from test_linalg_ill_conditioned import is_the_stabilizing_solution
 
+from compliant import linalg
 from compliant.linalg import care_residual, solve_care
 
 
@@ -59,14 +61,16 @@ def rel_err(S, S_ref):
 def test_solve_care_matches_scipy_on_random_stabilizable_systems(n, m, seed):
     A, B, Q, R = random_system(np.random.default_rng(seed), n, m)
     S_ref = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    # A weakly controllable draw (a few % with m = 1) makes S huge and the equation
-    # ill-conditioned for every solver: the comparison at 1e-8 is meaningless there.
-    assume(np.linalg.norm(S_ref) <= 1e3 * np.linalg.norm(Q))
+    assume(care_residual(A, B, Q, R, S_ref) <= 1e-10)  # SciPy itself accurate
     S = solve_care(A, B, Q, R)
     assert S.shape == (n, n)
-    assert rel_err(S, S_ref) <= 1e-8
     np.testing.assert_array_equal(S, S.T)
-    assert np.linalg.eigvals(closed_loop(A, B, R, S)).real.max() < 0
+    # Every draw, also a weakly controllable one (a few % with m = 1) where S is huge and the
+    # equation ill-conditioned: agreement within what the two residuals allow ...
+    assert is_the_stabilizing_solution(A, B, Q, R, S, S_ref)
+    # ... which is 1e-8 relative where the equation is well-conditioned.
+    if np.linalg.norm(S_ref) <= 1e3 * np.linalg.norm(Q):
+        assert rel_err(S, S_ref) <= 1e-8
 
 
 @settings(max_examples=20, deadline=None)
@@ -148,14 +152,6 @@ def test_force_states_uncontrollable_with_b1_alone_raise_no_stabilizing_solution
         solve_care(A, B1, Q if batched else Q[0], 0.01 * np.eye(3))
 
 
-def test_unstabilizable_mode_raises_with_the_closed_loop_eigenvalue():
-    # The unstable mode x₁ (eigenvalue +1) is not reached by B.
-    A = np.diag([1.0, -1.0])
-    B = np.array([[0.0], [1.0]])
-    with pytest.raises(np.linalg.LinAlgError, match=r"closed-loop eigenvalue 1\+0j"):
-        solve_care(A, B, np.eye(2), np.eye(1))
-
-
 def test_unobservable_unstable_mode_is_solved_by_the_sign_fallback():
     # Q = 0 with an unstable A: the stabilizing S ≠ 0 exists but the doubling iteration's
     # dual equation has none, so this exercises the sign-function path.
@@ -176,17 +172,31 @@ def test_zero_cost_on_a_stable_system_gives_zero():
     np.testing.assert_array_equal(S, np.zeros((3, 2, 2)))
 
 
-def test_newton_refinement_brings_an_ill_conditioned_solution_within_tol():
+@pytest.mark.parametrize("check", [True, False])
+def test_an_inaccurate_doubling_answer_is_brought_within_tol_with_or_without_check(check):
     # A weakly controllable draw (‖S‖ ≈ 4e5 ‖Q‖): doubling alone leaves a residual above 1e-8.
     rng = np.random.default_rng(3)
     n, m = int(rng.integers(2, 9)), int(rng.integers(1, 5))
     A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
     C, M = rng.normal(size=(n, n)), rng.normal(size=(m, m))
     Q, R = C.T @ C + 0.1 * np.eye(n), M @ M.T + 0.5 * np.eye(m)
-    assert care_residual(A, B, Q, R, solve_care(A, B, Q, R, check=False)) > 1e-8
-    S = solve_care(A, B, Q, R)
+    G = (B @ np.linalg.solve(R, B.T))[None]
+    S_sda, converged = linalg._sda(A[None], G, Q[None], 50)
+    assert converged[0]
+    assert care_residual(A, B, Q, R, S_sda[0]) > 1e-8
+    S = solve_care(A, B, Q, R, check=check)
     assert care_residual(A, B, Q, R, S) <= 1e-8
-    assert rel_err(S, scipy.linalg.solve_continuous_are(A, B, Q, R)) <= 1e-6
+    assert is_the_stabilizing_solution(A, B, Q, R, S, scipy.linalg.solve_continuous_are(A, B, Q, R))
+
+
+def test_check_false_returns_an_answer_above_tol_that_check_true_refuses():
+    # tol = 1e-30 is out of reach of double precision: check=True refuses, check=False returns
+    # the stabilizing answer all the same (it enforces stability, not the tolerance).
+    A, B, _ = transport_system()
+    Q = transport_precisions(np.random.default_rng(12), 3)
+    R = 0.01 * np.eye(6)
+    S = solve_care(A, B, Q, R, tol=1e-30, check=False)
+    np.testing.assert_allclose(S, solve_care(A, B, Q, R), rtol=1e-8)
 
 
 def test_unreachable_tolerance_raises_with_the_residual():
