@@ -11,6 +11,7 @@ baseline comes within d_s of the post.
 import dataclasses
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -31,6 +32,7 @@ from compliant.experiments.nullspace import (
     scene_metrics,
 )
 from compliant.learn.rewards import nullspace_reward_floor
+from compliant.plots import nullspace as nullspace_plots
 from compliant.report import write_result
 from compliant.sim.failure import FailureLimits
 
@@ -191,6 +193,16 @@ def test_a_force_past_the_stated_bound_fails_the_run_and_its_claims(tmp_path):
     for run in ("constant", "learned", "unobstructed"):
         assert isinstance(written[run]["diverged"], bool) and "failure" in written[run]
     assert written["constant"]["failure"] == m["constant"]["failure"]
+    # The figures show the failed runs as failed.
+    curve = nullspace_plots.figure_learning_curve(result)
+    labels = [t.get_text() for t in curve.axes[0].get_legend().get_texts()]
+    assert any(t.startswith("failed rollout (2;") for t in labels)
+    assert "initial policy (constant) (FAILED)" in labels
+    error = nullspace_plots.figure_task_error(result)
+    assert "constant stiffness (FAILED)" in [
+        t.get_text() for t in error.axes[0].get_legend().get_texts()
+    ]
+    plt.close("all")
 
 
 # ------------------------------------------------------------------------ run_failure
