@@ -42,6 +42,16 @@ Scene, stated
   than 5 % across the whole unsafe zone, so the reward could hardly tell d = 0 from d = d_s.
   PoWER's returns are made non-negative with its ``"exp"`` transform (see
   :class:`~compliant.learn.PoWER`); nothing is clamped.
+* **Failed runs.** Every run (each rollout, the constant baseline, the learned policy, the
+  stroke without the post) is judged by :mod:`compliant.sim.failure`'s stated limits
+  (``NullspaceSettings.limits``): a non-finite state, a MuJoCo warning, and by default a
+  flange error above 0.25 m, a contact force above 500 N, a joint 0.57° past its range or a
+  torque clipped for over 50 ms. Its ``diverged`` and ``failure`` (the reasons) go to
+  ``metrics.json``; a claim that uses a failed run does not hold. A failed rollout keeps its
+  rewards up to the failure and scores Eq. 29's floor from then on (:func:`run_failure` says
+  why).
+* **Claims** are computed from the metrics alone (:func:`nullspace_claims`), so that each can
+  be shown failing for a policy or a scene that should fail it.
 * **Rollouts** are pure functions of their parameters (the simulation is deterministic and
   PoWER's exploration is drawn in the parent process), so a batch mapped over processes by
   ``map_fn`` gives bit-identical results to a sequential map.
@@ -582,7 +592,7 @@ class RolloutResult:
     Attributes
     ----------
     rewards : ndarray, shape (T_r,)
-        Eq. 29 at the reward samples.
+        Eq. 29 at the reward samples (its floor from a failure on, see :func:`run_failure`).
     ret : float
         Their sum.
     scores : dict
@@ -590,7 +600,11 @@ class RolloutResult:
         ``contact_impulse_Ns``, ``contact_time_s``, ``min_distance_m``, ``unsafe_time_s``,
         ``stiffness_near_mean``, ``stiffness_far_mean``, ``stiffness_near_over_far`` (NaN
         when the rollout never, or always, came within d_s), ``swivel_min_deg``,
-        ``saturated_steps``, ``refused_commands``.
+        ``saturated_steps``, ``refused_commands``, ``longest_saturation_s``,
+        ``joint_limit_excess_rad``, ``swivel_ref_outside_arc_rad``, ``stiffness_min_N_per_m``,
+        ``stiffness_max_N_per_m``, ``diverged`` (the run failed, :func:`run_failure`),
+        ``failure`` (why; empty if it did not) and ``failed_at_s`` (None if it did not).
+        ``min_distance_m`` is None without the post.
     traces : dict
         With ``record``: ``t`` (T,), ``ee_error`` (T,) [m], ``contact_force`` (T,) [N];
         ``t_r`` (T_r,), ``distance`` (T_r,) [m], ``stiffness`` (T_r, 3) [N/m],
