@@ -23,11 +23,11 @@ from compliant.experiments.nullspace import (
     _features,
     build_scene,
     evaluated_metrics,
+    first_failed_step,
     nullspace_claims,
     post_obstacle,
     reward_floor,
     rollout,
-    run_failure,
     run_nullspace,
     scene_metrics,
 )
@@ -205,49 +205,53 @@ def test_a_force_past_the_stated_bound_fails_the_run_and_its_claims(tmp_path):
     plt.close("all")
 
 
-# ------------------------------------------------------------------------ run_failure
+# ------------------------------------------------------------------- where a run failed
 def _measurements(n=300):
-    q = np.zeros((n, 7))
     return dict(
         ee_error=np.full(n, 0.001),
         force=np.zeros(n),
-        q=q,
+        q=np.zeros((n, 7)),
         joint_limits=np.tile([-1.0, 1.0], (7, 1)),
         saturated=np.zeros(n, dtype=bool),
+        refused=np.zeros(n, dtype=bool),
         dt=0.001,
-        warnings={},
         first_warning=None,
     )
 
 
-def test_run_failure_finds_nothing_in_a_run_within_the_limits():
-    assert run_failure(FailureLimits(), **_measurements()) == ([], None)
+def test_first_failed_step_finds_nothing_in_a_run_within_the_limits():
+    assert first_failed_step(FailureLimits(), **_measurements()) is None
+
+
+def _refuse(m, i):
+    m["saturated"][i] = m["refused"][i] = True
 
 
 @pytest.mark.parametrize(
-    "spoil, first, reason",
+    "spoil, first",
     [
-        (lambda m: m["force"].__setitem__(120, 600.0), 120, "a force reached 600 N"),
-        (lambda m: m["ee_error"].__setitem__(slice(80, None), 0.3), 80, "left its plan"),
-        (lambda m: m["q"].__setitem__((200, 3), 1.2), 200, "past its limit"),
-        (lambda m: m["ee_error"].__setitem__(50, np.nan), 50, "non-finite"),
-        (lambda m: m["saturated"].__setitem__(slice(100, 160), True), 145, "saturated"),
-        (lambda m: m.update(warnings={"mjWARN_BADQACC": 2}, first_warning=70), 70, "BADQACC"),
+        (lambda m: m["force"].__setitem__(120, 600.0), 120),
+        (lambda m: m["ee_error"].__setitem__(slice(80, None), 0.3), 80),
+        (lambda m: m["q"].__setitem__((200, 3), 1.2), 200),
+        (lambda m: m["ee_error"].__setitem__(50, np.nan), 50),
+        (lambda m: m["saturated"].__setitem__(slice(100, 160), True), 145),
+        (lambda m: m.update(first_warning=70), 70),
+        (lambda m: _refuse(m, 90), 90),
     ],
+    ids=["force", "deviation", "joint limit", "non-finite", "saturation", "warning", "refused"],
 )
-def test_run_failure_names_the_reason_and_the_first_failed_step(spoil, first, reason):
+def test_first_failed_step_is_where_the_first_limit_broke(spoil, first):
     m = _measurements()
     spoil(m)
-    reasons, step = run_failure(FailureLimits(max_saturation_s=0.0455), **m)
-    assert step == first
-    assert any(reason in r for r in reasons), reasons
+    m["force"][250] = 900.0  # a later failure does not move the first one
+    assert first_failed_step(FailureLimits(max_saturation_s=0.0455), **m) == first
 
 
 def test_short_saturation_and_a_dent_in_a_joint_limit_are_not_failures():
     m = _measurements()
     m["saturated"][100:140] = True  # 40 ms < 50 ms
     m["q"][200, 3] = 1.005  # 5 mrad past: MuJoCo's soft limit, within the 10 mrad tolerance
-    assert run_failure(FailureLimits(), **m) == ([], None)
+    assert first_failed_step(FailureLimits(), **m) is None
 
 
 def test_reward_floor_is_the_lowest_value_of_eq_29():

@@ -83,9 +83,6 @@ from compliant.sim.failure import (
     DEFAULT_LIMITS,
     FailureLimits,
     failure_reasons,
-    joint_limit_excess,
-    longest_run_s,
-    mujoco_warnings,
 )
 
 # ----------------------------------------------------------------------------- the scene
@@ -674,6 +671,45 @@ def _first(mask: np.ndarray) -> int | None:
 
 
 def run_failure(
+    limits: FailureLimits, arm: MujocoArm, *, ee_error: np.ndarray, force: np.ndarray
+) -> list[str]:
+    """Why a rollout failed; an empty list for one that did not.
+
+    The arm's own judgement (:meth:`~compliant.sim.arm.MujocoArm.failure_reasons`: a
+    non-finite state, MuJoCo's warnings, a joint past its range by more than the tolerance, a
+    torque clipped for longer than ``limits.max_saturation_s``, refused commands) and the
+    scene's (:func:`compliant.sim.failure.failure_reasons`: the flange more than
+    ``limits.max_deviation_m`` from its reference, the post pushing with more than
+    ``limits.max_force_N``).
+
+    How a failed rollout is learned from: its rewards up to the failure
+    (:func:`first_failed_step`) stand, and every reward sample from the failure on is Eq. 29's
+    floor (:func:`reward_floor`: touching the post at the stiffest). What the simulation does
+    after a failure is no evidence about the policy (MuJoCo resets an unstable state; a joint
+    past its range is a robot that stopped), and the floor is the worst Eq. 29 can give, so a
+    failed rollout never returns more than the same rollout would have had it gone on without
+    failing, and its return-to-go carries the loss back to the exploration that led to the
+    failure. The floor keeps the returns within Eq. 29's range, so PoWER's ``"exp"``
+    transform, which divides by the span of the returns, keeps its resolution among the
+    ordinary rollouts.
+
+    Parameters
+    ----------
+    limits : FailureLimits
+    arm : MujocoArm
+        The arm right after the rollout (its counters run since the rollout's reset).
+    ee_error : ndarray, shape (T,)
+        Flange distance from its reference per control step [m].
+    force : ndarray, shape (T,)
+        Force of the post on the arm per control step [N].
+    """
+    scene_reasons = failure_reasons(
+        limits, deviation_m=float(np.max(ee_error)), peak_force_N=float(np.max(force))
+    )
+    return arm.failure_reasons(limits) + scene_reasons
+
+
+def first_failed_step(
     limits: FailureLimits,
     *,
     ee_error: np.ndarray,
@@ -681,68 +717,35 @@ def run_failure(
     q: np.ndarray,
     joint_limits: np.ndarray,
     saturated: np.ndarray,
+    refused: np.ndarray,
     dt: float,
-    warnings: dict[str, int],
     first_warning: int | None,
-) -> tuple[list[str], int | None]:
-    """Whether a rollout failed, why, and the first control step at which it had.
-
-    A rollout fails (:func:`compliant.sim.failure.failure_reasons`) when a state turns
-    non-finite, MuJoCo warns, the flange leaves its reference by more than
-    ``limits.max_deviation_m``, the post pushes with more than ``limits.max_force_N``, a joint
-    goes past its range by more than the tolerance, or a torque stays clipped for longer than
-    ``limits.max_saturation_s``.
-
-    How a failed rollout is learned from: its rewards up to the failure stand, and every
-    reward sample from the failure on is Eq. 29's floor (:func:`reward_floor`: touching the
-    post at the stiffest). What the simulation does after a failure is no evidence about the
-    policy (MuJoCo resets an unstable state; a joint past its range is a robot that stopped),
-    and the floor is the worst Eq. 29 can give, so a failed rollout never returns more than
-    the same rollout would have had it gone on without failing, and its return-to-go carries
-    the loss back to the exploration that led to the failure. The floor keeps the returns
-    within Eq. 29's range, so PoWER's ``"exp"`` transform, which divides by the span of the
-    returns, keeps its resolution among the ordinary rollouts.
+) -> int | None:
+    """The first control step at which a rollout had failed (:func:`run_failure`'s reasons).
 
     Parameters
     ----------
     limits : FailureLimits
-    ee_error : ndarray, shape (T,)
-        Flange distance from its reference per control step [m].
-    force : ndarray, shape (T,)
-        Force of the post on the arm per control step [N].
+    ee_error, force : ndarray, shape (T,)
+        As for :func:`run_failure`.
     q : ndarray, shape (T, n)
         Joint positions per control step [rad].
     joint_limits : ndarray, shape (n, 2)
         Joint ranges [rad].
-    saturated : ndarray of bool, shape (T,)
-        Whether the command of the step was clipped (or refused).
+    saturated, refused : ndarray of bool, shape (T,)
+        Whether the command of the step was clipped (a refused one counts as clipped), and
+        whether it was refused (non-finite).
     dt : float
         Control step [s].
-    warnings : dict
-        MuJoCo's warning counters after the run (:func:`~compliant.sim.failure.mujoco_warnings`).
     first_warning : int or None
-        First control step after which a warning counter was non-zero.
+        First control step after which one of MuJoCo's warning counters was non-zero.
 
     Returns
     -------
-    reasons : list of str
-        Empty for a rollout that did not fail.
-    first_step : int or None
-        First control step at which one of the reasons held; None when ``reasons`` is empty.
+    int or None
+        None if no step broke a limit.
     """
-    finite = bool(np.isfinite(ee_error).all() and np.isfinite(q).all())
     excess = np.maximum(joint_limits[:, 0] - q, q - joint_limits[:, 1]).max(axis=1)
-    reasons = failure_reasons(
-        limits,
-        finite=finite,
-        warnings=warnings,
-        deviation_m=float(ee_error.max()),
-        peak_force_N=float(force.max()),
-        joint_limit_excess_rad=joint_limit_excess(q, joint_limits),
-        longest_saturation_s=longest_run_s(saturated, dt),
-    )
-    if not reasons:
-        return reasons, None
     # Length of the saturated run ending at each step, to find where it passed the limit.
     run = np.zeros(len(saturated), dtype=int)
     for i in np.flatnonzero(saturated):
@@ -754,8 +757,10 @@ def run_failure(
         _first(~(force <= limits.max_force_N)),
         _first(~(excess <= limits.joint_limit_tolerance_rad)),
         _first(run * dt > limits.max_saturation_s),
+        _first(refused),
     ]
-    return reasons, min(c for c in candidates if c is not None)
+    found = [c for c in candidates if c is not None]
+    return min(found) if found else None
 
 
 def elbow_reference(scene: NullspaceScene, theta_tra, kin: SwivelKinematics | None = None):
@@ -839,6 +844,7 @@ def rollout(task: RolloutTask) -> RolloutResult:
     q_log = np.zeros((n_steps + 1, 7))
     q_log[0] = arm.q
     saturated = np.zeros(n_steps + 1, dtype=bool)
+    refused = np.zeros(n_steps + 1, dtype=bool)
     tau_limit = arm.torque_limits
     first_warning = None  # control step after which MuJoCo first warned
     fromto = np.zeros(6)
@@ -882,7 +888,9 @@ def rollout(task: RolloutTask) -> RolloutResult:
             qdd_d=qdd_d[i],
         )
         # NaN compares False: a refused command counts as saturated (the arm holds instead).
-        saturated[i] = not bool(np.all(np.abs(tau) <= tau_limit))
+        if not bool(np.all(np.abs(tau) <= tau_limit)):
+            saturated[i] = True
+            refused[i] = not bool(np.isfinite(tau).all())
         peak = 0.0
         for _ in range(hold):  # a coarser control step holds the torque over arm steps
             arm.step(tau)
@@ -899,17 +907,22 @@ def rollout(task: RolloutTask) -> RolloutResult:
     t_r = t[::every]
     K_r = K[::every]
     unit = cfg.length_unit
-    failure, failed_step = run_failure(
-        cfg.limits,
-        ee_error=err,
-        force=force,
-        q=q_log,
-        joint_limits=arm.joint_limits,
-        saturated=saturated,
-        dt=dt,
-        warnings=mujoco_warnings(data),
-        first_warning=first_warning,
-    )
+    failure = run_failure(cfg.limits, arm, ee_error=err, force=force)
+    failed_step = None
+    if failure:
+        failed_step = first_failed_step(
+            cfg.limits,
+            ee_error=err,
+            force=force,
+            q=q_log,
+            joint_limits=arm.joint_limits,
+            saturated=saturated,
+            refused=refused,
+            dt=dt,
+            first_warning=first_warning,
+        )
+        if failed_step is None:  # judged between the control steps: do not learn from any of it
+            failed_step = 0
     # Samples from the failure on score Eq. 29's floor (see run_failure for why); those before
     # it saw only states from before the failure, so they are finite.
     n_ok = n_r if failed_step is None else min(n_r, -(-failed_step // every))
@@ -945,8 +958,8 @@ def rollout(task: RolloutTask) -> RolloutResult:
         "swivel_max_deg": float(np.degrees(swivel.max())),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"]),
-        "longest_saturation_s": longest_run_s(saturated, dt),
-        "joint_limit_excess_rad": joint_limit_excess(q_log, arm.joint_limits),
+        "longest_saturation_s": float(report["longest_saturation_s"]),
+        "joint_limit_excess_rad": float(report["joint_limit_excess_rad"]),
         "swivel_ref_outside_arc_rad": float(
             max(0.0, (scene.arc[:, 0] - swivel_ref).max(), (swivel_ref - scene.arc[:, 1]).max())
         ),
