@@ -34,11 +34,86 @@ def test_transform_preserves_the_order_and_gives_non_negative_weights(Q, method)
             assert w.max() == 1.0 and w.min() >= np.exp(-10.0) * (1 - 1e-12)
 
 
-def test_exp_transform_is_invariant_to_shifting_and_scaling_the_rewards():
+def test_exp_transform_is_invariant_to_shifting_and_to_scaling_rewards_with_the_floor():
     Q = np.array([-3.0, -1.0, 0.5, 2.0])
-    np.testing.assert_allclose(transform_returns(Q), transform_returns(7.0 * Q - 100.0))
+    np.testing.assert_allclose(transform_returns(Q), transform_returns(Q - 100.0), rtol=1e-12)
+    np.testing.assert_allclose(
+        transform_returns(Q), transform_returns(7.0 * Q, min_spread=7e-3), rtol=1e-12
+    )
     np.testing.assert_allclose(transform_returns([4.0, 4.0, 4.0]), 1.0)
-    np.testing.assert_allclose(transform_returns(Q, beta=2.0)[[0, -1]], [np.exp(-2.0), 1.0])
+    # Worst and best of a spread of 5 with β = 2: e^{−2·5/(5 + s₀)} and 1.
+    np.testing.assert_allclose(
+        transform_returns(Q, beta=2.0)[[0, -1]], [np.exp(-10.0 / 5.001), 1.0], rtol=1e-12
+    )
+
+
+def min_max_exp(Q, beta=10.0):
+    """PI²'s plain min–max normalisation (the transform of commit 6025b87): jumps at ties."""
+    Q = np.asarray(Q, dtype=float)
+    span = Q.max(axis=0) - Q.min(axis=0)
+    return np.exp(beta * (Q - Q.max(axis=0)) / np.where(span > 0, span, 1.0))
+
+
+def near_tie_gaps(transform) -> np.ndarray:
+    """max |w([0, ε]) − w([0, 0])| for ε = 1e-3 … 1e-15: a continuous transform tends to 0."""
+    tie = transform([0.0, 0.0])
+    return np.array(
+        [np.abs(transform([0.0, eps]) - tie).max() for eps in 10.0 ** -np.arange(3, 16)]
+    )
+
+
+def test_exp_weights_of_near_ties_tend_to_the_weights_of_ties():
+    gaps = near_tie_gaps(transform_returns)
+    assert np.all(np.diff(gaps) <= 0) and gaps[-1] <= 1e-10
+    # The check fails for the transform that jumps: [4.5e-5, 1] however small ε is.
+    assert near_tie_gaps(min_max_exp).min() > 0.99
+
+
+def lipschitz_violation(transform, Q, delta, beta, min_spread) -> float:
+    """|w(Q + δ) − w(Q)| − 4β‖δ‖_∞/s₀ (positive where the documented bound is broken)."""
+    change = np.abs(transform(Q + delta) - transform(Q)).max()
+    return change - 4.0 * beta * np.abs(delta).max() / min_spread
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    Q=arrays(
+        float,
+        st.tuples(st.integers(1, 8), st.integers(1, 3)),
+        elements=st.sampled_from([-2.0, -0.5, 0.0, 1e-9, 0.3, 4.0]),
+    ),
+    delta=st.floats(-1e-3, 1e-3),
+    beta=st.floats(0.5, 20.0),
+    min_spread=st.floats(1e-4, 10.0),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_exp_transform_is_lipschitz_in_the_returns_also_at_ties(Q, delta, beta, min_spread, seed):
+    # The values repeat, so many columns hold ties; δ perturbs one entry or all of them.
+    rng = np.random.default_rng(seed)
+    perturbation = delta * rng.uniform(-1.0, 1.0, Q.shape)
+
+    def transform(X):
+        return transform_returns(X, beta=beta, min_spread=min_spread)
+
+    assert lipschitz_violation(transform, Q, perturbation, beta, min_spread) <= 1e-12
+
+
+def test_the_lipschitz_check_fails_for_the_transform_that_jumps():
+    violation = lipschitz_violation(min_max_exp, np.zeros(2), np.array([0.0, 1e-12]), 10.0, 1e-3)
+    assert violation > 0.9
+
+
+def test_power_update_is_continuous_at_tied_returns():
+    # Two rollouts whose returns tie or differ by 1e-12: the updates agree. With the jumping
+    # transform the tie gave the mean [0.5, 0.5] and the near-tie about [0, 1].
+    def mean_after(second_return):
+        opt = PoWER(np.zeros(2), 1.0, n_best=2, random_state=0)
+        opt.tell([1.0, 0.0], 1.0)
+        opt.tell([0.0, 1.0], second_return)
+        return opt.mean_
+
+    np.testing.assert_allclose(mean_after(1.0), [0.5, 0.5], atol=1e-12)
+    np.testing.assert_allclose(mean_after(1.0 + 1e-12), mean_after(1.0), atol=1e-8)
 
 
 def test_no_transform_refuses_negative_returns_instead_of_clamping():
@@ -228,6 +303,8 @@ def test_ask_samples_the_exploration_distribution():
         (lambda: PoWER(np.zeros(2), -1.0), "non-negative standard deviations"),
         (lambda: PoWER(np.zeros(2), 1.0, n_best=0), "n_best"),
         (lambda: PoWER(np.zeros(2), 1.0, return_transform="clip"), "return_transform"),
+        (lambda: PoWER(np.zeros(2), 1.0, min_spread=0.0), "min_spread"),
+        (lambda: transform_returns([1.0, 2.0], min_spread=-1.0), "min_spread"),
         (lambda: PoWER(np.zeros(2), 1.0).tell(np.zeros(3), 1.0), r"theta: expected shape \(2,\)"),
         (lambda: PoWER(np.zeros(2), 1.0).tell(np.zeros((4, 2)), np.ones(4)), "need features"),
         (

@@ -21,7 +21,9 @@ the mean return-to-go of rollout j (the return itself for a scalar reward).
 **Non-negative returns.** PoWER treats the returns as improper probabilities: they must be
 non-negative. The unsafe branch of Eq. 29 is always negative, so the returns are transformed
 before they weight anything (``return_transform``; :func:`transform_returns`). Nothing is
-clamped: a negative value with ``return_transform="none"`` raises ``ValueError``.
+clamped: a negative value with ``return_transform="none"`` raises ``ValueError``. The default
+``"exp"`` transform is continuous in the returns: two rollouts whose returns differ by rounding
+get (almost) the same weight, as two that tie do.
 """
 
 from __future__ import annotations
@@ -34,20 +36,38 @@ from compliant.learn.rewards import return_to_go
 TRANSFORMS = ("exp", "shift", "none")
 
 
-def transform_returns(Q, method: str = "exp", beta: float = 10.0) -> np.ndarray:
+def transform_returns(
+    Q, method: str = "exp", beta: float = 10.0, min_spread: float = 1e-3
+) -> np.ndarray:
     """Turn returns into the non-negative weights PoWER needs, preserving their order.
 
     Applied across rollouts (axis 0), separately for every column (time step) of a
     (n_rollouts, T) array of returns-to-go.
 
-    * ``"exp"``: ``Q' = exp(β (Q − max Q)/(max Q − min Q))`` with max and min over the rollouts
-      (the normalised exponentiation of PI², Theodorou, Buchli & Schaal 2010). Strictly
-      increasing in ``Q``, so the order is kept exactly; every weight lies in ``[e^−β, 1]`` (all
-      ones when the rollouts tie); unchanged by adding a constant to the rewards or scaling
-      them by a positive factor. ``β`` sets the greediness: the best rollout weighs ``e^β``
-      times the worst.
+    * ``"exp"``: the normalised exponentiation of PI² (Theodorou, Buchli & Schaal, "A
+      generalized path integral control approach to reinforcement learning", JMLR 11 (2010)
+      3137–3181) with a floor on the normalising spread::
+
+          Q'_i = exp(β (Q_i − max Q) / (max Q − min Q + s₀)),   s₀ = ``min_spread``,
+
+      max and min over the rollouts. Every weight lies in ``(e^−β, 1]``, the best rollout's is
+      1, and ``β`` sets the greediness: the best rollout weighs up to ``e^β`` times the worst,
+      the full ratio when the spread is large against ``s₀``. Strictly increasing in ``Q_i``,
+      so the order is kept; unchanged by adding a constant to the rewards, and by scaling the
+      rewards together with ``s₀``.
+
+      Why the floor: without it (PI²'s plain min–max normalisation) the weights jump at ties —
+      returns [0, 0] give [1, 1], returns [0, 1e-12] give [e^−β, 1] — so rounding noise, or the
+      late columns of a per-step transform where the rollouts' returns-to-go nearly agree, get
+      the full greediness. No transform can be both continuous and invariant to scaling the
+      rewards (invariance makes the weights of [0, ε] those of [0, 1] for every ε > 0, and
+      continuity those of [0, 0]), so continuity needs a scale in return units: ``s₀``,
+      differences well below which count as a tie. ``|ΔQ'| ≤ 4β ‖ΔQ‖_∞ / s₀``. A fixed
+      temperature (``exp(Q/τ)``) would be continuous too, but its best-to-worst ratio
+      ``e^{spread/τ}`` is unbounded: with returns spread far beyond τ, all the weight goes to
+      one rollout.
     * ``"shift"``: ``Q' = Q − min Q``. Keeps the order and the differences; the worst rollout
-      gets weight 0.
+      gets weight 0. Continuous.
     * ``"none"``: the returns as they are; a negative one raises ``ValueError``.
 
     Parameters
@@ -57,15 +77,27 @@ def transform_returns(Q, method: str = "exp", beta: float = 10.0) -> np.ndarray:
     method : {"exp", "shift", "none"}
     beta : float
         Positive greediness of ``"exp"`` [dimensionless].
+    min_spread : float
+        ``s₀`` of ``"exp"``, positive [return units]: the spread of the returns below which
+        the weights approach equality. The default suits rewards of order 1 (Eq. 29 with
+        ``w1 = 1``); scale it with the rewards.
 
     Returns
     -------
     ndarray, same shape as Q
         Non-negative weights.
+
+    Examples
+    --------
+    >>> transform_returns([0.0, 0.0]), transform_returns([0.0, 1e-12])
+    (array([1., 1.]), array([0.99999999, 1.        ]))
+    >>> np.round(transform_returns([0.0, 0.5, 1.0], beta=2.0), 4)
+    array([0.1356, 0.3682, 1.    ])
     """
     Q = as_float_array("Q", Q, ndim=(1, 2))
     check_choice("method", method, TRANSFORMS)
     beta = check_positive("beta", beta)
+    min_spread = check_positive("min_spread", min_spread)
     if Q.shape[0] == 0:
         raise ValueError("Q: expected at least one rollout, got an empty array")
     if method == "none":
@@ -82,8 +114,7 @@ def transform_returns(Q, method: str = "exp", beta: float = 10.0) -> np.ndarray:
     if method == "shift":
         return Q - lo
     hi = Q.max(axis=0)
-    span = hi - lo
-    return np.exp(beta * (Q - hi) / np.where(span > 0, span, 1.0))
+    return np.exp(beta * (Q - hi) / (hi - lo + min_spread))
 
 
 class PoWER:
@@ -106,6 +137,9 @@ class PoWER:
         raises ``ValueError`` on a negative return-to-go.
     beta : float
         Greediness of the ``"exp"`` transform.
+    min_spread : float
+        Floor ``s₀`` of the ``"exp"`` transform's normalising spread [return units]; see
+        :func:`transform_returns`.
     adapt_sigma : bool
         After each update, set the exploration to the return-weighted covariance of the
         importance set around the new mean (Kober & Peters 2011), plus ``reg``:
@@ -146,6 +180,7 @@ class PoWER:
         adapt_sigma: bool = False,
         reg: float = 0.0,
         random_state=None,
+        min_spread: float = 1e-3,
     ):
         theta0 = as_float_array("theta0", theta0)
         if theta0.size == 0:
@@ -156,6 +191,7 @@ class PoWER:
         self.n_best = check_int("n_best", n_best)
         self.return_transform = check_choice("return_transform", return_transform, TRANSFORMS)
         self.beta = check_positive("beta", beta)
+        self.min_spread = check_positive("min_spread", min_spread)
         self.adapt_sigma = bool(adapt_sigma)
         self.reg = check_positive("reg", reg, allow_zero=True)
         self.random_state = random_state
@@ -286,18 +322,19 @@ class PoWER:
         mean = self._mean
         if rollouts[0].features is None:
             q = np.array([e.Q.mean() for e in rollouts])
-            w = transform_returns(q, self.return_transform, self.beta)
+            w = self._weights(q)
             eps = np.stack([e.theta for e in rollouts]) - mean
             total = w.sum()
             new_mean = mean + (w @ eps) / total if total > 0 else mean.copy()
         else:
-            Qw = transform_returns(
-                np.stack([e.Q for e in rollouts]), self.return_transform, self.beta
-            )
+            Qw = self._weights(np.stack([e.Q for e in rollouts]))
             new_mean = mean + self._weighted_step(rollouts, Qw)
             w = Qw.mean(axis=1)
         cov = self._adapted_covariance(rollouts, w, new_mean) if self.adapt_sigma else None
         return new_mean, cov
+
+    def _weights(self, Q: np.ndarray) -> np.ndarray:
+        return transform_returns(Q, self.return_transform, self.beta, self.min_spread)
 
     def _weighted_step(self, rollouts, Qw) -> np.ndarray:
         """``(Σ W Q)⁻¹ Σ W Q ε`` with ``W_t = φφᵀ/(φᵀΣφ)``, block by block."""
