@@ -73,11 +73,12 @@ Q = 0 with A unstable) are solved again, in turn by
 each answer replacing the current one only if it is better (stabilizing first, then a smaller
 residual). A step left without a stabilizing, finite answer is refused in every mode, with its
 cause where the theory gives it: if the sign iteration converged, H has no eigenvalue on the
-imaginary axis, and then a stabilizing solution exists whenever (A, B) is stabilizable (Kučera
-1972; Lancaster & Rodman, *Algebraic Riccati Equations*, 1995), so (A, B) is not; otherwise H
-has eigenvalues on the imaginary axis: an uncontrollable or unobservable mode there. A step
-whose best answer stays above ``tol`` is refused when ``check`` is true. On the report's system
-no step fails the test, so the batched path pays only for the test itself.
+imaginary axis, and then a stabilizing solution exists whenever (A, B) is stabilizable
+(Kučera, IEEE TAC 17 (1972) 344–347; Lancaster & Rodman, *Algebraic Riccati Equations*, 1995),
+so (A, B) is not; otherwise H has eigenvalues on the imaginary axis: an uncontrollable or
+unobservable mode there. A step whose best answer stays above ``tol`` is refused when ``check``
+is true. On the report's system no step fails the test, so the batched path pays only for the
+test itself.
 """
 
 from __future__ import annotations
@@ -838,8 +839,8 @@ def _refuse_failures(
         t = int(np.flatnonzero(~stable)[0])
         if hyperbolic[t]:
             # With no eigenvalue of H on the imaginary axis, stabilizability of (A, B) is
-            # sufficient for a stabilizing solution (Kučera 1972; Lancaster & Rodman,
-            # Algebraic Riccati Equations, 1995, Thm 7.9.3): without one, (A, B) is not.
+            # sufficient for a stabilizing solution (Kučera, IEEE TAC 17 (1972) 344–347;
+            # Lancaster & Rodman, Algebraic Riccati Equations, 1995): without one, it is not.
             cause = (
                 "(A, B) is not stabilizable (or within rounding of it): a mode of A with "
                 "non-negative real part is not reached by B"
