@@ -418,7 +418,9 @@ def _experiments() -> dict:
 
     return {
         "transport": (
-            lambda quick, seed, map_fn: run_transport(quick=quick, random_state=seed),
+            lambda quick, seed, map_fn: run_transport(
+                quick=quick, random_state=seed, map_fn=map_fn
+            ),
             transport_plots.figures,
         ),
         "stiffness": (

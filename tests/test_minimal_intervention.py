@@ -152,3 +152,44 @@ def test_frames_of_the_wrong_shape_are_refused_by_the_product(rng):
     tp = TPGMM(n_components=2, random_state=0).fit(X, A, np.zeros((2, 4)))
     with pytest.raises(ValueError, match="A:"):
         tp.product(np.eye(3)[None].repeat(2, 0), np.zeros((2, 3)))
+
+
+def test_force_input_weight_matches_bryson_rule_on_ramps():
+    from compliant.gains.minimal_intervention import force_input_weight
+
+    t = np.linspace(0.0, 2.0, 201)
+    a, c = 0.5, 40.0  # m/s², N/s
+    dx = np.stack([a * t, 0 * t, 0 * t], 1)
+    f = np.stack([0 * t, 0 * t, -c * t], 1)
+    r_v, info = force_input_weight(0.01, [t], [dx], [f])
+    assert info["acceleration_max_mps2"] == pytest.approx(a, rel=1e-9)
+    assert info["force_rate_max_Nps"] == pytest.approx(c, rel=1e-9)
+    assert r_v == pytest.approx(0.01 * (a / c) ** 2, rel=1e-9)
+
+
+def test_force_input_weight_refuses_demonstrations_without_motion():
+    from compliant.gains.minimal_intervention import force_input_weight
+
+    t = np.linspace(0.0, 1.0, 51)
+    with pytest.raises(ValueError, match="neither accelerate"):
+        force_input_weight(0.01, [t], [np.zeros((51, 3))], [np.zeros((51, 3))])
+
+
+def _force_gain(sigma_x, sigma_f, r_v):
+    cov = np.tile(np.diag([sigma_x**2] * 3 + [0.03**2] * 3 + [sigma_f**2] * 3), (3, 1, 1))
+    mi = MinimalIntervention(r=0.01, r_v=r_v, couple_force=False)
+    return float(mi.plan(np.zeros((3, 9)), cov, dt=0.1).KF[0, 0, 0])
+
+
+@pytest.mark.parametrize("sigma_f", [0.2, 2.0, 10.0, 50.0])
+def test_equal_input_weights_make_the_robot_cancel_sensed_forces(sigma_f):
+    """R = r I in SI units: K^F ≥ 0.87 whatever the force varied (the transport finding)."""
+    assert _force_gain(0.04, sigma_f, r_v=0.01) >= 0.87
+
+
+def test_bryson_weighted_force_input_lets_the_robot_yield_to_unexpected_force():
+    r_v = 0.01 * (0.9 / 57.0) ** 2  # the transport demonstrations' peaks
+    agreed, varied = _force_gain(0.04, 0.2, r_v), _force_gain(0.04, 10.0, r_v)
+    # K^F still grows with the force variance, from a robot that yields (K^F ≈ 0.1) where
+    # the demonstrations' force agreed to one that cancels most of a force they varied in.
+    assert agreed < 0.15 and 0.5 < varied < 0.87

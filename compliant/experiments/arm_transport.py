@@ -35,6 +35,7 @@ def run_transport_on_arm(
     quick: bool = False,
     logs: list | None = None,
     friction_compensation: bool = False,
+    r_v: float | None = None,
 ) -> dict:
     """Run reproductions of the transport experiment on the arm and score them.
 
@@ -61,6 +62,8 @@ def run_transport_on_arm(
     friction_compensation : bool
         Compensate the arm's viscous joint friction (see
         :func:`~compliant.sim.arm_transport.simulate_on_arm`); off by default.
+    r_v : float, optional
+        Rᵛ of the plans computed here (for runs that carry none); Rᵘ by default.
 
     Returns
     -------
@@ -98,7 +101,9 @@ def run_transport_on_arm(
         runs = [*runs[: QUICK_REPRODUCTIONS - 1], runs[-1]]
 
     world = ArmTransportWorld(scene)
-    planner = MinimalIntervention(dim=3, r=TransportSettings().r, reg=MI_FLOORS, couple_force=False)
+    planner = MinimalIntervention(
+        dim=3, r=TransportSettings().r, r_v=r_v, reg=MI_FLOORS, couple_force=False
+    )
     per, nominal, total_steps, total_wall = [], 0, 0, 0.0
     for run in progress(runs, "arm reproductions"):
         start, goal = run["start"], run["goal"]

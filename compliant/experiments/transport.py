@@ -25,7 +25,7 @@ from scipy.stats import spearmanr
 
 from compliant.experiments import Claim, ExperimentResult
 from compliant.experiments.arm_transport import run_transport_on_arm
-from compliant.gains.minimal_intervention import MinimalIntervention, MIPlan
+from compliant.gains.minimal_intervention import MinimalIntervention, MIPlan, force_input_weight
 from compliant.models import TPGMM
 from compliant.progress import progress
 from compliant.sim.failure import DEFAULT_LIMITS
@@ -270,8 +270,11 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
     ]
     poses.append(extrapolation_poses())
     partners = [random_variation(rng, end_error_std=cfg.partner_end_error) for _ in poses]
-    mi = MinimalIntervention(dim=3, r=cfg.r, reg=MI_FLOORS, couple_force=False)
-    coupled = MinimalIntervention(dim=3, r=cfg.r, reg=MI_FLOORS, couple_force=True)
+    r_v, inputs = force_input_weight(
+        cfg.r, [d.t for d in demos], [d.dx for d in demos], [d.f for d in demos]
+    )
+    mi = MinimalIntervention(dim=3, r=cfg.r, r_v=r_v, reg=MI_FLOORS, couple_force=False)
+    coupled = MinimalIntervention(dim=3, r=cfg.r, r_v=r_v, reg=MI_FLOORS, couple_force=True)
 
     runs, plan_time, plan_steps = [], 0.0, 0
     for start, goal in poses:
@@ -337,6 +340,7 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
     metrics.update(
         {
             "gain_variability_correlation": rho,
+            "input_weights": inputs,
             "care_residual_max": max(residuals),
             "plan_us_per_step": plan_time / plan_steps * 1e6,
             "fit_time_s": fit_s,
@@ -348,7 +352,7 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         }
     )
     # The same reproductions with the simulated LWR4+ as the robot (report §1.3 on an arm).
-    metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick)
+    metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick, r_v=r_v)
     arm = metrics["arm"]
     claims = [
         tradeoff_claim(metrics["mi"], metrics["sweep"]),
@@ -374,8 +378,12 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         f"with a simulated partner, TP-GMM with K = {cfg.n_components} in the initial and target "
         f"frames, {len(runs)} reproductions for new poses (the last outside the demonstrated "
         f"range) with the partner following its own plan (path bump, placement error "
-        f"σ = {cfg.partner_end_error * 1000:.0f} mm). MI gains from Eq. 4–9 with R = "
-        f"{cfg.r:g} I; the kinematic–force cross-covariance is left out of Q_t "
+        f"σ = {cfg.partner_end_error * 1000:.0f} mm). MI gains from Eq. 4–9 with Rᵘ = "
+        f"{cfg.r:g} I and Rᵛ = Rᵘ (a_max/ḟ_max)² = {r_v:.2g} I by Bryson's rule (a_max = "
+        f"{inputs['acceleration_max_mps2']:.2f} m/s², ḟ_max = {inputs['force_rate_max_Nps']:.0f} "
+        "N/s in the demonstrations; with Rᵛ = Rᵘ = 0.01 in SI units the force gains K^F stay "
+        "near 1 and the robot cancels the partner's forces); the kinematic–force "
+        "cross-covariance is left out of Q_t "
         f"(couple_force=False): Eq. 5 verbatim gives force gains with eigenvalues up to "
         f"{kf_full:.1f}"
         + f"; it failed in {len(metrics['coupled']['failed_reproductions'])} of {len(runs)} "

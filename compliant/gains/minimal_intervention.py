@@ -317,3 +317,70 @@ def frame_reference(model, A, b, t: float, h: float = 1e-3, n_dims: int = 3):
     mean, cov = gmr.predict(np.array([[t], [t - h], [t + h]]))
     rates = (mean[2, n_dims:] - mean[1, n_dims:]) / (2 * h)
     return mean[0], cov[0], np.concatenate([mean[0, n_dims : 2 * n_dims], rates])
+
+
+def force_input_weight(r: float, t, dx, f, window: float = 0.2) -> tuple[float, dict]:
+    """Rᵛ that prices the partner's force rate v like the robot's acceleration u (Eq. 5).
+
+    Rᵘ weighs an acceleration [(m/s²)²] and Rᵛ a force rate [(N/s)²]: one number for both
+    (the report's R = r I) means something different in every unit system. Bryson's rule
+    (Bryson & Ho 1975, *Applied Optimal Control*, §5.2) weighs each input by the inverse
+    square of its largest expected value; keeping Rᵘ = r, it gives
+    ``Rᵛ = r (a_max / ḟ_max)²`` with a_max the largest hand acceleration and ḟ_max the largest
+    sensed-force rate of the demonstrations.
+
+    K^F grows with the force variance of the demonstrations for any Rᵛ (the optimiser lets
+    the cheap input v absorb a force deviation it is sure of, and cancels one it is not).
+    With Rᵛ = Rᵘ in SI units it is ≥ 0.87 for every force spread from 0.2 to 50 N: the robot
+    cancels 87–100 % of any unexpected force, so the partner meets an apparent stiffness
+    K^P / (1 − K^F), several times K^P. Priced by Bryson's rule on the transport
+    demonstrations, K^F spans about 0.1 (force agreed) to 0.8 (force varied by 10 N).
+
+    Parameters
+    ----------
+    r : float
+        Rᵘ = r I [1/(m/s²)²].
+    t : sequence of ndarray, each (T_n,) [s]
+        Sample times of each demonstration.
+    dx, f : sequence of ndarray, each (T_n, d)
+        Velocities [m/s] and sensed forces [N] of each demonstration.
+    window : float
+        Length of the moving average applied before differentiating [s], so that sensor
+        noise (differentiated, it grows as 1/dt) does not set the peaks.
+
+    Returns
+    -------
+    r_v : float
+        Rᵛ [1/(N/s)²], for ``MinimalIntervention(r_v=...)``.
+    info : dict
+        ``acceleration_max_mps2``, ``force_rate_max_Nps``, ``r_u``, ``r_v``.
+    """
+    r = check_positive("r", r)
+    window = check_positive("window", window)
+    a_max = fdot_max = 0.0
+    for n, (tn, vn, fn) in enumerate(zip(t, dx, f, strict=True)):
+        tn = as_float_array(f"t[{n}]", tn, ndim=1)
+        vn = as_float_array(f"dx[{n}]", vn, ndim=2, shape=(len(tn), None))
+        fn = as_float_array(f"f[{n}]", fn, ndim=2, shape=(len(tn), vn.shape[1]))
+        width = max(1, round(window / float(np.median(np.diff(tn)))))
+        kernel = np.ones(width) / width
+        for series, peak in ((vn, "a"), (fn, "f")):
+            smooth = np.stack([np.convolve(c, kernel, mode="valid") for c in series.T], 1)
+            ts = np.convolve(tn, kernel, mode="valid")
+            rate = float(np.linalg.norm(np.gradient(smooth, ts, axis=0), axis=1).max())
+            if peak == "a":
+                a_max = max(a_max, rate)
+            else:
+                fdot_max = max(fdot_max, rate)
+    if not (a_max > 0 and fdot_max > 0):
+        raise ValueError(
+            "dx, f: the demonstrations neither accelerate nor change their force "
+            f"(peak acceleration {a_max:g} m/s², force rate {fdot_max:g} N/s)"
+        )
+    r_v = r * (a_max / fdot_max) ** 2
+    return r_v, {
+        "acceleration_max_mps2": a_max,
+        "force_rate_max_Nps": fdot_max,
+        "r_u": r,
+        "r_v": r_v,
+    }
