@@ -203,12 +203,13 @@ def solve_care(
         S, ok = _sda(A_, G, Q_, max_iter)
         # The doubling iteration can report a false convergence on ill-conditioned equations
         # (‖S‖ ≫ ‖Q‖): every answer is tested, and only the steps that fail are solved again.
-        res, stable = _assess(A_, G, Q_, S, ok)
+        res = _residual_where(A_, G, Q_, S, ok)
+        stable = _stabilizing_where(A_, G, S, res <= tol)  # the others are solved again anyway
         hyperbolic = np.ones(len(S), dtype=bool)
         retry = np.flatnonzero(~(stable & (res <= tol)))
         if retry.size:
             S[retry], res[retry], stable[retry], hyperbolic[retry] = _rescue(
-                A_[retry], G[retry], Q_[retry], S[retry], res[retry], stable[retry], tol
+                A_[retry], G[retry], Q_[retry], S[retry], ok[retry], tol
             )
     _refuse_failures(A_, G, S, res, stable, hyperbolic, tol if check else np.inf, batched)
     return S if batched else S[0]
@@ -725,22 +726,31 @@ def _worst_eigenvalue(Ac: np.ndarray) -> complex:
     return complex(eig[np.argmax(eig.real)])
 
 
+def _residual_where(
+    A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, ok: np.ndarray
+) -> np.ndarray:
+    """Relative residuals (k,) of the stack, inf where ``ok`` is false or S not finite."""
+    res = _relative_residual(A, G, Q, S)
+    res[~(ok & np.isfinite(res))] = np.inf
+    return res
+
+
+def _stabilizing_where(A: np.ndarray, G: np.ndarray, S: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """:func:`_stabilizing` of the steps where ``ok`` (k,); false elsewhere."""
+    if ok.all():
+        return _stabilizing(A, G, S)
+    stable = np.zeros(len(S), dtype=bool)
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        stable[idx] = _stabilizing(A[idx], G[idx], S[idx])
+    return stable
+
+
 def _assess(
     A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, ok: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Relative residual (k,), inf where ``ok`` is false, and the stabilizing mask (k,)."""
-    if ok.all():
-        res = _relative_residual(A, G, Q, S)
-        stable = _stabilizing(A, G, S)
-    else:
-        res = np.full(len(S), np.inf)
-        stable = np.zeros(len(S), dtype=bool)
-        idx = np.flatnonzero(ok)
-        if idx.size:
-            res[idx] = _relative_residual(A[idx], G[idx], Q[idx], S[idx])
-            stable[idx] = _stabilizing(A[idx], G[idx], S[idx])
-    res[~np.isfinite(res)] = np.inf
-    return res, stable
+    return _residual_where(A, G, Q, S, ok), _stabilizing_where(A, G, S, ok)
 
 
 def _adopt(
@@ -768,19 +778,18 @@ def _rescue(
     G: np.ndarray,
     Q: np.ndarray,
     S: np.ndarray,
-    res: np.ndarray,
-    stable: np.ndarray,
+    ok: np.ndarray,
     tol: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Solve again the steps (k, n, n) whose doubling answer failed the residual or the
-    stability test: the sign function, Newton refinement, the Schur method, Newton again.
+    """Solve again the steps (k, n, n) whose doubling answer S (converged where ``ok``) failed
+    the residual or the stability test: the sign function, Newton, the Schur method, Newton.
 
     Each method runs only on the steps still failing, and an answer is replaced only by a
     better one (:func:`_adopt`). Returns S (k, n, n), the residuals (k,), the stabilizing mask
     (k,) and a mask (k,) of the steps whose Hamiltonian matrix the sign iteration found to have
     no eigenvalue on the imaginary axis.
     """
-    problem, best = (A, G, Q), (S.copy(), res.copy(), stable.copy())
+    problem, best = (A, G, Q), (S.copy(), *_assess(A, G, Q, S, ok))
     every = np.arange(len(S))
     sign_S, hyperbolic = _sign_solve(A, G, Q)
     _adopt(problem, best, every, sign_S, hyperbolic)
