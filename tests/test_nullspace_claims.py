@@ -64,10 +64,15 @@ def runs(scene):
         weights = np.linalg.lstsq(phi, np.where(near, k_near, k_far), rcond=None)[0]
         return np.tile(weights, (3, 1))
 
+    strict = dataclasses.replace(scene.settings, limits=FailureLimits(max_force_N=200.0))
     return {
         "constant": constant,
         "free": free,
         "soft near the post": _run(scene, schedule(150.0, 900.0)),
+        # The same policy with a force bound below its first impact (about 226 N).
+        "soft, judged at 200 N": _run(
+            dataclasses.replace(scene, settings=strict), schedule(150.0, 900.0)
+        ),
         "stiff near the post": _run(scene, schedule(900.0, 150.0)),
         "stiffer constant": _run(scene, _constant_sti(scene, cfg.k_max)),
     }
@@ -158,14 +163,17 @@ def test_huge_null_space_stiffness_is_a_failed_run_scored_at_the_floor_after_it(
 
 
 def test_failed_learned_run_makes_the_claims_that_use_it_not_hold(scene, runs):
-    bad = dataclasses.replace(runs["soft near the post"])
-    bad.scores = {**bad.scores, "diverged": True, "failure": ["MuJoCo warned: mjWARN_BADQACC ×1"]}
-    metrics = evaluated_metrics(scene, runs["constant"], bad, runs["free"])
+    failed, fine = runs["soft, judged at 200 N"].scores, runs["soft near the post"].scores
+    assert failed["diverged"] and any("limit 200 N" in r for r in failed["failure"])
+    assert failed["contact_impulse_Ns"] == fine["contact_impulse_Ns"]  # the same motion
+    metrics = evaluated_metrics(
+        scene, runs["constant"], runs["soft, judged at 200 N"], runs["free"]
+    )
     metrics["rollouts"] = 80
     claims, _ = nullspace_claims(metrics)
-    assert metrics["diverged"]
+    assert metrics["diverged"] and metrics["learned"]["diverged"]
     assert _holds(claims) == [True, False, False, False, False]
-    assert all("learned run FAILED: MuJoCo warned" in c.measured for c in claims[1:])
+    assert all("learned run FAILED: a force reached" in c.measured for c in claims[1:])
 
 
 def test_failed_unobstructed_run_fails_its_check(scene, runs):
