@@ -15,7 +15,7 @@ that is not the stabilizing one (another root of the CARE) violates it by orders
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import assume, given, settings
+from hypothesis import assume, given, settings, target
 from hypothesis import strategies as st
 
 from compliant import linalg
@@ -93,6 +93,7 @@ def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
     A, B, Q, R = ill_conditioned_system(np.random.default_rng(seed), n, m, log_cond, 10.0**log_r)
     S_ref = scipy_solution(A, B, Q, R)
     assume(S_ref is not None)
+    target(float(np.log10(np.linalg.norm(S_ref) / np.linalg.norm(Q))), label="log10 ‖S‖/‖Q‖")
     for check in (True, False):
         S = solve_care(A, B, Q, R, check=check)
         assert is_the_stabilizing_solution(A, B, Q, R, S, S_ref)
@@ -103,11 +104,12 @@ def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
 @given(log_cond=st.floats(8.0, 12.0), seed=st.integers(0, 2**31 - 1))
 def test_solve_care_is_the_stabilizing_solution_for_nine_states_and_one_input(log_cond, seed):
     # The hardest corner of the regime above, where draws are weakly controllable and
-    # ‖S‖/‖Q‖ reaches 1e7: about 10 % of these made the doubling iteration stop at a wrong or
+    # ‖S‖/‖Q‖ reaches 1e5..1e7: about 10 % of these made the doubling iteration stop at a wrong or
     # inaccurate answer on the solver of commit 6025b87.
     A, B, Q, R = ill_conditioned_system(np.random.default_rng(seed), 9, 1, log_cond)
     S_ref = scipy_solution(A, B, Q, R)
     assume(S_ref is not None)
+    target(float(np.log10(np.linalg.norm(S_ref) / np.linalg.norm(Q))), label="log10 ‖S‖/‖Q‖")
     for check in (True, False):
         assert is_the_stabilizing_solution(A, B, Q, R, solve_care(A, B, Q, R, check=check), S_ref)
 
