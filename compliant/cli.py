@@ -18,6 +18,7 @@ import numpy as np
 
 from compliant import __version__
 from compliant.data import FIELDS, DemoSet
+from compliant.gains.minimal_intervention import REPORT_R, force_input_weight
 from compliant.models import DMP, GMM, SEDS, TPGMM
 from compliant.models.initialization import INITS
 from compliant.models.seds import OBJECTIVES
@@ -204,6 +205,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     if args.model == "tpgmm":
         # Where the first demonstration's frames were: the default poses of `simulate`.
         info["first_demo_frames"] = frames_info(demos)
+        if {"dx", "f"} <= set(fields):
+            # Rᵛ of the minimal-intervention controller `simulate` builds for this skill.
+            info["force_input_weight"] = force_input_weight(
+                REPORT_R, [d.t for d in demos], [d.dx for d in demos], [d.f for d in demos]
+            )[1]
     model.save(args.out, info=info)
     print(
         f"fitted {type(model).__name__} with K={components} on {len(demos)} "

@@ -805,7 +805,7 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
     from compliant.experiments.arm_stiffness import void_claims
     from compliant.experiments.arm_transport import run_transport_on_arm
     from compliant.experiments.transport import MI_FLOORS, TransportSettings, reference
-    from compliant.gains.minimal_intervention import MinimalIntervention
+    from compliant.gains.minimal_intervention import MinimalIntervention, force_input_weight
     from compliant.sim.arm_transport import ArmTransportWorld
     from compliant.sim.transport import Pose, TransportScene, Variation, pregrasp
 
@@ -834,11 +834,21 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
                 f" yaw {math.degrees(p.yaw):.1f}° is out of the arm's reach ({exc})"
             ) from exc
     zeta_bar, cov = reference(model, scene, start, goal)
-    planner = MinimalIntervention(dim=3, r=TransportSettings().r, reg=MI_FLOORS, couple_force=False)
+    r = TransportSettings().r
+    inputs = dict((getattr(model, "info", None) or {}).get("force_input_weight") or {})
+    if "r_v" in inputs:
+        inputs["source"] = "the demonstrations (recorded by fit tpgmm)"
+    else:  # an older model file: the reference is the demonstrations' mean
+        inputs = {**force_input_weight(r, [scene.times], [zeta_bar[:, 3:6]], [zeta_bar[:, 6:9]])[1]}
+        inputs["source"] = "the reference (the model file records no demonstration peaks)"
+    planner = MinimalIntervention(
+        dim=3, r=r, r_v=float(inputs["r_v"]), reg=MI_FLOORS, couple_force=False
+    )
     plan = planner.plan(zeta_bar, cov, scene.dt)
     logs: list = []
     run = {"start": start, "goal": goal, "zeta_bar": zeta_bar, "plan": plan, "partner": Variation()}
     metrics = run_transport_on_arm(model, scene, [run], quick=quick, logs=logs)
+    metrics["input_weights"] = inputs
     metrics["settings"] = {
         "robot": "lwr4",
         "start_pose": [*start.position.tolist(), float(start.yaw)],

@@ -25,7 +25,12 @@ from scipy.stats import spearmanr
 
 from compliant.experiments import Claim, ExperimentResult
 from compliant.experiments.arm_transport import run_transport_on_arm
-from compliant.gains.minimal_intervention import MinimalIntervention, MIPlan, force_input_weight
+from compliant.gains.minimal_intervention import (
+    REPORT_R,
+    MinimalIntervention,
+    MIPlan,
+    force_input_weight,
+)
 from compliant.models import TPGMM
 from compliant.progress import progress
 from compliant.sim.failure import DEFAULT_LIMITS
@@ -64,7 +69,7 @@ class TransportSettings:
     n_components: int = 12
     n_reproductions: int = 5  # the last one is the extrapolation
     gmm_reg: float = 1e-5  # variance units of [t, x, ẋ, f]: s², m², m²/s², N²
-    r: float = 0.01  # R_t = r I, as in the report
+    r: float = REPORT_R  # Rᵘ = r I, as in the report
     partner_end_error: float = 0.015  # m, std of the partner's placement error
     n_sweep: int = 8  # constant impedances, log-spaced over the K^P range MI used
 

@@ -17,6 +17,9 @@ from compliant import gaussian
 from compliant.checks import as_float_array, check_int, check_positive
 from compliant.linalg import care_residual, solve_care
 
+#: The report's control weight, R_t = r I with r = 0.01 (§1.3, Fig. 2).
+REPORT_R = 0.01
+
 
 @dataclass
 class MIPlan:

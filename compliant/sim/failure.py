@@ -115,9 +115,7 @@ def failure_reasons(
     if warnings:
         reasons.append("MuJoCo warned: " + ", ".join(f"{k} ×{v}" for k, v in warnings.items()))
     if deviation_m is not None and not deviation_m <= limits.max_deviation_m:
-        reasons.append(
-            f"left its plan by {deviation_m:.3g} m (limit {limits.max_deviation_m:g} m)"
-        )
+        reasons.append(f"left its plan by {deviation_m:.3g} m (limit {limits.max_deviation_m:g} m)")
     if peak_force_N is not None and not peak_force_N <= limits.max_force_N:
         reasons.append(f"a force reached {peak_force_N:.4g} N (limit {limits.max_force_N:g} N)")
     if (
