@@ -8,7 +8,7 @@ from compliant.data import Demonstration, DemoSet, Frame
 from compliant.gains import MinimalIntervention, StiffnessMap
 from compliant.learn import PoWER
 from compliant.linalg import solve_care
-from compliant.models import DMP, GMM, GMR, SEDS, TPGMM
+from compliant.models import DMP, GMM, GMR, SEDS, TPGMM, TPHSMM
 
 __version__ = "0.1.0"
 
@@ -18,6 +18,7 @@ __all__ = [
     "GMR",
     "SEDS",
     "TPGMM",
+    "TPHSMM",
     "CartesianImpedance",
     "DemoSet",
     "Demonstration",

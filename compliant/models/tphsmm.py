@@ -1,0 +1,814 @@
+"""Task-parameterized hidden semi-Markov model: the time-free model of the transport.
+
+The report (§1.3) closes with its own limitation: the TP-GMM of Eq. 1 learns a *time-driven*
+motion, and "we plan in future work to avoid this explicit time dependency … hidden Markov
+models". This module is that model. Its states are the components of a TP-GMM in P frames
+(adapted to new frames by the same product of Eq. 1); the sequence of states and how long each
+lasts come from an explicit-duration hidden semi-Markov model (HSMM), so the phase of the task
+is inferred from what is observed — position, velocity and sensed force — and not read off a
+clock.
+
+Model
+-----
+States ``k = 1..K``, observed every ``dt`` seconds:
+
+* initial distribution ``π_k`` (``priors_``);
+* transitions ``a_kj`` with ``a_kk = 0`` (``transition_``): the time spent in a state is the
+  duration model's business, not a self-transition's;
+* end probabilities ``e_k`` (``end_``): when state k's duration runs out the task ends with
+  probability ``e_k`` and the model stays in k (the last state of the transport holds);
+  otherwise it moves to j with probability ``a_kj``;
+* durations ``p_k(d)``, d = 1..D_max samples: a Gaussian in time, ``N(d·dt | μ_k^D, σ_k^D²)``,
+  truncated to 1..D_max and renormalised, evaluated in the log domain (Rabiner 1989, §IV.D;
+  Tanwani & Calinon 2016, Eq. 5);
+* emissions ``N(x | μ_k, Σ_k)``, the Gaussians of the TP-GMM product for the current frames
+  (Calinon 2016, Eq. 5), optionally tempered by an exponent ``w`` in [0, 1].
+
+Forward variable
+----------------
+The filter runs on the *residual-duration* form of the explicit-duration HSMM (Yu 2010, §3.2 and
+Eq. 12–13; Yu & Kobayashi 2003): ``α_t(k, r) = p(s_t = k, r_t = r | x_1..x_t)``, the probability
+of being in state k at step t with r steps of it left, r = 1..D_max. One step is
+
+    predict:  α̃_t(j, r) = α_{t−1}(j, r + 1) + p_j(r) Σ_i α_{t−1}(i, 1)(1 − e_i) a_ij
+                         + [r = 1] α_{t−1}(j, 1) e_j,
+              with α̃_1(j, r) = π_j p_j(r);
+    update:   α_t(j, r) ∝ α̃_t(j, r) N(x_t | μ_j, Σ_j)^w, normalised over (j, r).
+
+The state activation is the occupancy ``h_t(k) = Σ_r α_t(k, r) = p(s_t = k | x_1..x_t)``;
+it sums to one by construction. This is O(K·D_max + K²) per step, where the segment form of
+Yu 2010 Eq. 6 used by Calinon's PbDlib is O(K²·D_max) and its variable is the probability that a
+state *ends* at t (normalised afterwards), not the probability of being in it. With ``w = 0`` the
+observations are ignored and h is the open-loop activation (durations only): a clock again. The
+partner's progress reaches the phase only through the emission term (DESIGN.md, Traps).
+
+With geometric durations ``p_k(d) = (1 − a_kk^H) (a_kk^H)^{d−1}``, ``a_kj = a_kj^H / (1 − a_kk^H)``
+and no end probability, the recursion is the forward pass of the plain HMM with transitions
+``a^H`` (Rabiner 1989, Eq. 19–20); a test checks this.
+
+References
+----------
+Rabiner, L. R. (1989). A tutorial on hidden Markov models and selected applications in speech
+recognition. Proceedings of the IEEE 77(2), 257–286.
+Yu, S.-Z., & Kobayashi, H. (2003). An efficient forward-backward algorithm for an
+explicit-duration hidden Markov model. IEEE Signal Processing Letters 10(1), 11–14.
+Yu, S.-Z. (2010). Hidden semi-Markov models. Artificial Intelligence 174(2), 215–243.
+Calinon, S. (2016). A tutorial on task-parameterized movement learning and retrieval.
+Intelligent Service Robotics 9(1), 1–29.
+Tanwani, A. K., & Calinon, S. (2016). Learning robot manipulation tasks with task-parameterized
+semitied hidden semi-Markov model. IEEE Robotics and Automation Letters 1(1), 235–242.
+Rozo, L., Silvério, J., Calinon, S., & Caldwell, D. G. (2016). Learning controllers for reactive
+and proactive behaviors in human–robot collaboration. Frontiers in Robotics and AI 3:30 (an
+adaptive-duration HSMM for this transport task).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from compliant import gaussian
+from compliant.checks import as_float_array, check_int, check_lengths, check_positive
+from compliant.data.io import load_npz, require, save_npz, saved_info
+from compliant.models.gmm import GMM
+from compliant.models.tpgmm import TPGMM, _check_frames, to_local
+
+_VERSION = 1
+_KIND = "TPHSMM"
+MAX_DURATION_FACTOR = 3.0
+"""Default ``max_duration``: this many times the longest mean duration, in samples."""
+_PROB_TOL = 1e-8
+
+
+# ---------------------------------------------------------------------------- durations
+def duration_log_pmf(means: np.ndarray, stds: np.ndarray, dt: float, max_duration: int):
+    """Gaussian durations truncated to 1..max_duration samples, renormalised, in log domain.
+
+    Parameters
+    ----------
+    means, stds : ndarray, shape (K,)
+        Mean and standard deviation of each state's duration [s]; stds > 0.
+    dt : float
+        Sampling period [s].
+    max_duration : int
+        D_max [samples].
+
+    Returns
+    -------
+    ndarray, shape (K, max_duration)
+        ``log p_k(d)`` for d = 1..max_duration; each row's exponentials sum to one.
+    """
+    d = np.arange(1, max_duration + 1) * dt
+    log_p = -0.5 * ((d[None, :] - means[:, None]) / stds[:, None]) ** 2
+    return log_p - gaussian.logsumexp(log_p, axis=1)[:, None]
+
+
+# ---------------------------------------------------------------------------- forward pass
+class ResidualForward:
+    """The normalised residual-duration forward variable α_t(k, r) of an explicit-duration HSMM.
+
+    Parameters
+    ----------
+    priors : ndarray, shape (K,)
+        Initial-state distribution π.
+    transition : ndarray, shape (K, K)
+        Transitions between distinct states; rows sum to one.
+    end : ndarray, shape (K,)
+        Probability that the sequence ends (and stays) when a state's duration runs out.
+    duration_pmf : ndarray, shape (K, D_max)
+        ``p_k(d)`` for d = 1..D_max; rows sum to one.
+
+    Notes
+    -----
+    α lives in a buffer of 2·D_max columns; a step moves a view of D_max columns one column
+    to the right (the residual durations count down) instead of copying, and the view goes back
+    to the start once every D_max steps. A step costs a few passes over K·D_max numbers.
+    See the module docstring for the recursion (Yu 2010, §3.2).
+    """
+
+    def __init__(self, priors, transition, end, duration_pmf):
+        self.priors = priors
+        self.transition = transition
+        self.stay = end
+        self.leave = 1.0 - end
+        self.pmf = duration_pmf
+        k, self.d_max = duration_pmf.shape
+        self._buf = np.zeros((k, 2 * self.d_max))
+        self._tmp = np.empty((k, self.d_max))
+        self._rows = np.empty(k)
+        self._log_h = np.empty(k)
+        self._scale = np.empty(k)
+        self.reset()
+
+    def reset(self):
+        """Forget every observation: the next :meth:`step` is the first of a sequence."""
+        self._buf[:] = 0.0
+        self._start = 0
+        self.n_steps = 0
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """α_t(k, r), (K, D_max); column r − 1 holds residual duration r."""
+        return self._buf[:, self._start : self._start + self.d_max]
+
+    def _predict(self) -> np.ndarray:
+        if self.n_steps == 0:
+            view = self.alpha
+            np.multiply(self.priors[:, None], self.pmf, out=view)
+            return view
+        exits = self._buf[:, self._start].copy()
+        incoming = (exits * self.leave) @ self.transition
+        self._start += 1
+        if self._start == self.d_max:  # back to the start of the buffer; the rest is zero
+            self._buf[:, : self.d_max] = self._buf[:, self.d_max :]
+            self._buf[:, self.d_max :] = 0.0
+            self._start = 0
+        view = self.alpha
+        view[:, 0] += exits * self.stay
+        np.multiply(incoming[:, None], self.pmf, out=self._tmp)
+        view += self._tmp
+        return view
+
+    def step(self, log_emission: np.ndarray | None) -> np.ndarray:
+        """Advance one sample.
+
+        Parameters
+        ----------
+        log_emission : ndarray, shape (K,) or None
+            Tempered log-likelihood of the observation under each state, up to a constant;
+            None for no observation (open loop).
+
+        Returns
+        -------
+        ndarray, shape (K,)
+            The activation h_t; a new array summing to one.
+        """
+        view = self._predict()
+        self.n_steps += 1
+        rows = np.sum(view, axis=1, out=self._rows)
+        if log_emission is None:
+            h = rows / rows.sum()
+            scale = np.divide(h, rows, out=np.zeros_like(rows), where=rows > 0)
+        else:
+            # Log domain over K: an observation far from every state cannot underflow h.
+            log_h = self._log_h
+            log_h.fill(-np.inf)
+            np.log(rows, out=log_h, where=rows > 0)
+            log_h += log_emission
+            log_h -= log_h.max()
+            h = np.exp(log_h)
+            h /= h.sum()
+            scale = np.divide(h, rows, out=self._scale, where=rows > 0)
+            scale[rows <= 0] = 0.0
+        view *= scale[:, None]
+        return h
+
+
+def hsmm_forward(log_emission, priors, transition, end, duration_pmf) -> np.ndarray:
+    """Activations h_t of an explicit-duration HSMM over a whole sequence.
+
+    Parameters
+    ----------
+    log_emission : ndarray, shape (T, K)
+        Log-likelihood of each observation under each state (any per-row constant), or zeros
+        for the open-loop activation.
+    priors, transition, end, duration_pmf :
+        As for :class:`ResidualForward`.
+
+    Returns
+    -------
+    ndarray, shape (T, K)
+        ``p(s_t = k | x_1..x_t)``; rows sum to one.
+    """
+    core = ResidualForward(priors, transition, end, duration_pmf)
+    out = np.empty(log_emission.shape)
+    for t, row in enumerate(log_emission):
+        out[t] = core.step(row)
+    return out
+
+
+# ---------------------------------------------------------------------------- emissions
+class _Emission:
+    """Log N(x | μ_k, Σ_k) of K Gaussians for one query at a time, tempered by ``weight``.
+
+    One matrix product gives every component's whitened residual ``L_k⁻¹(x − μ_k)``, centred on
+    the mean of the means for accuracy far from the origin (as ``gaussian.Gate``).
+    """
+
+    def __init__(self, means, covariances, weight: float):
+        inv_chol, log_norm = gaussian.precompute(means, covariances, "product covariances")
+        k, d = means.shape
+        self.d = d
+        self.weight = weight
+        self.centre = means.mean(axis=0)
+        self.W = np.swapaxes(inv_chol, 1, 2).transpose(1, 0, 2).reshape(d, k * d)
+        self.offset = np.einsum("kij,kj->ki", inv_chol, means - self.centre).reshape(-1)
+        self.log_norm = log_norm
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        z = (x - self.centre) @ self.W - self.offset
+        z *= z
+        log_b = self.log_norm - 0.5 * z.reshape(-1, self.d).sum(axis=1)
+        return self.weight * log_b
+
+
+# ---------------------------------------------------------------------------- the model
+class TPHSMM:
+    """Task-parameterized explicit-duration hidden semi-Markov model (time-free TP-GMM).
+
+    Parameters
+    ----------
+    n_components : int
+        Number of states K ≥ 2.
+    dt : float
+        Sampling period of the demonstrations and of the filter [s].
+    reg : float
+        ``reg * I`` added to every local covariance of the TP-GMM, in the data's **variance**
+        units.
+    max_duration : int, optional
+        D_max, the longest duration any state can have [samples]. Default: 3 × the longest
+        fitted mean duration, and at least the longest duration seen in the demonstrations.
+    min_duration_std : float, optional
+        Floor on each duration's standard deviation [s]; default ``dt`` (the resolution of the
+        duration). Needed when every demonstration stays the same number of samples in a state.
+    transition_prior : float
+        Dirichlet-like pseudo-count added to every off-diagonal transition count and every
+        initial-state count, so that an unseen transition (the partner going back) is unlikely
+        but possible.
+    emission_weight : float
+        Exponent w in [0, 1] of the emission likelihood in :meth:`filter` and :meth:`online`:
+        1 is the HSMM; smaller values trust the durations more than the observations; 0 is the
+        open-loop :meth:`activation` (a clock).
+    max_iter, tol : int, float
+        EM settings of the TP-GMM (see :class:`TPGMM`).
+    random_state : None, int or numpy.random.Generator
+
+    Attributes
+    ----------
+    priors_ : ndarray, shape (K,)
+        Initial-state distribution π (first state of each demonstration, plus the prior count).
+    weights_ : ndarray, shape (K,)
+        Mixing weights of the TP-GMM (the fraction of samples in each state); the priors of the
+        mixture :meth:`product` returns.
+    means_ : ndarray, shape (P, K, D)
+    covariances_ : ndarray, shape (P, K, D, D)
+        Per-frame Gaussians, as :class:`TPGMM`.
+    transition_ : ndarray, shape (K, K)
+        Zero diagonal, rows sum to one.
+    end_ : ndarray, shape (K,)
+        Probability that the task ends when the state's duration runs out (the state then
+        holds): the fraction of that state's visits that closed a demonstration.
+    duration_means_, duration_stds_ : ndarray, shape (K,)
+        Gaussian duration of each state [s].
+    max_duration_ : int
+        D_max [samples].
+    state_sequences_ : list of ndarray
+        The segmentation of each demonstration the durations were counted on (after ``fit``).
+
+    Notes
+    -----
+    Fitting (a segmental estimate; no HSMM EM):
+
+    1. a :class:`TPGMM` with ``init="kbins"`` on the demonstrations: kbins orders the states
+       along each demonstration, and its components become the states. Pass time-free data
+       (for the transport, ``[x, ẋ, f]``, D = 9): a time column would make the model a clock.
+    2. each demonstration is segmented by the Viterbi path (Rabiner 1989, Eq. 30–35) of an HMM
+       whose emissions are the TP-GMM's per-frame product ``Π_j N(X^(j) | μ_k^(j), Σ_k^(j))``
+       and whose transitions are counted on the per-sample most responsible component (the
+       switching cost removes one-sample flickers);
+    3. runs of one state are visits: durations are run lengths × dt; transitions count
+       consecutive runs; π counts first runs; e_k counts last runs. A state no path visits
+       keeps the pooled durations of the others, uniform transitions and e_k = 0.
+    """
+
+    def __init__(
+        self,
+        n_components: int = 12,
+        dt: float = 0.02,
+        reg: float = 1e-5,
+        max_duration: int | None = None,
+        min_duration_std: float | None = None,
+        transition_prior: float = 1e-2,
+        emission_weight: float = 1.0,
+        max_iter: int = 100,
+        tol: float = 1e-4,
+        random_state=None,
+    ):
+        self.n_components = n_components
+        self.dt = dt
+        self.reg = reg
+        self.max_duration = max_duration
+        self.min_duration_std = min_duration_std
+        self.transition_prior = transition_prior
+        self.emission_weight = emission_weight
+        self.max_iter = max_iter
+        self.tol = tol
+        self.random_state = random_state
+
+    # ---------------------------------------------------------------------- fitting
+    def _check_hyper(self):
+        k = check_int("n_components", self.n_components, minimum=2)
+        dt = check_positive("dt", self.dt)
+        if self.max_duration is not None:
+            check_int("max_duration", self.max_duration)
+        if self.min_duration_std is not None:
+            check_positive("min_duration_std", self.min_duration_std)
+        check_positive("transition_prior", self.transition_prior)
+        _check_weight(self.emission_weight)
+        return k, dt
+
+    def fit(self, X, A, b, lengths=None) -> TPHSMM:
+        """Fit the states (TP-GMM), then transitions and durations from segmentations.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, D)
+            Samples in the global frame, demonstrations stacked, time-free (e.g. [x, ẋ, f]).
+        A : array_like, shape (N, P, D, D) or (P, D, D)
+        b : array_like, shape (N, P, D) or (P, D)
+            Frames per sample or constant, as :meth:`TPGMM.fit`.
+        lengths : array_like of int, optional
+            Samples per demonstration, summing to N; each at least ``n_components``.
+
+        Returns
+        -------
+        self
+        """
+        k, dt = self._check_hyper()
+        X = as_float_array("X", X, ndim=2)
+        lengths = check_lengths(lengths, X.shape[0])
+        if np.any(lengths < k):
+            raise ValueError(
+                f"lengths: every demonstration needs at least n_components={k} samples to be "
+                f"split into states; the shortest has {int(lengths.min())}"
+            )
+        tp = TPGMM(k, self.reg, "kbins", self.max_iter, self.tol, self.random_state)
+        tp.fit(X, A, b, lengths)
+        A_full, b_full = _check_frames(A, b, X.shape[1], X.shape[0], check_condition=False)
+        local = to_local(X, A_full, b_full)
+        log_w = tp._log_weights(local)  # (N, K): log π_k + Σ_j log N(X^(j) | k)
+        log_b = log_w - tp._log_priors
+        sequences = _segment(log_w, log_b, lengths, k, self.transition_prior)
+        self.state_sequences_ = sequences
+        self._set_from_segments(tp, sequences, k, dt)
+        self.converged_ = tp.converged_
+        self.n_iter_ = tp.n_iter_
+        return self
+
+    def _set_from_segments(self, tp: TPGMM, sequences, k: int, dt: float):
+        c = float(self.transition_prior)
+        counts = np.zeros((k, k))
+        first = np.zeros(k)
+        last = np.zeros(k)
+        durations: list[list[int]] = [[] for _ in range(k)]
+        for seq in sequences:
+            states, runs = _runs(seq)
+            first[states[0]] += 1
+            last[states[-1]] += 1
+            np.add.at(counts, (states[:-1], states[1:]), 1.0)
+            for s, n in zip(states, runs, strict=True):
+                durations[s].append(int(n))
+        off = 1.0 - np.eye(k)
+        total_out = counts.sum(axis=1) + last
+        transition = (counts + c * off) / (counts.sum(axis=1, keepdims=True) + c * (k - 1))
+        end = np.divide(last, total_out + c * (k - 1), out=np.zeros(k), where=total_out > 0)
+        priors = (first + c) / (first.sum() + c * k)
+        floor = dt if self.min_duration_std is None else float(self.min_duration_std)
+        seen = [np.asarray(d, dtype=float) * dt for d in durations]
+        pooled = np.concatenate([s for s in seen if s.size])
+        means = np.array([s.mean() if s.size else pooled.mean() for s in seen])
+        stds = np.array([s.std() if s.size else pooled.std() for s in seen])
+        stds = np.maximum(stds, floor)
+        longest = max(len(d) and max(d) for d in durations)
+        if self.max_duration is None:
+            d_max = max(math.ceil(MAX_DURATION_FACTOR * means.max() / dt), longest)
+        else:
+            d_max = int(self.max_duration)
+        self._set_params(
+            priors, tp.priors_, tp.means_, tp.covariances_, transition, end, means, stds, d_max
+        )
+
+    def _set_params(self, priors, weights, means, covs, transition, end, d_means, d_stds, d_max):
+        self.priors_ = priors
+        self.weights_ = weights
+        self._tp = TPGMM(n_components=len(priors), reg=self.reg)
+        self._tp._set_params(weights, means, covs)
+        self.means_ = self._tp.means_
+        self.covariances_ = self._tp.covariances_
+        self.transition_ = transition
+        self.end_ = end
+        self.duration_means_ = d_means
+        self.duration_stds_ = d_stds
+        self.max_duration_ = int(d_max)
+        self.n_frames_, _, self.n_features_in_ = means.shape
+        self._log_pmf = duration_log_pmf(d_means, d_stds, float(self.dt), self.max_duration_)
+        self._pmf = np.exp(self._log_pmf)
+
+    @classmethod
+    def from_params(
+        cls,
+        priors,
+        means,
+        covariances,
+        transition,
+        duration_means,
+        duration_stds,
+        dt: float,
+        end=None,
+        weights=None,
+        max_duration: int | None = None,
+        emission_weight: float = 1.0,
+    ) -> TPHSMM:
+        """A model given by its parameters (shapes and units as the fitted attributes).
+
+        ``end`` defaults to zeros (never end), ``weights`` to uniform, ``max_duration`` to
+        3 × the longest mean duration in samples.
+        """
+        dt = check_positive("dt", dt)
+        priors = as_float_array("priors", priors, ndim=1)
+        k = priors.shape[0]
+        check_int("n_components", k, minimum=2)
+        end = np.zeros(k) if end is None else end
+        weights = np.full(k, 1.0 / k) if weights is None else weights
+        d_means = as_float_array("duration_means", duration_means, shape=(k,))
+        if max_duration is None:
+            max_duration = max(1, math.ceil(MAX_DURATION_FACTOR * d_means.max() / dt))
+        check_int("max_duration", max_duration)
+        params = _check_params(
+            priors, weights, means, covariances, transition, end, duration_means, duration_stds
+        )
+        model = cls(n_components=k, dt=dt, emission_weight=emission_weight)
+        _check_weight(emission_weight)
+        model._set_params(*params, max_duration)
+        return model
+
+    # ---------------------------------------------------------------------- queries
+    def _check_fitted(self):
+        if not hasattr(self, "transition_"):
+            raise ValueError("this TPHSMM is not fitted; call fit() or from_params() first")
+
+    @property
+    def duration_pmf_(self) -> np.ndarray:
+        """``p_k(d)`` for d = 1..D_max samples, (K, D_max); rows sum to one."""
+        self._check_fitted()
+        return self._pmf.copy()
+
+    def product(self, A, b) -> GMM:
+        """The states in the global frame for frames ``A`` (P, D, D), ``b`` (P, D) — Eq. 1.
+
+        The mixture's priors are ``weights_`` (the share of samples in each state).
+        """
+        self._check_fitted()
+        return self._tp.product(A, b)
+
+    def activation(self, n_steps: int) -> np.ndarray:
+        """Open-loop state activation from the durations only, (n_steps, K), on the dt grid.
+
+        ``h_t(k) = p(s_t = k)`` with no observation: the expected phase of a demonstration that
+        runs at the demonstrated pace. Rows sum to one.
+        """
+        self._check_fitted()
+        n = check_int("n_steps", n_steps)
+        core = self._core()
+        out = np.empty((n, len(self.priors_)))
+        for t in range(n):
+            out[t] = core.step(None)
+        return out
+
+    def log_emissions(self, X_obs, A, b) -> np.ndarray:
+        """``log N(x_t | μ_k,t, Σ_k,t)`` of the product Gaussians, (T, K) [nats].
+
+        Parameters
+        ----------
+        X_obs : array_like, shape (T, D)
+        A : array_like, shape (P, D, D) or (T, P, D, D)
+        b : array_like, shape (P, D) or (T, P, D)
+        """
+        self._check_fitted()
+        X = as_float_array("X_obs", X_obs, ndim=2, shape=(None, self.n_features_in_))
+        A_arr = as_float_array("A", A, ndim=(3, 4))
+        if A_arr.ndim == 3:
+            means, covs = self._tp.product_params(A_arr, b)[1:]
+            inv_chol, log_norm = gaussian.precompute(means, covs, "product covariances")
+            return gaussian.log_density(X, means, inv_chol, log_norm)
+        if A_arr.shape[0] != len(X):
+            raise ValueError(
+                f"A: expected one frame set per observation ({len(X)}), got A of shape "
+                f"{A_arr.shape}"
+            )
+        means, covs = self._tp.product_params(A_arr, b)[1:]  # (T, K, D), (T, K, D, D)
+        chol = gaussian.cholesky(covs, "product covariances")
+        inv_chol = gaussian.inverse_cholesky(chol)
+        z = np.einsum("tkij,tkj->tki", inv_chol, X[:, None, :] - means)
+        d = X.shape[1]
+        log_norm = -0.5 * (d * gaussian.LOG_2PI + gaussian.log_det_from_cholesky(chol))
+        return log_norm - 0.5 * np.einsum("tki,tki->tk", z, z)
+
+    def filter(self, X_obs, A, b, emission_weight: float | None = None) -> np.ndarray:
+        """State activation from observations: the normalised forward variable, (T, K).
+
+        Parameters
+        ----------
+        X_obs : array_like, shape (T, D)
+            Observations [x, ẋ, f] in the global frame, one per dt, in the layout of ``fit``.
+        A : array_like, shape (P, D, D) or (T, P, D, D)
+        b : array_like, shape (P, D) or (T, P, D)
+            Frames, fixed or one set per observation.
+        emission_weight : float, optional
+            Overrides the model's ``emission_weight`` (0 gives :meth:`activation`).
+
+        Returns
+        -------
+        ndarray, shape (T, K)
+            ``p(s_t = k | x_1..x_t)``; rows sum to one.
+        """
+        w = self.emission_weight if emission_weight is None else emission_weight
+        w = _check_weight(w)
+        log_b = w * self.log_emissions(X_obs, A, b)
+        return hsmm_forward(log_b, self.priors_, self.transition_, self.end_, self._pmf)
+
+    def online(self, A, b, emission_weight: float | None = None) -> OnlineFilter:
+        """A filter that takes one observation per dt; see :class:`OnlineFilter`."""
+        self._check_fitted()
+        w = self.emission_weight if emission_weight is None else emission_weight
+        return OnlineFilter(self, A, b, _check_weight(w))
+
+    def reference(self, h, A, b) -> tuple[np.ndarray, np.ndarray]:
+        """The mixture's mean and covariance under activations h, for frames ``A``, ``b``.
+
+        ``ζ̄ = Σ_k h_k μ_k`` and ``Σ̂ = Σ_k h_k (Σ_k + μ_k μ_kᵀ) − ζ̄ ζ̄ᵀ`` — the moments of the
+        mixture of the product Gaussians weighted by h, which keeps the spread between the
+        active states' means (what the minimal-intervention controller turns into gains).
+
+        Parameters
+        ----------
+        h : array_like, shape (K,) or (T, K)
+            Activations, rows summing to one.
+        A : array_like, shape (P, D, D)
+        b : array_like, shape (P, D)
+
+        Returns
+        -------
+        mean : ndarray, shape (D,) or (T, D)
+        cov : ndarray, shape (D, D) or (T, D, D)
+        """
+        self._check_fitted()
+        k = len(self.priors_)
+        h = as_float_array("h", h, ndim=(1, 2))
+        if h.shape[-1] != k or np.any(h < 0) or np.any(np.abs(h.sum(axis=-1) - 1) > 1e-6):
+            raise ValueError(
+                f"h: expected non-negative activations over {k} states summing to one, got "
+                f"shape {h.shape}"
+            )
+        A = as_float_array("A", A, ndim=3)
+        means, covs = self._tp.product_params(A, b)[1:]
+        mean = h @ means
+        second = np.einsum("...k,kij->...ij", h, covs + means[:, :, None] * means[:, None, :])
+        cov = second - mean[..., :, None] * mean[..., None, :]
+        return mean, gaussian.symmetrize(cov)
+
+    def _core(self) -> ResidualForward:
+        return ResidualForward(self.priors_, self.transition_, self.end_, self._pmf)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | os.PathLike, info: dict | None = None):
+        """Write the parameters to ``path`` (.npz, atomic, no pickle, JSON metadata)."""
+        self._check_fitted()
+        save_npz(
+            path,
+            _KIND,
+            _VERSION,
+            {
+                "priors": self.priors_,
+                "weights": self.weights_,
+                "means": self.means_,
+                "covariances": self.covariances_,
+                "transition": self.transition_,
+                "end": self.end_,
+                "duration_means": self.duration_means_,
+                "duration_stds": self.duration_stds_,
+            },
+            {
+                "dt": float(self.dt),
+                "reg": float(self.reg),
+                "max_duration": int(self.max_duration_),
+                "emission_weight": float(self.emission_weight),
+                "info": dict(info or {}),
+            },
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> TPHSMM:
+        """Read a model written by :meth:`save`; a damaged file raises ``ValueError``."""
+        arrays, meta = load_npz(path, kind=_KIND, max_version=_VERSION)
+        names = (
+            "priors",
+            "weights",
+            "means",
+            "covariances",
+            "transition",
+            "end",
+            "duration_means",
+            "duration_stds",
+        )
+        params = [require(arrays, n, path) for n in names]
+        scalars = {}
+        for key, kind in (("dt", float), ("reg", float), ("max_duration", int)):
+            value = meta.get(key)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if kind is int:
+                ok = ok and isinstance(value, int) and 1 <= value <= 10**7
+            if not ok or not np.isfinite(value) or value < (0 if key == "reg" else 1e-12):
+                raise ValueError(f"path: {str(path)!r} has corrupted metadata ({key} = {value!r})")
+            scalars[key] = kind(value)
+        w = meta.get("emission_weight", 1.0)
+        try:
+            w = _check_weight(w)
+            checked = _check_params(*params)
+        except ValueError as exc:
+            raise ValueError(f"path: {str(path)!r} holds invalid parameters ({exc})") from exc
+        model = cls(
+            n_components=len(checked[0]), dt=scalars["dt"], reg=scalars["reg"], emission_weight=w
+        )
+        model.info = saved_info(meta, path)
+        model._set_params(*checked, scalars["max_duration"])
+        return model
+
+    def __repr__(self) -> str:
+        fitted = ""
+        if hasattr(self, "transition_"):
+            fitted = f", P={self.n_frames_}, D={self.n_features_in_}, D_max={self.max_duration_}"
+        return f"TPHSMM(n_components={self.n_components}, dt={self.dt}{fitted})"
+
+
+class OnlineFilter:
+    """The HSMM forward variable one observation at a time (from :meth:`TPHSMM.online`).
+
+    ``f.reset()`` starts a new sequence; ``h = f.step(x_obs)`` takes the observation (D,) of
+    the current tick (one tick per the model's dt) and returns the activation (K,);
+    ``f.update_frames(A, b)`` recomputes the product Gaussians when the frames move (a product
+    of P Gaussians per state, so call it only when they do). A step costs O(K·D_max + K·D²).
+
+    Attributes
+    ----------
+    h : ndarray, shape (K,)
+        The last activation (the initial distribution before the first step).
+    """
+
+    def __init__(self, model: TPHSMM, A, b, emission_weight: float):
+        self.model = model
+        self.emission_weight = emission_weight
+        self._core = model._core()
+        self.update_frames(A, b)
+        self.reset()
+
+    def reset(self):
+        """Start a new sequence."""
+        self._core.reset()
+        self.h = self.model.priors_.copy()
+
+    def update_frames(self, A, b):
+        """New frames ``A`` (P, D, D), ``b`` (P, D); the phase estimate is kept."""
+        A = as_float_array("A", A, ndim=3)
+        _, means, covs = self.model._tp.product_params(A, b)
+        self._emission = _Emission(means, covs, self.emission_weight)
+
+    def step(self, x_obs) -> np.ndarray:
+        """One tick: the observation ``x_obs`` (D,) → activation h (K,), summing to one."""
+        x = as_float_array("x_obs", x_obs, shape=(self._emission.d,))
+        log_b = self._emission(x) if self.emission_weight > 0 else None
+        self.h = self._core.step(log_b)
+        return self.h
+
+
+# ---------------------------------------------------------------------------- fitting helpers
+def _segment(log_w, log_b, lengths, k: int, prior: float) -> list[np.ndarray]:
+    """Viterbi state path of each demonstration under an HMM with switching costs."""
+    labels = np.argmax(log_w, axis=1)
+    counts = np.full((k, k), prior)
+    starts = np.full(k, prior)
+    offset = 0
+    for n in lengths:
+        seq = labels[offset : offset + n]
+        np.add.at(counts, (seq[:-1], seq[1:]), 1.0)
+        starts[seq[0]] += 1.0
+        offset += n
+    log_a = np.log(counts / counts.sum(axis=1, keepdims=True))
+    log_pi = np.log(starts / starts.sum())
+    out, offset = [], 0
+    for n in lengths:
+        out.append(_viterbi(log_b[offset : offset + n], log_pi, log_a))
+        offset += n
+    return out
+
+
+def _viterbi(log_b: np.ndarray, log_pi: np.ndarray, log_a: np.ndarray) -> np.ndarray:
+    """Most likely state path of an HMM in the log domain (Rabiner 1989, Eq. 30–35), (T,)."""
+    t_len, k = log_b.shape
+    delta = log_pi + log_b[0]
+    back = np.empty((t_len, k), dtype=int)
+    for t in range(1, t_len):
+        scores = delta[:, None] + log_a
+        back[t] = np.argmax(scores, axis=0)
+        delta = scores[back[t], np.arange(k)] + log_b[t]
+    path = np.empty(t_len, dtype=int)
+    path[-1] = int(np.argmax(delta))
+    for t in range(t_len - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
+
+
+def _runs(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """States of the consecutive runs of ``seq`` and their lengths [samples]."""
+    change = np.flatnonzero(np.diff(seq)) + 1
+    edges = np.concatenate([[0], change, [len(seq)]])
+    return seq[edges[:-1]], np.diff(edges)
+
+
+def _check_weight(w) -> float:
+    v = check_positive("emission_weight", w, allow_zero=True)
+    if v > 1:
+        raise ValueError(f"emission_weight: expected a number in [0, 1], got {w!r}")
+    return v
+
+
+def _check_distribution(name: str, p: np.ndarray):
+    if np.any(p < 0) or np.any(np.abs(p.sum(axis=-1) - 1.0) > _PROB_TOL):
+        raise ValueError(
+            f"{name}: expected non-negative probabilities summing to one, got sums "
+            f"{np.round(np.atleast_1d(p.sum(axis=-1)), 10).tolist()}"
+        )
+
+
+def _check_params(priors, weights, means, covs, transition, end, d_means, d_stds):
+    """Validate a full parameter set; returns it as float arrays."""
+    priors = as_float_array("priors", priors, ndim=1)
+    k = priors.shape[0]
+    weights = as_float_array("weights", weights, shape=(k,))
+    means = as_float_array("means", means, ndim=3, shape=(None, k, None))
+    p, _, d = means.shape
+    covs = as_float_array("covariances", covs, shape=(p, k, d, d))
+    transition = as_float_array("transition", transition, shape=(k, k))
+    end = as_float_array("end", end, shape=(k,))
+    d_means = as_float_array("duration_means", d_means, shape=(k,))
+    d_stds = as_float_array("duration_stds", d_stds, shape=(k,))
+    _check_distribution("priors", priors)
+    _check_distribution("weights", weights)
+    _check_distribution("transition", transition)
+    if np.any(np.diag(transition) != 0):
+        raise ValueError("transition: expected a zero diagonal (durations model the stays)")
+    if np.any(end < 0) or np.any(end > 1):
+        raise ValueError(f"end: expected probabilities in [0, 1], got {end.tolist()}")
+    if np.any(d_means <= 0) or np.any(d_stds <= 0):
+        raise ValueError(
+            "duration_means, duration_stds: expected positive durations [s], got means "
+            f"{d_means.tolist()} and stds {d_stds.tolist()}"
+        )
+    for j in range(p):
+        try:
+            GMM.from_params(weights, means[j], covs[j])
+        except ValueError as exc:
+            raise ValueError(f"covariances: frame {j} is invalid ({exc})") from exc
+    return priors, weights, means, covs, transition, end, d_means, d_stds
