@@ -316,3 +316,14 @@ def test_queries_refuse_bad_shapes(fitted):
         fitted.reference(np.ones(3), A, b)
     with pytest.raises(ValueError, match="not fitted"):
         TPHSMM().activation(3)
+
+
+def test_partner_holding_a_state_far_beyond_its_duration_keeps_the_phase_there(fitted, rng):
+    # State 1 lasts 40 ± 4 samples; the partner holds it for 250 (55 σ, beyond D_max = 120).
+    X, _, truth, _ = synthetic_sequences(rng, n_demos=1, durations=[20, 250, 30])
+    A, b = identity_frames()
+    h = fitted.filter(X, A, b)
+    assert np.all(np.isfinite(h))
+    np.testing.assert_allclose(h.sum(axis=1), 1.0, atol=1e-12)
+    # Past D_max the state must be left, and the observation brings the filter straight back.
+    assert np.mean(h.argmax(axis=1) == truth) > 0.97

@@ -80,6 +80,13 @@ _KIND = "TPHSMM"
 MAX_DURATION_FACTOR = 3.0
 """Default ``max_duration``: this many times the longest mean duration, in samples."""
 _PROB_TOL = 1e-8
+_TINY = 1e-250
+"""An update whose total weight falls below this is redone in the log domain."""
+_LOG_PMF_CUT = -200.0
+"""Durations exp(200) ≈ 1e87 times less likely than the most likely one (20 σ) have
+probability 0 (see :func:`_duration_pmf`)."""
+_LOG_EMISSION_FLOOR = -600.0
+"""Emissions are floored at exp(−600) times the most likely state's (see ResidualForward)."""
 
 
 # ---------------------------------------------------------------------------- durations
@@ -105,6 +112,19 @@ def duration_log_pmf(means: np.ndarray, stds: np.ndarray, dt: float, max_duratio
     return log_p - gaussian.logsumexp(log_p, axis=1)[:, None]
 
 
+def _duration_pmf(log_pmf: np.ndarray) -> np.ndarray:
+    """``exp(log_pmf)`` with the tails below exp(−200) of each row's peak set to zero, renormalised.
+
+    A Gaussian's far tail would otherwise fill α with numbers near the bottom of the double
+    range, whose subnormal arithmetic makes every pass over α an order of magnitude slower. The
+    cut is 20 standard deviations from the mean: a partner who holds a state that long still
+    keeps the filter in it (the emissions decide among the feasible durations), up to D_max.
+    """
+    keep = log_pmf - log_pmf.max(axis=1, keepdims=True) > _LOG_PMF_CUT
+    pmf = np.where(keep, np.exp(log_pmf), 0.0)
+    return pmf / pmf.sum(axis=1, keepdims=True)
+
+
 # ---------------------------------------------------------------------------- forward pass
 class ResidualForward:
     """The normalised residual-duration forward variable α_t(k, r) of an explicit-duration HSMM.
@@ -122,24 +142,28 @@ class ResidualForward:
 
     Notes
     -----
-    α lives in a buffer of 2·D_max columns; a step moves a view of D_max columns one column
-    to the right (the residual durations count down) instead of copying, and the view goes back
-    to the start once every D_max steps. A step costs a few passes over K·D_max numbers.
-    See the module docstring for the recursion (Yu 2010, §3.2).
+    See the module docstring for the recursion (Yu 2010, §3.2). What keeps a step cheap:
+
+    * α lives in a buffer of 2·D_max columns; a step moves a view of D_max columns one column
+      to the right (the residual durations count down) instead of copying, and the view goes
+      back to the start once every D_max steps;
+    * emissions below ``exp(−600)`` of the best state's are raised to it (a relative floor far
+      below anything that moves h), which keeps α out of the slow subnormal range; when every
+      state the prediction allows is that unlikely, the update is redone in the log domain.
+
+    A step then costs three passes over K·D_max numbers and O(K²) for the transitions.
     """
 
     def __init__(self, priors, transition, end, duration_pmf):
         self.priors = priors
         self.transition = transition
         self.stay = end
+        self.any_stay = bool(np.any(end > 0))
         self.leave = 1.0 - end
         self.pmf = duration_pmf
         k, self.d_max = duration_pmf.shape
         self._buf = np.zeros((k, 2 * self.d_max))
         self._tmp = np.empty((k, self.d_max))
-        self._rows = np.empty(k)
-        self._log_h = np.empty(k)
-        self._scale = np.empty(k)
         self.reset()
 
     def reset(self):
@@ -153,23 +177,29 @@ class ResidualForward:
         """α_t(k, r), (K, D_max); column r − 1 holds residual duration r."""
         return self._buf[:, self._start : self._start + self.d_max]
 
-    def _predict(self) -> np.ndarray:
+    def _predict(self) -> tuple[np.ndarray, np.ndarray]:
+        """α̃_t as a view of the buffer, and its mass per state (K,)."""
         if self.n_steps == 0:
             view = self.alpha
             np.multiply(self.priors[:, None], self.pmf, out=view)
-            return view
-        exits = self._buf[:, self._start].copy()
-        incoming = (exits * self.leave) @ self.transition
+            return view, self.priors.copy()
+        exits = self._buf[:, self._start]
+        out = exits * self.leave
+        incoming = out @ self.transition
+        kept = exits * self.stay if self.any_stay else None
         self._start += 1
         if self._start == self.d_max:  # back to the start of the buffer; the rest is zero
             self._buf[:, : self.d_max] = self._buf[:, self.d_max :]
             self._buf[:, self.d_max :] = 0.0
             self._start = 0
-        view = self.alpha
-        view[:, 0] += exits * self.stay
+        view = self._buf[:, self._start : self._start + self.d_max]
+        if kept is not None:
+            view[:, 0] += kept
         np.multiply(incoming[:, None], self.pmf, out=self._tmp)
         view += self._tmp
-        return view
+        # Summed, not updated from h_{t−1}: h − out + incoming cancels to rounding noise when a
+        # state's mass leaves it, and that noise would be amplified by a favouring emission.
+        return view, view.sum(axis=1)
 
     def step(self, log_emission: np.ndarray | None) -> np.ndarray:
         """Advance one sample.
@@ -185,23 +215,33 @@ class ResidualForward:
         ndarray, shape (K,)
             The activation h_t; a new array summing to one.
         """
-        view = self._predict()
+        view, rows = self._predict()
         self.n_steps += 1
-        rows = np.sum(view, axis=1, out=self._rows)
         if log_emission is None:
-            h = rows / rows.sum()
-            scale = np.divide(h, rows, out=np.zeros_like(rows), where=rows > 0)
-        else:
-            # Log domain over K: an observation far from every state cannot underflow h.
-            log_h = self._log_h
-            log_h.fill(-np.inf)
-            np.log(rows, out=log_h, where=rows > 0)
-            log_h += log_emission
-            log_h -= log_h.max()
-            h = np.exp(log_h)
-            h /= h.sum()
-            scale = np.divide(h, rows, out=self._scale, where=rows > 0)
-            scale[rows <= 0] = 0.0
+            total = rows.sum()
+            view *= 1.0 / total
+            return rows / total
+        shifted = log_emission - log_emission.max()
+        np.maximum(shifted, _LOG_EMISSION_FLOOR, out=shifted)
+        b = np.exp(shifted, out=shifted)
+        weighted = rows * b
+        total = weighted.sum()
+        if not total > _TINY:
+            return self._update_log_domain(view, rows, log_emission)
+        b *= 1.0 / total
+        view *= b[:, None]
+        return weighted / total
+
+    def _update_log_domain(self, view, rows, log_emission) -> np.ndarray:
+        # The observation is unlikely under every state the prediction allows (an outlier far
+        # from the model): normalise over K in the log domain so that h cannot underflow.
+        feasible = rows > 0
+        log_h = np.full(rows.shape, -np.inf)
+        log_h[feasible] = np.log(rows[feasible]) + log_emission[feasible]
+        h = np.exp(log_h - log_h[feasible].max())
+        h /= h.sum()
+        scale = np.zeros_like(rows)
+        scale[feasible] = h[feasible] / rows[feasible]
         view *= scale[:, None]
         return h
 
@@ -243,15 +283,16 @@ class _Emission:
         self.d = d
         self.weight = weight
         self.centre = means.mean(axis=0)
-        self.W = np.swapaxes(inv_chol, 1, 2).transpose(1, 0, 2).reshape(d, k * d)
-        self.offset = np.einsum("kij,kj->ki", inv_chol, means - self.centre).reshape(-1)
-        self.log_norm = log_norm
+        # √(w/2) folded into the whitening: w·log N = w·log_norm − |z|² with no extra products.
+        root = np.sqrt(0.5 * weight)
+        self.W = root * np.swapaxes(inv_chol, 1, 2).transpose(1, 0, 2).reshape(d, k * d)
+        self.offset = root * np.einsum("kij,kj->ki", inv_chol, means - self.centre).reshape(-1)
+        self.log_norm = weight * log_norm
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         z = (x - self.centre) @ self.W - self.offset
         z *= z
-        log_b = self.log_norm - 0.5 * z.reshape(-1, self.d).sum(axis=1)
-        return self.weight * log_b
+        return self.log_norm - z.reshape(-1, self.d).sum(axis=1)
 
 
 # ---------------------------------------------------------------------------- the model
@@ -444,7 +485,7 @@ class TPHSMM:
         self.max_duration_ = int(d_max)
         self.n_frames_, _, self.n_features_in_ = means.shape
         self._log_pmf = duration_log_pmf(d_means, d_stds, float(self.dt), self.max_duration_)
-        self._pmf = np.exp(self._log_pmf)
+        self._pmf = _duration_pmf(self._log_pmf)
 
     @classmethod
     def from_params(
