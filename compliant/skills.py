@@ -804,8 +804,12 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
     """
     from compliant.experiments.arm_stiffness import void_claims
     from compliant.experiments.arm_transport import run_transport_on_arm
-    from compliant.experiments.transport import MI_FLOORS, TransportSettings, reference
-    from compliant.gains.minimal_intervention import MinimalIntervention, force_input_weight
+    from compliant.gains.minimal_intervention import (
+        REPORT_R,
+        MinimalIntervention,
+        force_input_weight,
+    )
+    from compliant.policies.transport import MI_FLOORS, reference
     from compliant.sim.arm_transport import ArmTransportWorld
     from compliant.sim.transport import Pose, TransportScene, Variation, pregrasp
 
@@ -834,7 +838,7 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
                 f" yaw {math.degrees(p.yaw):.1f}° is out of the arm's reach ({exc})"
             ) from exc
     zeta_bar, cov = reference(model, scene, start, goal)
-    r = TransportSettings().r
+    r = REPORT_R
     inputs = dict((getattr(model, "info", None) or {}).get("force_input_weight") or {})
     if "r_v" in inputs:
         inputs["source"] = "the demonstrations (recorded by fit tpgmm)"

@@ -10,8 +10,9 @@ import pytest
 
 from compliant.control import OperationalSpace
 from compliant.experiments.arm_transport import run_transport_on_arm
-from compliant.experiments.transport import FIELDS, extrapolation_poses
+from compliant.experiments.transport import extrapolation_poses
 from compliant.models import TPGMM
+from compliant.policies.transport import FIELDS
 from compliant.sim import MujocoArm
 from compliant.sim.arm_transport import (
     ARM_BASE,

@@ -167,8 +167,8 @@ def test_metrics_json_has_the_physical_force_keys_per_controller(result, tmp_pat
 
 def test_online_command_with_moving_target_frame_follows_the_frame(result):
     """Frames may move during the task: the product and GMR are recomputed every step."""
-    from compliant.experiments.transport import FIELDS
     from compliant.gains.minimal_intervention import MinimalIntervention, frame_reference
+    from compliant.policies.transport import FIELDS
     from compliant.sim.transport import Pose
 
     model, scene, run = result.data["model"], result.data["scene"], result.data["runs"][0]

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from compliant.sim.transport import (
     GRAVITY,
@@ -94,3 +95,65 @@ def test_demonstrations_record_frames_of_initial_and_placed_pose():
     handle = handle_points(scene, placed.position[None], np.array([placed.yaw]), -1.0)[0]
     i = int(np.searchsorted(demos[0].t, 3.0))
     assert np.linalg.norm(demos[0].x[i] - handle) < 0.02
+
+
+def test_partner_pace_moves_placement_release_and_end_by_the_extra_carry_time():
+    from compliant.sim.transport import timeline
+
+    carry = SCENE.t_place - SCENE.t_lift
+    for scale in (0.7, 1.4):
+        tl = timeline(SCENE, Variation(time_scale=scale))
+        shift = carry * (scale - 1.0)
+        assert tl.t_place == pytest.approx(SCENE.t_place + shift)
+        assert tl.t_release == pytest.approx(SCENE.t_release + shift)
+        assert tl.duration == pytest.approx(SCENE.duration + shift)
+        assert tl.t_grasp == SCENE.t_grasp and tl.t_lift == SCENE.t_lift
+    assert timeline(SCENE, Variation()) is SCENE
+
+
+def test_pause_holds_the_object_at_rest_mid_carry_for_its_duration():
+    from compliant.sim.transport import carry_progress, object_plan
+
+    var = Variation(pause=0.5)
+    s = carry_progress(SCENE, START, GOAL, var)
+    t = timeline_times(var)
+    mid = SCENE.t_lift + (SCENE.t_place - SCENE.t_lift) / 2
+    held = (t > mid + 1e-9) & (t < mid + 0.5 - 1e-9)
+    np.testing.assert_allclose(s[held], 0.5)
+    path, _ = object_plan(SCENE, START, GOAL, var)
+    assert np.abs(np.diff(path[held], axis=0)).max() < 1e-12
+    assert s[-1] == pytest.approx(1.0) and np.all(np.diff(s) >= -1e-12)
+
+
+def test_back_off_returns_along_the_path_by_its_distance_then_goes_on():
+    from compliant.sim.transport import carry_progress
+
+    var = Variation(back=0.05)
+    s = carry_progress(SCENE, START, GOAL, var)
+    length = np.linalg.norm(GOAL.position - START.position)
+    after_middle = s[int(np.argmax(s >= 0.5)) :]
+    assert 0.5 - after_middle.min() == pytest.approx(0.05 / length)
+    assert s[-1] == pytest.approx(1.0)
+
+
+def test_the_object_is_put_down_where_the_partners_slower_carry_ends():
+    var = Variation(time_scale=1.4, pause=0.3)
+    log = simulate(SCENE, START, GOAL, teacher(SCENE, START, GOAL, var), var)
+    assert not log.diverged and log.timing.t_place > SCENE.t_place
+    assert np.linalg.norm(log.object_position[-1] - GOAL.position) < 0.01
+
+
+def test_variation_refuses_a_negative_pause_or_back_off_and_a_zero_pace():
+    for kwargs, name in (
+        ({"pause": -1.0}, "pause"),
+        ({"back": -0.1}, "back"),
+        ({"time_scale": 0.0}, "time_scale"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            Variation(**kwargs)
+
+
+def timeline_times(var):
+    from compliant.sim.transport import timeline
+
+    return timeline(SCENE, var).times

@@ -18,7 +18,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from compliant.gains.minimal_intervention import REPORT_R, MinimalIntervention
 from compliant.models import TPGMM
+from compliant.policies.transport import MI_FLOORS, mi_controller, reference
 from compliant.progress import progress
 from compliant.sim.arm_transport import ArmTransportLog, ArmTransportWorld, simulate_on_arm
 from compliant.sim.transport import TransportScene, pregrasp
@@ -80,15 +82,6 @@ def run_transport_on_arm(
         time of the control loops), ``us_per_step``, ``n_reproductions``,
         ``base_position_m``. A pose the arm cannot reach is a failed reproduction.
     """
-    # Imported here: run_transport calls this function, so a module-level import would be
-    # circular. The controller and the scores are those of the task-space reproductions.
-    from compliant.experiments.transport import (
-        MI_FLOORS,
-        TransportSettings,
-        mi_controller,
-        reference,
-    )
-    from compliant.gains.minimal_intervention import MinimalIntervention
 
     runs = list(runs)
     if not runs:
@@ -101,9 +94,7 @@ def run_transport_on_arm(
         runs = [*runs[: QUICK_REPRODUCTIONS - 1], runs[-1]]
 
     world = ArmTransportWorld(scene)
-    planner = MinimalIntervention(
-        dim=3, r=TransportSettings().r, r_v=r_v, reg=MI_FLOORS, couple_force=False
-    )
+    planner = MinimalIntervention(dim=3, r=REPORT_R, r_v=r_v, reg=MI_FLOORS, couple_force=False)
     per, nominal, total_steps, total_wall = [], 0, 0, 0.0
     for run in progress(runs, "arm reproductions"):
         start, goal = run["start"], run["goal"]

@@ -32,6 +32,13 @@ from compliant.gains.minimal_intervention import (
     force_input_weight,
 )
 from compliant.models import TPGMM
+from compliant.policies.transport import (
+    FIELDS,
+    MI_FLOORS,
+    impedance_controller,
+    mi_controller,
+    reference,
+)
 from compliant.progress import progress
 from compliant.sim.failure import DEFAULT_LIMITS
 from compliant.sim.transport import (
@@ -47,14 +54,6 @@ from compliant.sim.transport import (
     simulate,
 )
 from compliant.sim.transport_scores import aggregate, score_transport
-
-FIELDS = ("t", "x", "dx", "f")
-
-#: Variances added to Σ̂_t before inversion (Eq. 5) [m², m²/s², N²]: the resolution below
-#: which a demonstrated variability is not believed: 1 mm, 3 cm/s and 0.2 N. Hands guided by
-#: people differ in speed by more than 3 cm/s between repetitions of the same path; trusting
-#: a smaller velocity spread makes K^V several hundred 1/s (see the closing note of issue 3).
-MI_FLOORS = np.array([1e-6] * 3 + [9e-4] * 3 + [0.04] * 3)
 
 #: The arm claim's bound on the robot handle's placement error [m]: the spread of the grip
 #: offsets with which the teacher's hand closed on the handle in the demonstrations is ~1 cm.
@@ -78,47 +77,11 @@ class TransportSettings:
         return cls(n_demos=6, n_reproductions=3)
 
 
-def frames_for(start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
-    """Frame arrays of the [t, x, ẋ, f] layout: A (2, 10, 10), b (2, 10)."""
-    expanded = [start.frame().expand(FIELDS), goal.frame().expand(FIELDS)]
-    return np.stack([f.A for f in expanded]), np.stack([f.b for f in expanded])
-
-
-def reference(model: TPGMM, scene: TransportScene, start: Pose, goal: Pose):
-    """ζ̄_t and Σ̂_t on the simulation grid for new frames: Eq. 1, then GMR on time."""
-    A, b = frames_for(start, goal)
-    gmr = model.product(A, b).regress([0], list(range(1, 10)))
-    return gmr.predict(scene.times[:, None])
-
-
 def extrapolation_poses() -> tuple[Pose, Pose]:
     """A start and a goal outside the demonstrated boxes and yaw range."""
     start = Pose(np.array([START_BOX[0, 1] + 0.05, START_BOX[1, 0] - 0.05, 0.0]), -MAX_YAW - 0.15)
     goal = Pose(np.array([GOAL_BOX[0, 0] - 0.05, GOAL_BOX[1, 1] + 0.08, 0.0]), MAX_YAW + 0.15)
     return start, goal
-
-
-def mi_controller(plan: MIPlan):
-    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
-
-    def control(i, x, dx, f):
-        return -(K[i] @ (np.concatenate([x, dx, f]) - zeta_bar[i])) + u_ff[i]
-
-    return control
-
-
-def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
-    """Constant impedance, critically damped for the unit apparent mass of Eq. 3:
-    u = −k e − 2√k ė + x̄̈ − f̄, with the reference's acceleration and the expected force as
-    feed-forward (what MI's Eq. 9 term reduces to for these references, to 1e-3 m/s²)."""
-    damping = 2.0 * np.sqrt(stiffness)
-    acc = np.gradient(zeta_bar[:, 3:6], dt, axis=0, edge_order=2)
-    ff = acc - zeta_bar[:, 6:9]
-
-    def control(i, x, dx, f):
-        return -stiffness * (x - zeta_bar[i, :3]) - damping * (dx - zeta_bar[i, 3:6]) + ff[i]
-
-    return control
 
 
 def tradeoff(point, sweep) -> dict:

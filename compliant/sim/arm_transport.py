@@ -68,6 +68,7 @@ from compliant.sim.transport import (
     object_plan,
     partner_plan,
     pregrasp,
+    timeline,
 )
 
 SCENE_PATH = ASSETS / "lwr4_transport.xml"
@@ -609,7 +610,8 @@ def simulate_on_arm(
     if world.scene != scene:
         raise ValueError("world: built for another TransportScene than scene")
     var = partner_variation or Variation()
-    t = scene.times
+    timing = timeline(scene, var)  # the partner's timing decides when the object is put down
+    t = timing.times
     n = len(t) if n_steps is None else min(int(n_steps), len(t))
     partner_path, partner_vel, lift = partner_plan(scene, start, goal, var)
     x0 = pregrasp(scene, start, -1.0) if robot_start is None else robot_start
@@ -632,6 +634,7 @@ def simulate_on_arm(
         orientation_error=np.zeros(T),
         object_tilt=np.zeros(T),
         grasp_force=np.zeros((T, 3)),
+        timing=timing,
     )
     d = world.data
     lim = world.torque_limits
@@ -647,7 +650,7 @@ def simulate_on_arm(
     tic = time.perf_counter()
     done = 0
     for i in range(n):
-        world.update_grasps(scene.t_grasp <= t[i] < scene.t_release)
+        world.update_grasps(timing.t_grasp <= t[i] < timing.t_release)
         x, dx = world.grip_state()
         wrench = world.wrist_wrench("grip")
         f = wrench[:3]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -99,16 +99,40 @@ class Variation:
     partner_end_error : ndarray, shape (3,)
         Where the partner puts its handle relative to the target [m] (its imprecision).
     time_scale : float
-        Duration of the carry relative to nominal.
+        Duration of the carry relative to nominal (the pace: 1.4 is a carry 40 % longer).
     start_offset : ndarray, shape (3,)
         Where the teacher placed the robot's hand before the demonstration, relative to the
         nominal pre-grasp pose [m].
+    pause : float
+        The carry stops at its middle, at rest, for this long [s].
+    back : float
+        At the middle of the carry the object is moved this far back along its path and then
+        on [m].
+
+    Notes
+    -----
+    The humans place and release the object when their carry is over: placement, release
+    and the end of the run move by the carry's extra time (:func:`timeline`).
     """
 
     bump: np.ndarray = field(default_factory=lambda: np.zeros(3))
     start_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     partner_end_error: np.ndarray = field(default_factory=lambda: np.zeros(3))
     time_scale: float = 1.0
+    pause: float = 0.0
+    back: float = 0.0
+
+    def __post_init__(self):
+        if not self.time_scale > 0:
+            raise ValueError(f"time_scale: expected > 0, got {self.time_scale!r}")
+        if not self.pause >= 0:
+            raise ValueError(f"pause: expected ≥ 0 s, got {self.pause!r}")
+        if not self.back >= 0:
+            raise ValueError(f"back: expected ≥ 0 m, got {self.back!r}")
+
+
+#: How long the back-off of :attr:`Variation.back` takes, one way [s].
+BACK_DURATION = 1.0
 
 
 def rot_z(yaw: float) -> np.ndarray:
@@ -122,15 +146,68 @@ def min_jerk(u: np.ndarray) -> np.ndarray:
     return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
 
 
+def _carry_segments(scene: TransportScene, start: Pose, goal: Pose, variation: Variation):
+    """The carry as rest-to-rest minimum-jerk pieces of path progress: (duration [s],
+    progress from, progress to) each, a pause being a piece that stays."""
+    carry = (scene.t_place - scene.t_lift) * variation.time_scale
+    if variation.pause == 0 and variation.back == 0:
+        return [(carry, 0.0, 1.0)]
+    pieces = [(carry / 2, 0.0, 0.5)]
+    if variation.pause > 0:
+        pieces.append((variation.pause, 0.5, 0.5))
+    if variation.back > 0:
+        # Progress per metre along the straight part of the path (the bell's height aside).
+        length = max(float(np.linalg.norm(goal.position - start.position)), 1e-6)
+        back = min(variation.back / length, 0.5)
+        pieces += [(BACK_DURATION, 0.5, 0.5 - back), (BACK_DURATION, 0.5 - back, 0.5)]
+    pieces.append((carry / 2, 0.5, 1.0))
+    return pieces
+
+
+def timeline(scene: TransportScene, variation: Variation) -> TransportScene:
+    """The scene with its placement, release and end moved by the carry's extra time
+    (a slower pace, a pause, a back-off), the other times unchanged."""
+    nominal = scene.t_place - scene.t_lift
+    carry = sum(
+        d
+        for d, _, _ in _carry_segments(
+            scene, Pose(np.zeros(3), 0.0), Pose(np.ones(3), 0.0), variation
+        )
+    )
+    shift = carry - nominal
+    if shift == 0:
+        return scene
+    return replace(
+        scene,
+        t_place=scene.t_place + shift,
+        t_release=scene.t_release + shift,
+        duration=scene.duration + shift,
+    )
+
+
+def carry_progress(scene: TransportScene, start: Pose, goal: Pose, variation: Variation):
+    """Progress s ∈ [0, 1] along the object's path on the time grid of
+    ``timeline(scene, variation)``, (T,): 0 until lift-off, 1 from placement on."""
+    timing = timeline(scene, variation)
+    t = timing.times
+    s = np.zeros_like(t)
+    t0 = scene.t_lift
+    for duration, a, b in _carry_segments(scene, start, goal, variation):
+        inside = t >= t0
+        s[inside] = a + (b - a) * min_jerk((t[inside] - t0) / duration)
+        t0 += duration
+    return s
+
+
 def object_plan(scene: TransportScene, start: Pose, goal: Pose, variation: Variation):
-    """Planned object path: position (T, 3) and yaw (T,) on the scene's time grid.
+    """Planned object path: position (T, 3) and yaw (T,) on the time grid of
+    ``timeline(scene, variation)``.
 
     Rests at ``start`` until lift-off, follows a minimum-jerk, bell-shaped path (apex
-    ``lift_height``) to ``goal`` and rests there.
+    ``lift_height``) to ``goal`` — paused or backed off at its middle as the variation says —
+    and rests there.
     """
-    t = scene.times
-    carry = (scene.t_place - scene.t_lift) * variation.time_scale
-    s = min_jerk((t - scene.t_lift) / carry)
+    s = carry_progress(scene, start, goal, variation)
     bell = np.sin(np.pi * s)[:, None]
     p = start.position + s[:, None] * (goal.position - start.position)
     p = p + bell * (np.array([0.0, 0.0, scene.lift_height]) + variation.bump)
@@ -186,6 +263,8 @@ class TransportLog:
     failure : list of str, why the run failed (:mod:`compliant.sim.failure`), empty if it did
     not; diverged : ``bool(failure)``; steps : rows recorded. A run that left a 10 m box or
     became non-finite was stopped there: ``steps < T`` and the rows after it stay zero.
+    timing : the scene with the times of this run (:func:`timeline`; the partner's pace,
+    pause or back-off move the placement and the release).
     """
 
     t: np.ndarray
@@ -201,6 +280,7 @@ class TransportLog:
     diverged: bool = False
     failure: list[str] = field(default_factory=list)
     steps: int = 0
+    timing: TransportScene | None = None
 
     @classmethod
     def zeros(cls, t: np.ndarray, **extra):
@@ -229,17 +309,13 @@ def partner_plan(scene: TransportScene, start: Pose, goal: Pose, variation: Vari
     lift : ndarray, shape (T,)
         Anticipatory lifting force [N].
     """
-    t = scene.times
     p_plan, yaw_plan = object_plan(scene, start, goal, variation)
     handle = handle_points(scene, p_plan, yaw_plan, +1.0)
-    carry = t >= scene.t_lift
-    handle[carry] += (
-        min_jerk((t[carry] - scene.t_lift) / (scene.t_place - scene.t_lift))[:, None]
-        * variation.partner_end_error
-    )
+    handle += carry_progress(scene, start, goal, variation)[:, None] * variation.partner_end_error
+    timing = timeline(scene, variation)
     away = np.array([0.15 * np.cos(goal.yaw), 0.15 * np.sin(goal.yaw), 0.15])
-    path = hand_plan(scene, pregrasp(scene, start, +1.0), handle, away)
-    return path, np.gradient(path, scene.dt, axis=0), load_share(scene)
+    path = hand_plan(timing, pregrasp(scene, start, +1.0), handle, away)
+    return path, np.gradient(path, scene.dt, axis=0), load_share(timing)
 
 
 def simulate(
@@ -273,12 +349,13 @@ def simulate(
     TransportLog
     """
     var = partner_variation or Variation()
-    t = scene.times
+    timing = timeline(scene, var)  # the partner's timing decides when the object is put down
+    t = timing.times
     n = len(t)
     dt = scene.dt
     partner_path, partner_vel, lift = partner_plan(scene, start, goal, var)
 
-    log = TransportLog.zeros(t)
+    log = TransportLog.zeros(t, timing=timing)
     x = np.array(pregrasp(scene, start, -1.0) if robot_start is None else robot_start, dtype=float)
     v = np.zeros(3)
     h = pregrasp(scene, start, +1.0)
@@ -299,7 +376,7 @@ def simulate(
         rates = w * R[:, 1]  # d(axis)/dt
         hr, hp = p - r_par, p + r_par
         hr_v, hp_v = pv - scene.handle_offset * rates, pv + scene.handle_offset * rates
-        grasp_window = scene.t_grasp <= t[i] < scene.t_release
+        grasp_window = timing.t_grasp <= t[i] < timing.t_release
         for j, (hand, handle) in enumerate(((x, hr), (h, hp))):
             if not grasp_window:
                 closed[j] = False
@@ -390,10 +467,11 @@ def teacher(scene: TransportScene, start: Pose, goal: Pose, variation: Variation
     """
     p_plan, yaw_plan = object_plan(scene, start, goal, variation)
     handle = handle_points(scene, p_plan, yaw_plan, -1.0)
+    timing = timeline(scene, variation)
     away = np.array([-0.15 * np.cos(goal.yaw), -0.15 * np.sin(goal.yaw), 0.15])
-    path = hand_plan(scene, pregrasp(scene, start, -1.0) + variation.start_offset, handle, away)
+    path = hand_plan(timing, pregrasp(scene, start, -1.0) + variation.start_offset, handle, away)
     vel = np.gradient(path, scene.dt, axis=0)
-    lift = load_share(scene)
+    lift = load_share(timing)
     k, d = scene.teacher_stiffness, scene.teacher_damping
 
     def control(i, x, dx, f):

@@ -27,6 +27,13 @@ PHASES = ("grasp", "carry", "place")
 _UNMEASURED = float("inf")
 
 
+def hold_last(reference: np.ndarray, n: int) -> np.ndarray:
+    """The first ``n`` rows of ``reference`` (T, ...), its last row repeated past its end."""
+    if len(reference) >= n:
+        return reference[:n]
+    return np.concatenate([reference, np.repeat(reference[-1:], n - len(reference), axis=0)])
+
+
 def phase_masks(scene: TransportScene, t: np.ndarray) -> dict[str, np.ndarray]:
     """Boolean masks (T,) of the phases on the time grid ``t`` [s]."""
     return {
@@ -48,13 +55,15 @@ def score_transport(
     Parameters
     ----------
     log : TransportLog
-        The run (task-space world or arm).
+        The run (task-space world or arm); its ``timing`` (the partner's) sets the phases.
     scene : TransportScene
+        The scene, for the phases of a log that records no timing of its own.
     goal : Pose
         The target pose of the object.
-    zeta_bar : ndarray, shape (T, 9), optional
+    zeta_bar : ndarray, shape (T_ref, 9), optional
         The robot's reference [x̄, x̄̇, f̄]; gives ``unpredicted_peak_force_N`` and
-        ``tracking_rms_m``.
+        ``tracking_rms_m``. A time-driven reference shorter than the run (the partner took
+        longer) is held at its last row, as the time-driven controller holds it.
 
     Returns
     -------
@@ -80,7 +89,7 @@ def score_transport(
         if zeta_bar is not None:
             out.update(unpredicted_peak_force_N=_UNMEASURED, tracking_rms_m=_UNMEASURED)
         return out
-    masks = phase_masks(scene, log.t)
+    masks = phase_masks(log.timing or scene, log.t)
     release = int(np.flatnonzero(masks["place"])[-1])
     handle = handle_points(
         scene, log.object_position[release][None], log.object_yaw[release : release + 1], -1.0
@@ -100,6 +109,7 @@ def score_transport(
         },
     )
     if zeta_bar is not None:
+        zeta_bar = hold_last(zeta_bar, len(log.t))
         held = log.grasped[:, 0]
         unpredicted = np.linalg.norm(log.f - zeta_bar[:, 6:9], axis=1)
         out["unpredicted_peak_force_N"] = float(unpredicted[held].max()) if held.any() else 0.0
