@@ -284,6 +284,7 @@ def test_load_refuses_damaged_files(fitted, tmp_path):
         ({"dt": 0.0}, "dt"),
         ({"emission_weight": 1.5}, "emission_weight"),
         ({"max_duration": 0}, "max_duration"),
+        ({"max_duration": 10**6}, "max_duration: 1000000 samples"),
         ({"transition_prior": -1.0}, "transition_prior"),
     ],
 )
@@ -292,6 +293,13 @@ def test_fit_refuses_bad_hyper_parameters(rng, kwargs, match):
     A, b = identity_frames()
     with pytest.raises(ValueError, match=match):
         TPHSMM(**{"n_components": 3, "dt": DT, **kwargs}).fit(X, A, b, lengths)
+
+
+def test_from_params_refuses_durations_longer_than_the_filter_holds():
+    with pytest.raises(ValueError, match=r"max_duration: .* downsample"):
+        left_to_right(np.array([1.0, 100.0]), np.array([0.1, 1.0]), dt=1e-3)
+    with pytest.raises(ValueError, match="priors: expected at least 2 states"):
+        left_to_right(np.array([1.0]), np.array([0.1]))
 
 
 def test_fit_refuses_bad_lengths_and_short_demonstrations(rng):

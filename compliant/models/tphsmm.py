@@ -79,6 +79,9 @@ _VERSION = 1
 _KIND = "TPHSMM"
 MAX_DURATION_FACTOR = 3.0
 """Default ``max_duration``: this many times the longest mean duration, in samples."""
+MAX_DURATION_LIMIT = 200_000
+"""Largest D_max accepted [samples]: α holds 2·K·D_max numbers and a step visits K·D_max of them.
+For longer states, downsample the demonstrations (a larger dt)."""
 _PROB_TOL = 1e-8
 _TINY = 1e-250
 """An update whose total weight falls below this is redone in the log domain."""
@@ -362,6 +365,17 @@ class TPHSMM:
     3. runs of one state are visits: durations are run lengths × dt; transitions count
        consecutive runs; π counts first runs; e_k counts last runs. A state no path visits
        keeps the pooled durations of the others, uniform transitions and e_k = 0.
+
+    Regularisation: transition counts get ``transition_prior`` on every off-diagonal entry
+    (so ``a_kj ≥ c / (n_k + (K − 1) c)``), duration stds are floored at ``min_duration_std``,
+    durations cannot exceed ``max_duration_`` samples, and duration probabilities below
+    exp(−200) of a state's most likely duration (20 σ) are zero.
+
+    Using it for the transport: filter the measured ζ = [x, ẋ, f] with :meth:`online` (one
+    step per dt) and take the reference and its covariance from :meth:`reference`,
+    ``ζ̄ = Σ_k h_k μ_k`` and ``Σ̂ = Σ_k h_k (Σ_k + μ_k μ_kᵀ) − ζ̄ ζ̄ᵀ``, for the minimal-intervention
+    controller. A velocity reference for the phase (dζ̄/dt) is not part of the model: take it from
+    the μ_k of the states h moves between, or difference ζ̄.
     """
 
     def __init__(
@@ -393,7 +407,7 @@ class TPHSMM:
         k = check_int("n_components", self.n_components, minimum=2)
         dt = check_positive("dt", self.dt)
         if self.max_duration is not None:
-            check_int("max_duration", self.max_duration)
+            _check_max_duration(self.max_duration)
         if self.min_duration_std is not None:
             check_positive("min_duration_std", self.min_duration_std)
         check_positive("transition_prior", self.transition_prior)
@@ -467,6 +481,7 @@ class TPHSMM:
             d_max = max(math.ceil(MAX_DURATION_FACTOR * means.max() / dt), longest)
         else:
             d_max = int(self.max_duration)
+        _check_max_duration(d_max)
         self._set_params(
             priors, tp.priors_, tp.means_, tp.covariances_, transition, end, means, stds, d_max
         )
@@ -508,20 +523,20 @@ class TPHSMM:
         3 × the longest mean duration in samples.
         """
         dt = check_positive("dt", dt)
+        _check_weight(emission_weight)
         priors = as_float_array("priors", priors, ndim=1)
         k = priors.shape[0]
-        check_int("n_components", k, minimum=2)
+        if k < 2:
+            raise ValueError(f"priors: expected at least 2 states, got {k}")
         end = np.zeros(k) if end is None else end
         weights = np.full(k, 1.0 / k) if weights is None else weights
-        d_means = as_float_array("duration_means", duration_means, shape=(k,))
-        if max_duration is None:
-            max_duration = max(1, math.ceil(MAX_DURATION_FACTOR * d_means.max() / dt))
-        check_int("max_duration", max_duration)
         params = _check_params(
             priors, weights, means, covariances, transition, end, duration_means, duration_stds
         )
+        if max_duration is None:
+            max_duration = max(1, math.ceil(MAX_DURATION_FACTOR * params[6].max() / dt))
+        _check_max_duration(max_duration)
         model = cls(n_components=k, dt=dt, emission_weight=emission_weight)
-        _check_weight(emission_weight)
         model._set_params(*params, max_duration)
         return model
 
@@ -700,7 +715,7 @@ class TPHSMM:
             value = meta.get(key)
             ok = isinstance(value, int | float) and not isinstance(value, bool)
             if kind is int:
-                ok = ok and isinstance(value, int) and 1 <= value <= 10**7
+                ok = ok and isinstance(value, int) and 1 <= value <= MAX_DURATION_LIMIT
             if not ok or not np.isfinite(value) or value < (0 if key == "reg" else 1e-12):
                 raise ValueError(f"path: {str(path)!r} has corrupted metadata ({key} = {value!r})")
             scalars[key] = kind(value)
@@ -806,6 +821,16 @@ def _runs(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     change = np.flatnonzero(np.diff(seq)) + 1
     edges = np.concatenate([[0], change, [len(seq)]])
     return seq[edges[:-1]], np.diff(edges)
+
+
+def _check_max_duration(d_max) -> int:
+    d_max = check_int("max_duration", d_max)
+    if d_max > MAX_DURATION_LIMIT:
+        raise ValueError(
+            f"max_duration: {d_max} samples is more than the {MAX_DURATION_LIMIT} this filter "
+            f"accepts; downsample the demonstrations (a larger dt) or pass a smaller max_duration"
+        )
+    return d_max
 
 
 def _check_weight(w) -> float:
