@@ -3,7 +3,7 @@
 Goal: ≤ 50 µs per step on the 2-core machine. Printed next to two references measured in the
 same run: the same residual-duration recursion written the direct way (``np.roll`` of α and
 separate emission densities from ``scipy.stats``), and the segment form of the forward variable
-(Yu 2010, Eq. 6; the form of PbDlib), O(K²·D_max) per step, which needs the last D_max
+(as written in Tanwani & Calinon 2016), O(K²·D_max) per step, which needs the last D_max
 emissions.
 
     python benchmarks/bench_tphsmm.py
@@ -60,7 +60,7 @@ class DirectFilter:
 
 
 class SegmentFilter:
-    """Forward variable 'state k ends at t' (Yu 2010, Eq. 6), O(K²·D_max) per step.
+    """Forward variable 'state k ends at t' (the segment form), O(K²·D_max) per step.
 
     A cost reference: it does the operations of the segment form (a sum over every duration of
     every predecessor and the product of the last d emissions) but does not track the scale

@@ -41,13 +41,13 @@ def fitted(rng):
     return TPHSMM(n_components=3, dt=DT, random_state=0).fit(X, A, b, lengths)
 
 
-def left_to_right(durations_s, stds_s, dt=DT, d=2):
+def left_to_right(durations_s, stds_s, dt=DT, d=2, end_last=1.0):
     k = len(durations_s)
     transition = np.zeros((k, k))
     transition[np.arange(k - 1), np.arange(1, k)] = 1.0
-    transition[-1, 0] = 1.0  # never used: the last state ends the task
+    transition[-1, 0] = 1.0  # taken with probability 1 − end_last: the task starts over
     end = np.zeros(k)
-    end[-1] = 1.0
+    end[-1] = end_last
     means = np.arange(k)[:, None] * np.ones((1, d)) * 5.0
     return TPHSMM.from_params(
         priors=np.eye(k)[0],
@@ -92,6 +92,18 @@ def test_left_to_right_with_near_zero_duration_spread_stays_each_state_its_mean_
     np.testing.assert_array_equal(states[np.concatenate([[0], change])], [0, 1, 2, 3])
     np.testing.assert_array_equal(runs, np.round(durations[:3] / DT).astype(int))
     assert np.all(states[60:] == 3)  # the last state holds once the task has ended
+
+
+def test_a_task_that_ended_stays_ended():
+    # Each visit of the last state ends the task with probability 0.9; the other 0.1 starts
+    # over. Ended mass is absorbed: were it left to exit again at every step, 10 % of it
+    # would leave per step.
+    model = left_to_right(np.array([0.10, 0.30, 0.20, 0.50]), np.full(4, 1e-4), end_last=0.9)
+    h = model.activation(400)
+    np.testing.assert_allclose(h[109, 3], 1.0)  # 10 + 30 + 20 + 50 samples
+    np.testing.assert_allclose(h[110, 3], 0.9)  # the restarted 10 % is in state 0
+    assert np.all(h[110:, 3] >= 0.9 - 1e-12)  # absorbed: the first 90 % never leaves
+    assert h[-1, 3] > 0.99
 
 
 def test_duration_spread_blurs_the_open_loop_phase():

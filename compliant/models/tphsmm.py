@@ -19,26 +19,32 @@ States ``k = 1..K``, observed every ``dt`` seconds:
   probability ``e_k`` and the model stays in k (the last state of the transport holds);
   otherwise it moves to j with probability ``a_kj``;
 * durations ``p_k(d)``, d = 1..D_max samples: a Gaussian in time, ``N(d·dt | μ_k^D, σ_k^D²)``,
-  truncated to 1..D_max and renormalised, evaluated in the log domain (Rabiner 1989, §IV.D;
-  Tanwani & Calinon 2016, Eq. 5);
+  truncated to 1..D_max and renormalised, evaluated in the log domain (the parametric
+  duration densities of Rabiner 1989, section on explicit state durations; Gaussian as in
+  Tanwani & Calinon 2016 and Rozo et al. 2016);
 * emissions ``N(x | μ_k, Σ_k)``, the Gaussians of the TP-GMM product for the current frames
   (Calinon 2016, Eq. 5), optionally tempered by an exponent ``w`` in [0, 1].
 
 Forward variable
 ----------------
-The filter runs on the *residual-duration* form of the explicit-duration HSMM (Yu 2010, §3.2 and
-Eq. 12–13; Yu & Kobayashi 2003): ``α_t(k, r) = p(s_t = k, r_t = r | x_1..x_t)``, the probability
-of being in state k at step t with r steps of it left, r = 1..D_max. One step is
+The filter runs on the *residual-duration* form of the explicit-duration HSMM (Yu & Kobayashi
+2003; Yu 2010, the explicit-duration model with a residual-time state variable):
+``α_t(k, r) = p(s_t = k, r_t = r | x_1..x_t)``, the probability of being in state k at step t
+with r steps of it left, r = 1..D_max. One step is
 
-    predict:  α̃_t(j, r) = α_{t−1}(j, r + 1) + p_j(r) Σ_i α_{t−1}(i, 1)(1 − e_i) a_ij
-                         + [r = 1] α_{t−1}(j, 1) e_j,
-              with α̃_1(j, r) = π_j p_j(r);
-    update:   α_t(j, r) ∝ α̃_t(j, r) N(x_t | μ_j, Σ_j)^w, normalised over (j, r).
+    predict:  α̃_t(j, r) = α_{t−1}(j, r + 1) + p_j(r) Σ_i α_{t−1}(i, 1)(1 − e_i) a_ij,
+              ε̃_t(j) = ε_{t−1}(j) + α_{t−1}(j, 1) e_j,
+              with α̃_1(j, r) = π_j p_j(r) and ε̃_1 = 0;
+    update:   α_t(j, r) ∝ α̃_t(j, r) N(x_t | μ_j, Σ_j)^w and ε_t(j) ∝ ε̃_t(j) N(x_t | μ_j, Σ_j)^w,
+              normalised together over (j, r) and j.
 
-The state activation is the occupancy ``h_t(k) = Σ_r α_t(k, r) = p(s_t = k | x_1..x_t)``;
-it sums to one by construction. This is O(K·D_max + K²) per step, where the segment form of
-Yu 2010 Eq. 6 used by Calinon's PbDlib is O(K²·D_max) and its variable is the probability that a
-state *ends* at t (normalised afterwards), not the probability of being in it. With ``w = 0`` the
+ε_t(j) is the mass of the sequences that have ended in state j: absorbed, it never leaves (an
+"end" state beside every state). The state activation is the occupancy
+``h_t(k) = Σ_r α_t(k, r) + ε_t(k) = p(s_t = k | x_1..x_t)``; it sums to one by construction.
+This is O(K·D_max + K²) per step. The segment form written in Tanwani & Calinon 2016 and Rozo
+et al. 2016, ``α_t(i) = Σ_d Σ_j α_{t−d}(j) a_ji p_i(d) Π_{s=t−d+1..t} N(x_s | i)``, is
+O(K²·D_max) per step and its variable is the probability that a state *ends* at t (normalised
+afterwards), not the probability of being in it. With ``w = 0`` the
 observations are ignored and h is the open-loop activation (durations only): a clock again. The
 partner's progress reaches the phase only through the emission term (DESIGN.md, Traps).
 
@@ -145,7 +151,7 @@ class ResidualForward:
 
     Notes
     -----
-    See the module docstring for the recursion (Yu 2010, §3.2). What keeps a step cheap:
+    See the module docstring for the recursion. What keeps a step cheap:
 
     * α lives in a buffer of 2·D_max columns; a step moves a view of D_max columns one column
       to the right (the residual durations count down) instead of copying, and the view goes
@@ -167,17 +173,23 @@ class ResidualForward:
         k, self.d_max = duration_pmf.shape
         self._buf = np.zeros((k, 2 * self.d_max))
         self._tmp = np.empty((k, self.d_max))
+        self.ended = np.zeros(k)
         self.reset()
 
     def reset(self):
         """Forget every observation: the next :meth:`step` is the first of a sequence."""
         self._buf[:] = 0.0
+        self.ended[:] = 0.0
         self._start = 0
         self.n_steps = 0
 
     @property
     def alpha(self) -> np.ndarray:
-        """α_t(k, r), (K, D_max); column r − 1 holds residual duration r."""
+        """α_t(k, r), (K, D_max); column r − 1 holds residual duration r.
+
+        The mass of sequences that have ended in state k is ``ended[k]``, apart: it never
+        leaves, so ``h = α.sum(axis=1) + ended``.
+        """
         return self._buf[:, self._start : self._start + self.d_max]
 
     def _predict(self) -> tuple[np.ndarray, np.ndarray]:
@@ -189,20 +201,22 @@ class ResidualForward:
         exits = self._buf[:, self._start]
         out = exits * self.leave
         incoming = out @ self.transition
-        kept = exits * self.stay if self.any_stay else None
+        if self.any_stay:  # the task ended in that state: absorbed there, never to leave
+            self.ended += exits * self.stay
         self._start += 1
         if self._start == self.d_max:  # back to the start of the buffer; the rest is zero
             self._buf[:, : self.d_max] = self._buf[:, self.d_max :]
             self._buf[:, self.d_max :] = 0.0
             self._start = 0
         view = self._buf[:, self._start : self._start + self.d_max]
-        if kept is not None:
-            view[:, 0] += kept
         np.multiply(incoming[:, None], self.pmf, out=self._tmp)
         view += self._tmp
         # Summed, not updated from h_{t−1}: h − out + incoming cancels to rounding noise when a
         # state's mass leaves it, and that noise would be amplified by a favouring emission.
-        return view, view.sum(axis=1)
+        rows = np.add.reduce(view, axis=1)
+        if self.any_stay:
+            rows += self.ended
+        return view, rows
 
     def step(self, log_emission: np.ndarray | None) -> np.ndarray:
         """Advance one sample.
@@ -223,6 +237,7 @@ class ResidualForward:
         if log_emission is None:
             total = rows.sum()
             view *= 1.0 / total
+            self.ended *= 1.0 / total
             return rows / total
         shifted = log_emission - log_emission.max()
         np.maximum(shifted, _LOG_EMISSION_FLOOR, out=shifted)
@@ -233,6 +248,7 @@ class ResidualForward:
             return self._update_log_domain(view, rows, log_emission)
         b *= 1.0 / total
         view *= b[:, None]
+        self.ended *= b
         return weighted / total
 
     def _update_log_domain(self, view, rows, log_emission) -> np.ndarray:
@@ -246,6 +262,7 @@ class ResidualForward:
         scale = np.zeros_like(rows)
         scale[feasible] = h[feasible] / rows[feasible]
         view *= scale[:, None]
+        self.ended *= scale
         return h
 
 
