@@ -156,9 +156,10 @@ class ResidualForward:
     * α lives in a buffer of 2·D_max columns; a step moves a view of D_max columns one column
       to the right (the residual durations count down) instead of copying, and the view goes
       back to the start once every D_max steps;
-    * emissions below ``exp(−600)`` of the best state's are raised to it (a relative floor far
-      below anything that moves h), which keeps α out of the slow subnormal range; when every
-      state the prediction allows is that unlikely, the update is redone in the log domain.
+    * emissions below ``exp(−600)`` of the best state's are raised to it, which keeps α out of
+      the slow subnormal range. The floored states then weigh at most exp(−600) ≈ 1e−261 in
+      total; an update whose total weight is below 1e−250 is redone exactly in the log domain,
+      so the floor moves h by at most 1e−11 (relative).
 
     A step then costs three passes over K·D_max numbers and O(K²) for the transitions.
     """
