@@ -19,7 +19,7 @@ The second part times the real loop of ``compliant reproduce stiffness``: the Fi
 model (K = 2, fitted here with the quick settings; the fit does not change the cost) queried
 for ẋ_d at the reference and Σ̂_x (Eq. 16) at the measured position, the stiffness map
 (Eq. 17–20, s ∈ [50, 300] N/m, σ rescaled along the reference) and its damping, through
-:class:`compliant.experiments.arm_stiffness.StiffnessPolicy`; the same queries through the
+:class:`compliant.policies.stiffness.StiffnessPolicy`; the same queries through the
 models' public batched methods (``SEDS.predict``, ``SEDS.position_covariance``,
 ``StiffnessMap.eigenvalues``, ``StiffnessMap.damping``) are printed as a second reference.
 
@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 from scipy.linalg import lapack  # noqa: E402
 
 from compliant.control import CartesianImpedance  # noqa: E402
-from compliant.experiments.arm_stiffness import (  # noqa: E402
+from compliant.policies.stiffness import (  # noqa: E402
     StiffnessPolicy,
     arm_stiffness_map,
     point_to_point_model,

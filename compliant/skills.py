@@ -516,7 +516,8 @@ def run_seds_on_arm(
         arm cannot reach, or an impulse after the end of the run.
     """
     from compliant.control import CartesianImpedance
-    from compliant.experiments.arm_stiffness import StiffnessPolicy, acceleration, void_claims
+    from compliant.experiments import void_claims
+    from compliant.policies.stiffness import StiffnessPolicy, acceleration
     from compliant.sim import MujocoArm
     from compliant.sim.arm import TOOL_DOWN
 
@@ -802,7 +803,7 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         (ArmTransportLog), ``zeta_bar`` (T, 9), ``scene``,
         ``start``, ``goal``.
     """
-    from compliant.experiments.arm_stiffness import void_claims
+    from compliant.experiments import void_claims
     from compliant.experiments.arm_transport import run_transport_on_arm
     from compliant.gains.minimal_intervention import (
         REPORT_R,

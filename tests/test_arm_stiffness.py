@@ -7,18 +7,16 @@ import pytest
 
 from compliant.data.synthetic import POINT_TO_POINT_START
 from compliant.experiments import ExperimentResult
-from compliant.experiments.arm_stiffness import (
-    GOAL_TOLERANCE,
+from compliant.experiments.arm_stiffness import GOAL_TOLERANCE, arm_claims, run_stiffness_on_arm
+from compliant.gains.stiffness import StiffnessMap
+from compliant.models.seds import SEDS
+from compliant.policies.stiffness import (
     StiffnessPolicy,
     acceleration,
-    arm_claims,
     arm_stiffness_map,
     point_to_point_model,
     reference_trajectory,
-    run_stiffness_on_arm,
 )
-from compliant.gains.stiffness import StiffnessMap
-from compliant.models.seds import SEDS
 from compliant.report import write_result
 
 
@@ -84,7 +82,7 @@ def test_a_model_with_the_wrong_target_fails_both_reach_the_goal():
     """SEDS learned on the demonstrations moved 2 cm along y: both arms end there."""
     from compliant.data import Demonstration, DemoSet
     from compliant.data.synthetic import point_to_point_3d
-    from compliant.experiments.arm_stiffness import MAX_ITER_QUICK, N_COMPONENTS, REG, fit_seds
+    from compliant.policies.stiffness import MAX_ITER_QUICK, N_COMPONENTS, REG, fit_seds
 
     shift = np.array([0.0, 0.02, 0.0])
     moved = DemoSet([Demonstration(d.t, d.x + shift, dx=d.dx) for d in point_to_point_3d()])

@@ -66,3 +66,17 @@ class ExperimentResult:
     def all_claims_hold(self) -> bool:
         """Every claim and every check holds."""
         return all(c.holds for c in self.claims) and all(c.holds for c in self.checks)
+
+
+def void_claims(claims: list[Claim], reasons: list[str], what: str = "the run") -> list[Claim]:
+    """The claims of a failed run: none holds, and each says why (``reasons``, from
+    :mod:`compliant.sim.failure`). Unchanged when ``reasons`` is empty.
+
+    A run that blew up, hit its joint limits or saturated its motors measured nothing the
+    report claims, whatever its final numbers say (MuJoCo resets an unstable state silently,
+    so such a run can end near its goal).
+    """
+    if not reasons:
+        return list(claims)
+    why = f" — {what} failed: " + "; ".join(reasons)
+    return [Claim(c.text, c.measured + why, False) for c in claims]

@@ -1,0 +1,322 @@
+"""The SEDS state-dependent stiffness skill of report §2 as a per-tick policy.
+
+One control tick of the §2.4 arm (and of ``compliant simulate`` with a SEDS model) asks the
+learnt dynamical system for the reference velocity ẋ_d = f(x_d) (Eq. 13–14) and the stiffness
+map for K(x) and D(x) at the measured position (Eq. 16–20, §2.3): :class:`StiffnessPolicy`
+answers both for one point, from the fitted model's and the map's public parameters; it agrees
+with :meth:`SEDS.predict`, :meth:`SEDS.position_covariance`, :meth:`StiffnessMap.eigenvalues`
+and :meth:`StiffnessMap.damping` to rounding (tested), at a fraction of their per-call cost
+(their argument checking dominates for one point).
+
+Beside it: the report's §2.4 model and map (:func:`point_to_point_model`,
+:func:`arm_stiffness_map`), the reference the loop follows (:func:`reference_trajectory`) and
+the finite-difference acceleration its runs are scored with (:func:`acceleration`). Used alike
+by :mod:`compliant.experiments.arm_stiffness`, :mod:`compliant.skills` and
+``benchmarks/bench_arm_loop.py``; no simulator is imported here.
+
+References: S. M. Khansari-Zadeh and A. Billard, "Learning stable nonlinear dynamical systems
+with Gaussian mixture models", IEEE T-RO 27(5), 2011 (Eq. 13–15); the report's §2.2–2.3 for
+Eq. 16–20.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from scipy.linalg import lapack
+
+from compliant.data.synthetic import point_to_point_3d
+from compliant.gains.stiffness import StiffnessMap
+from compliant.models.seds import SEDS, SEDSConvergenceWarning
+
+#: Settings of the Fig. 5 fit, the same as ``compliant.experiments.stiffness`` (K = 2,
+#: likelihood objective, reg = 1e-6 m², 200 iterations with ``quick``, else 500).
+N_COMPONENTS = 2
+REG = 1e-6  # m²
+MAX_ITER, MAX_ITER_QUICK = 500, 200
+
+S_MIN, S_MAX = 50.0, 300.0  # N/m, report §2.4
+SIGMA_MIN, SIGMA_MAX = 1.0, 4.0  # rescaled standard deviations, report §2.4 (Fig. 5d)
+
+
+# ---------------------------------------------------------------------------- the model
+def point_to_point_model(quick: bool = False, random_state: int = 0) -> SEDS:
+    """The Fig. 5 SEDS model: K = 2 on :func:`~compliant.data.synthetic.point_to_point_3d`.
+
+    The same data and settings as ``compliant.experiments.stiffness`` (whose result holds
+    this model as ``result.data["fig5"]["model"]``).
+
+    Parameters
+    ----------
+    quick : bool
+        200 optimiser iterations instead of 500.
+    random_state : int
+        Seed of the demonstrations and of the fit.
+    """
+    demos = point_to_point_3d(random_state=random_state)
+    max_iter = MAX_ITER_QUICK if quick else MAX_ITER
+    return fit_seds(demos, N_COMPONENTS, max_iter, random_state, REG)
+
+
+def fit_seds(demos, n_components: int, max_iter: int, random_state, reg: float) -> SEDS:
+    """SEDS with the likelihood objective on a DemoSet's x and ẋ (the stiffness experiment's
+    fits). Stopping at ``max_iter`` is the experiment's setting, not a failure, so the
+    convergence warning is silenced."""
+    X, lengths = demos.stack(["x"])
+    dX, _ = demos.stack(["dx"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SEDSConvergenceWarning)
+        return SEDS(
+            n_components=n_components,
+            objective="likelihood",
+            reg=reg,
+            max_iter=max_iter,
+            random_state=random_state,
+        ).fit(X, dX, lengths)
+
+
+def arm_stiffness_map() -> StiffnessMap:
+    """Eq. 19–20 with the report's arm settings: s ∈ [50, 300] N/m, σ ∈ [1, 4] (rescaled).
+
+    Default ``k0`` and the report's tanh centre (σ_max − σ_min)/2, as for Fig. 4.
+    """
+    return StiffnessMap(S_MIN, S_MAX, SIGMA_MIN, SIGMA_MAX)
+
+
+def reference_trajectory(seds: SEDS, x0, dt: float, n_steps: int) -> np.ndarray:
+    """The DS reference x_d, (n_steps + 1, d) [m]: explicit Euler of Eq. 13 from ``x0``.
+
+    Unlike :meth:`SEDS.simulate` it never stops early: the arm needs a reference every step.
+    """
+    x = np.array(x0, dtype=float)
+    out = np.empty((n_steps + 1, x.size))
+    out[0] = x
+    for i in range(n_steps):
+        x = x + dt * seds.predict(x[None])[0]
+        out[i + 1] = x
+    return out
+
+
+# ---------------------------------------------------------------------- per-step policy
+class StiffnessPolicy:
+    """One control step's model queries: ẋ_d = f(x_d) and K(x), D(x) at the measured x.
+
+    Parameters
+    ----------
+    seds : SEDS
+        Fitted, d = 3 [m, m/s].
+    smap : StiffnessMap
+        Eq. 19–20; its ``sigma_min``, ``sigma_max`` are in rescaled units if
+        ``sigma_range`` is given, else in m.
+    sigma_range : (float, float), optional
+        ``(lo, hi)`` [m]: standard deviations mapped affinely so that ``lo → sigma_min`` and
+        ``hi → sigma_max`` (values outside saturate through Eq. 19). Use
+        :meth:`calibrate` to take them from a reference trajectory. ``None``: no rescaling.
+
+    Notes
+    -----
+    Equivalent, to rounding, to ``seds.predict``, ``seds.position_covariance`` and
+    ``E diag(smap.eigenvalues(σ')) Eᵀ``, ``smap.damping(K)`` (see :meth:`batch`), but
+    evaluated for one point on plain Python floats with one LAPACK call (``dsyev``): about
+    10 µs per step against about 75 µs through the public methods, whose argument checks and
+    per-call numpy overhead dominate at this size. The 1 kHz loop has 50 µs per step in all.
+    The model's and the map's parameters are read once, here: refit or change them, then
+    build a new policy.
+    """
+
+    def __init__(self, seds: SEDS, smap: StiffnessMap, sigma_range=None):
+        if not isinstance(seds, SEDS) or not hasattr(seds, "A_"):
+            raise ValueError(f"seds: expected a fitted SEDS, got {seds!r}")
+        if not isinstance(smap, StiffnessMap):
+            raise TypeError(f"smap: expected a StiffnessMap, got {type(smap).__name__}")
+        d = seds.n_features_in_
+        if d != 3:
+            raise ValueError(f"seds: expected a 3-D (Cartesian) model, got d = {d}")
+        self.seds, self.smap = seds, smap
+        if sigma_range is None:
+            self.sigma_range = None
+            self._a, self._b = 0.0, 1.0
+        else:
+            lo, hi = (float(v) for v in sigma_range)
+            if not (0.0 <= lo < hi and math.isfinite(hi)):
+                raise ValueError(f"sigma_range: expected 0 ≤ lo < hi, got {sigma_range}")
+            self.sigma_range = (lo, hi)
+            self._b = (smap.sigma_max - smap.sigma_min) / (hi - lo)
+            self._a = smap.sigma_min - lo * self._b
+
+        # Gate of Eq. 14 from the joint GMM's position marginals: with z_k = L_k⁻¹(x − μ_k)
+        # (Σ_x^k = L_k L_kᵀ, L_k⁻¹ lower triangular), log h_k = c_k − ½|z_k|² + const,
+        # c_k = log π_k − log|L_k|. Stored per component as plain floats (see __call__).
+        mu = seds.means_[:, :d]
+        L = np.linalg.cholesky(seds.covariances_[:, :d, :d])
+        Linv = math.sqrt(0.5) * np.linalg.inv(L)  # folds the ½ into z
+        with np.errstate(divide="ignore"):  # a zero prior gives c_k = −inf, h_k = 0
+            c = np.log(seds.priors_) - np.log(np.diagonal(L, axis1=1, axis2=2)).sum(1)
+        tril = np.tril_indices(d)
+        self._gate_params = [
+            (float(c[k]), *mu[k].tolist(), *Linv[k][tril].tolist()) for k in range(len(c))
+        ]
+        self._A = [tuple(A.ravel().tolist()) for A in seds.A_]  # row-major A_k
+        upper = np.triu_indices(d)
+        self._C = [tuple(C[upper].tolist()) for C in seds.position_covariances_]
+        self._target = tuple(seds.target_.tolist())
+        # Eq. 19–20 constants, unpacked at once in the loop: σ' = a + b σ, then
+        # s = p1 (1 − tanh(g (σ' − c))) + s_min between the saturations.
+        self._eq19 = (
+            self._a,
+            self._b,
+            smap.sigma_min,
+            smap.sigma_max,
+            smap.s_min,
+            smap.s_max,
+            0.5 * (smap.s_max - smap.s_min),
+            2.0 * smap.k0 / smap.s_max,
+            smap.sigma_centre,
+        )
+
+    @classmethod
+    def calibrate(cls, seds: SEDS, smap: StiffnessMap, reference) -> StiffnessPolicy:
+        """A policy whose σ rescaling is that of ``smap.rescale`` along ``reference``.
+
+        Parameters
+        ----------
+        reference : array_like, shape (T, 3)
+            Positions [m]; the smallest and largest σ of Σ̂_x over all of them and all
+            directions become ``sigma_min`` and ``sigma_max``.
+        """
+        cov = seds.position_covariance(np.asarray(reference, dtype=float))
+        sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(cov), 0.0))
+        return cls(seds, smap, (float(sigma.min()), float(sigma.max())))
+
+    # -- fast single-point path (the loop)
+    def __call__(self, x_d: np.ndarray, x: np.ndarray):
+        """ẋ_d (3,) [m/s] at the reference x_d; K (3, 3) [N/m] and D (3, 3) [N s/m] at x.
+
+        Parameters
+        ----------
+        x_d, x : ndarray, shape (3,)
+            Reference and measured position [m] (finite; not checked, see the class notes).
+        """
+        xd = x_d.tolist()
+        return self._velocity(xd, self._responsibilities(xd)), *self._gains(x.tolist())
+
+    def velocity(self, x_d: np.ndarray) -> np.ndarray:
+        """ẋ_d = f(x_d) (3,) [m/s] alone (the constant-stiffness arm's query)."""
+        xd = x_d.tolist()
+        return self._velocity(xd, self._responsibilities(xd))
+
+    def covariance(self, x: np.ndarray) -> np.ndarray:
+        """Σ̂_x(x) of Eq. 16, (3, 3) [m²]."""
+        return self._covariance(self._responsibilities(x.tolist()))
+
+    # Plain Python floats throughout: for 3-vectors and a few components each numpy call
+    # costs about 1 µs of overhead, more than its arithmetic.
+    def _responsibilities(self, x: list) -> list:
+        x0, x1, x2 = x
+        lw = []
+        for c, m0, m1, m2, a00, a10, a11, a20, a21, a22 in self._gate_params:
+            u0, u1, u2 = x0 - m0, x1 - m1, x2 - m2
+            z0 = a00 * u0
+            z1 = a10 * u0 + a11 * u1
+            z2 = a20 * u0 + a21 * u1 + a22 * u2
+            lw.append(c - (z0 * z0 + z1 * z1 + z2 * z2))
+        top = max(lw)  # log-sum-exp shift: finite far from every component
+        w = [math.exp(v - top) for v in lw]
+        total = sum(w)
+        return [v / total for v in w]
+
+    def _velocity(self, x: list, h: list) -> np.ndarray:
+        """Eq. 13 with b_k = −A_k x*: Σ_k h_k A_k (x − x*)."""
+        t0, t1, t2 = self._target
+        u0, u1, u2 = x[0] - t0, x[1] - t1, x[2] - t2
+        v0 = v1 = v2 = 0.0
+        for hk, (a00, a01, a02, a10, a11, a12, a20, a21, a22) in zip(h, self._A, strict=True):
+            v0 += hk * (a00 * u0 + a01 * u1 + a02 * u2)
+            v1 += hk * (a10 * u0 + a11 * u1 + a12 * u2)
+            v2 += hk * (a20 * u0 + a21 * u1 + a22 * u2)
+        return np.array([v0, v1, v2])
+
+    def _covariance(self, h: list) -> np.ndarray:
+        """Eq. 16: Σ_k h_k² Σ_x^k."""
+        c00 = c01 = c02 = c11 = c12 = c22 = 0.0
+        for hk, (s00, s01, s02, s11, s12, s22) in zip(h, self._C, strict=True):
+            w = hk * hk
+            c00 += w * s00
+            c01 += w * s01
+            c02 += w * s02
+            c11 += w * s11
+            c12 += w * s12
+            c22 += w * s22
+        # A flat list is converted twice as fast as a nested one.
+        return np.array([c00, c01, c02, c01, c11, c12, c02, c12, c22]).reshape(3, 3)
+
+    def _gains(self, x: list):
+        """K (Eq. 17–20) and D (§2.3) at the position x."""
+        w, E, _ = lapack.dsyev(self._covariance(self._responsibilities(x)))  # Eq. 17
+        a, b, lo, hi, s_min, s_max, p1, g, c = self._eq19
+        s = []
+        for lam in w.tolist():
+            sigma = a + b * math.sqrt(lam if lam > 0.0 else 0.0)
+            if sigma > hi:
+                s.append(s_min)
+            elif sigma < lo:
+                s.append(s_max)
+            else:
+                s.append(p1 * (1.0 - math.tanh(g * (sigma - c))) + s_min)  # Eq. 19–20
+        # K = E S Eᵀ (Eq. 18) and D = E 2√S Eᵀ, entry by entry (both symmetric).
+        s0, s1, s2 = s
+        d0, d1, d2 = 2.0 * math.sqrt(s0), 2.0 * math.sqrt(s1), 2.0 * math.sqrt(s2)
+        (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
+        k00 = s0 * e00 * e00 + s1 * e01 * e01 + s2 * e02 * e02
+        k01 = s0 * e00 * e10 + s1 * e01 * e11 + s2 * e02 * e12
+        k02 = s0 * e00 * e20 + s1 * e01 * e21 + s2 * e02 * e22
+        k11 = s0 * e10 * e10 + s1 * e11 * e11 + s2 * e12 * e12
+        k12 = s0 * e10 * e20 + s1 * e11 * e21 + s2 * e12 * e22
+        k22 = s0 * e20 * e20 + s1 * e21 * e21 + s2 * e22 * e22
+        q00 = d0 * e00 * e00 + d1 * e01 * e01 + d2 * e02 * e02
+        q01 = d0 * e00 * e10 + d1 * e01 * e11 + d2 * e02 * e12
+        q02 = d0 * e00 * e20 + d1 * e01 * e21 + d2 * e02 * e22
+        q11 = d0 * e10 * e10 + d1 * e11 * e11 + d2 * e12 * e12
+        q12 = d0 * e10 * e20 + d1 * e11 * e21 + d2 * e12 * e22
+        q22 = d0 * e20 * e20 + d1 * e21 * e21 + d2 * e22 * e22
+        KD = np.array(
+            [k00, k01, k02, k01, k11, k12, k02, k12, k22]
+            + [q00, q01, q02, q01, q11, q12, q02, q12, q22]
+        ).reshape(2, 3, 3)
+        return KD[0], KD[1]
+
+    # -- batched reference path (public methods; figures and tests)
+    def rescale(self, sigma) -> np.ndarray:
+        """The frozen affine map of σ [m] onto the map's σ units (clipped at 0)."""
+        return np.maximum(self._a + self._b * np.asarray(sigma, dtype=float), 0.0)
+
+    def batch(self, X_d, X):
+        """ẋ_d (N, 3), K (N, 3, 3), D (N, 3, 3) through the models' public methods.
+
+        Parameters
+        ----------
+        X_d, X : array_like, shape (N, 3)
+            Reference and measured positions [m].
+        """
+        v = self.seds.predict(X_d)
+        cov = self.seds.position_covariance(X)
+        E, sigma, _ = self.smap.decompose(cov)
+        s = self.smap.eigenvalues(self.rescale(sigma))
+        K = (E * s[:, None, :]) @ np.swapaxes(E, 1, 2)
+        K = 0.5 * (K + np.swapaxes(K, 1, 2))
+        return v, K, self.smap.damping(K)
+
+
+# ------------------------------------------------------------------- scoring helper
+def acceleration(X: np.ndarray, dt: float) -> np.ndarray:
+    """Second differences of positions sampled every ``dt``, (T, 3) [m/s²].
+
+    Row i is ``(x_{i+1} − 2 x_i + x_{i−1}) / dt²``, the acceleration of step i (for the joints
+    of MuJoCo's semi-implicit Euler exactly ``q̈_i``); the end rows repeat their neighbours.
+    """
+    a = np.empty_like(X)
+    a[1:-1] = (X[2:] - 2.0 * X[1:-1] + X[:-2]) / (dt * dt)
+    a[0], a[-1] = a[1], a[-2]
+    return a
