@@ -347,3 +347,20 @@ def test_partner_holding_a_state_far_beyond_its_duration_keeps_the_phase_there(f
     np.testing.assert_allclose(h.sum(axis=1), 1.0, atol=1e-12)
     # Past D_max the state must be left, and the observation brings the filter straight back.
     assert np.mean(h.argmax(axis=1) == truth) > 0.97
+
+
+def test_emission_dims_leave_the_other_features_out_of_the_phase(fitted, rng):
+    X, _, truth, _ = synthetic_sequences(rng, n_demos=1)
+    A, b = identity_frames()
+    corrupted = X.copy()
+    corrupted[:, 1] = rng.normal(scale=100.0, size=len(X))  # feature 1 is garbage
+    h = fitted.filter(corrupted, A, b, dims=[0])
+    np.testing.assert_allclose(h, fitted.filter(X, A, b, dims=[0]), atol=1e-12)
+    f = fitted.online(A, b, dims=[0])
+    np.testing.assert_allclose(np.array([f.step(x) for x in corrupted]), h, atol=1e-12)
+    # States 1 and 2 differ only in feature 1: with it left out they cannot be told apart...
+    assert np.mean(h.argmax(axis=1) == truth) < 0.97
+    # ...and with it in, the garbage misleads the filter.
+    assert np.mean(fitted.filter(corrupted, A, b).argmax(axis=1) == truth) < 0.9
+    with pytest.raises(ValueError, match="dims"):
+        fitted.filter(X, A, b, dims=[2])

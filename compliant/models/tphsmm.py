@@ -76,7 +76,13 @@ import os
 import numpy as np
 
 from compliant import gaussian
-from compliant.checks import as_float_array, check_int, check_lengths, check_positive
+from compliant.checks import (
+    as_float_array,
+    check_dims,
+    check_int,
+    check_lengths,
+    check_positive,
+)
 from compliant.data.io import load_npz, require, save_npz, saved_info
 from compliant.models.gmm import GMM
 from compliant.models.tpgmm import TPGMM, _check_frames, to_local
@@ -591,7 +597,7 @@ class TPHSMM:
             out[t] = core.step(None)
         return out
 
-    def log_emissions(self, X_obs, A, b) -> np.ndarray:
+    def log_emissions(self, X_obs, A, b, dims=None) -> np.ndarray:
         """``log N(x_t | μ_k,t, Σ_k,t)`` of the product Gaussians, (T, K) [nats].
 
         Parameters
@@ -599,12 +605,16 @@ class TPHSMM:
         X_obs : array_like, shape (T, D)
         A : array_like, shape (P, D, D) or (T, P, D, D)
         b : array_like, shape (P, D) or (T, P, D)
+        dims : sequence of int, optional
+            Features that enter the emission (the marginal Gaussians over them); default all.
         """
         self._check_fitted()
         X = as_float_array("X_obs", X_obs, ndim=2, shape=(None, self.n_features_in_))
+        dims = self._check_dims(dims)
         A_arr = as_float_array("A", A, ndim=(3, 4))
         if A_arr.ndim == 3:
-            means, covs = self._tp.product_params(A_arr, b)[1:]
+            means, covs = _marginal(*self._tp.product_params(A_arr, b)[1:], dims)
+            X = X[:, dims]
             inv_chol, log_norm = gaussian.precompute(means, covs, "product covariances")
             return gaussian.log_density(X, means, inv_chol, log_norm)
         if A_arr.shape[0] != len(X):
@@ -612,7 +622,9 @@ class TPHSMM:
                 f"A: expected one frame set per observation ({len(X)}), got A of shape "
                 f"{A_arr.shape}"
             )
-        means, covs = self._tp.product_params(A_arr, b)[1:]  # (T, K, D), (T, K, D, D)
+        # (T, K, D), (T, K, D, D)
+        means, covs = _marginal(*self._tp.product_params(A_arr, b)[1:], dims)
+        X = X[:, dims]
         chol = gaussian.cholesky(covs, "product covariances")
         inv_chol = gaussian.inverse_cholesky(chol)
         z = np.einsum("tkij,tkj->tki", inv_chol, X[:, None, :] - means)
@@ -620,7 +632,7 @@ class TPHSMM:
         log_norm = -0.5 * (d * gaussian.LOG_2PI + gaussian.log_det_from_cholesky(chol))
         return log_norm - 0.5 * np.einsum("tki,tki->tk", z, z)
 
-    def filter(self, X_obs, A, b, emission_weight: float | None = None) -> np.ndarray:
+    def filter(self, X_obs, A, b, emission_weight: float | None = None, dims=None) -> np.ndarray:
         """State activation from observations: the normalised forward variable, (T, K).
 
         Parameters
@@ -632,6 +644,9 @@ class TPHSMM:
             Frames, fixed or one set per observation.
         emission_weight : float, optional
             Overrides the model's ``emission_weight`` (0 gives :meth:`activation`).
+        dims : sequence of int, optional
+            Features whose observation moves the phase (marginal Gaussians); default all. The
+            others are ignored, as if unobserved.
 
         Returns
         -------
@@ -640,14 +655,22 @@ class TPHSMM:
         """
         w = self.emission_weight if emission_weight is None else emission_weight
         w = _check_weight(w)
-        log_b = w * self.log_emissions(X_obs, A, b)
+        log_b = w * self.log_emissions(X_obs, A, b, dims)
         return hsmm_forward(log_b, self.priors_, self.transition_, self.end_, self._pmf)
 
-    def online(self, A, b, emission_weight: float | None = None) -> OnlineFilter:
-        """A filter that takes one observation per dt; see :class:`OnlineFilter`."""
+    def online(self, A, b, emission_weight: float | None = None, dims=None) -> OnlineFilter:
+        """A filter that takes one observation per dt; see :class:`OnlineFilter`.
+
+        ``emission_weight`` and ``dims`` as for :meth:`filter`.
+        """
         self._check_fitted()
         w = self.emission_weight if emission_weight is None else emission_weight
-        return OnlineFilter(self, A, b, _check_weight(w))
+        return OnlineFilter(self, A, b, _check_weight(w), self._check_dims(dims))
+
+    def _check_dims(self, dims) -> np.ndarray:
+        if dims is None:
+            return np.arange(self.n_features_in_)
+        return check_dims("dims", dims, self.n_features_in_)
 
     def reference(self, h, A, b) -> tuple[np.ndarray, np.ndarray]:
         """The mixture's mean and covariance under activations h, for frames ``A``, ``b``.
@@ -769,11 +792,15 @@ class OnlineFilter:
     ----------
     h : ndarray, shape (K,)
         The last activation (the initial distribution before the first step).
+    dims : ndarray of int
+        The features of ``x_obs`` that enter the emission.
     """
 
-    def __init__(self, model: TPHSMM, A, b, emission_weight: float):
+    def __init__(self, model: TPHSMM, A, b, emission_weight: float, dims: np.ndarray):
         self.model = model
         self.emission_weight = emission_weight
+        self.dims = dims
+        self._all = len(dims) == model.n_features_in_ and np.all(dims == np.arange(len(dims)))
         self._core = model._core()
         self.update_frames(A, b)
         self.reset()
@@ -787,11 +814,13 @@ class OnlineFilter:
         """New frames ``A`` (P, D, D), ``b`` (P, D); the phase estimate is kept."""
         A = as_float_array("A", A, ndim=3)
         _, means, covs = self.model._tp.product_params(A, b)
-        self._emission = _Emission(means, covs, self.emission_weight)
+        self._emission = _Emission(*_marginal(means, covs, self.dims), self.emission_weight)
 
     def step(self, x_obs) -> np.ndarray:
         """One tick: the observation ``x_obs`` (D,) → activation h (K,), summing to one."""
-        x = as_float_array("x_obs", x_obs, shape=(self._emission.d,))
+        x = as_float_array("x_obs", x_obs, shape=(self.model.n_features_in_,))
+        if not self._all:
+            x = x[self.dims]
         log_b = self._emission(x) if self.emission_weight > 0 else None
         self.h = self._core.step(log_b)
         return self.h
@@ -839,6 +868,11 @@ def _runs(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     change = np.flatnonzero(np.diff(seq)) + 1
     edges = np.concatenate([[0], change, [len(seq)]])
     return seq[edges[:-1]], np.diff(edges)
+
+
+def _marginal(means: np.ndarray, covs: np.ndarray, dims: np.ndarray):
+    """Marginal Gaussians over ``dims``: means (..., d), covariances (..., d, d)."""
+    return means[..., dims], covs[..., dims[:, None], dims[None, :]]
 
 
 def _check_max_duration(d_max) -> int:
