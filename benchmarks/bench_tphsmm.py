@@ -107,6 +107,10 @@ def main() -> None:
     it = iter(np.tile(obs, (200, 1)))
     ours = best_per_call(lambda: f.step(next(it)), n_calls=4 * len(obs))
     print(f"compliant OnlineFilter.step : {ours * 1e6:7.1f} µs (goal ≤ 50 µs)")
+    f_x = model.online(A[0], b[0], dims=[0, 1, 2])
+    it = iter(np.tile(obs, (200, 1)))
+    ours_x = best_per_call(lambda: f_x.step(next(it)), n_calls=4 * len(obs))
+    print(f"  with dims=[0, 1, 2]       : {ours_x * 1e6:7.1f} µs (emission over positions)")
 
     gmm = model.product(A[0], b[0])
     direct = DirectFilter(model, gmm)

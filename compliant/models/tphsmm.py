@@ -374,6 +374,8 @@ class TPHSMM:
         D_max [samples].
     state_sequences_ : list of ndarray
         The segmentation of each demonstration the durations were counted on (after ``fit``).
+    converged_, n_iter_ : bool, int
+        Of the TP-GMM's EM (after ``fit``).
 
     Notes
     -----
@@ -399,7 +401,10 @@ class TPHSMM:
     step per dt) and take the reference and its covariance from :meth:`reference`,
     ``ζ̄ = Σ_k h_k μ_k`` and ``Σ̂ = Σ_k h_k (Σ_k + μ_k μ_kᵀ) − ζ̄ ζ̄ᵀ``, for the minimal-intervention
     controller. A velocity reference for the phase (dζ̄/dt) is not part of the model: take it from
-    the μ_k of the states h moves between, or difference ζ̄.
+    the μ_k of the states h moves between, or difference ζ̄. Which features should move the
+    phase is a choice (``dims`` of :meth:`online`): a partner who pauses or backs off
+    contradicts the demonstrated velocities, and on the simulated transport an emission over
+    the positions alone followed such a partner more closely than one over [x, ẋ, f].
     """
 
     def __init__(
@@ -468,7 +473,10 @@ class TPHSMM:
         A_full, b_full = _check_frames(A, b, X.shape[1], X.shape[0], check_condition=False)
         local = to_local(X, A_full, b_full)
         log_w = tp._log_weights(local)  # (N, K): log π_k + Σ_j log N(X^(j) | k)
-        log_b = log_w - tp._log_priors
+        log_b = sum(
+            gaussian.log_density(x, tp.means_[j], tp._inv_chol[j], tp._log_norm[j])
+            for j, x in enumerate(local)
+        )
         sequences = _segment(log_w, log_b, lengths, k, self.transition_prior)
         self.state_sequences_ = sequences
         self._set_from_segments(tp, sequences, k, dt)
