@@ -17,7 +17,6 @@ import pytest
 
 from compliant.experiments import ExperimentResult
 from compliant.experiments.nullspace import (
-    POST_XY,
     NullspaceSettings,
     RolloutTask,
     _features,
@@ -25,7 +24,6 @@ from compliant.experiments.nullspace import (
     evaluated_metrics,
     first_failed_step,
     nullspace_claims,
-    post_obstacle,
     reward_floor,
     rollout,
     run_nullspace,
@@ -35,6 +33,7 @@ from compliant.learn.rewards import nullspace_reward_floor
 from compliant.plots import nullspace as nullspace_plots
 from compliant.report import write_result
 from compliant.sim.failure import FailureLimits
+from compliant.sim.nullspace_scene import POST_XY, post_obstacle
 
 CLEARANCE, ERROR, IMPULSE, STIFFNESS, RETURN = range(5)  # claim order
 

@@ -77,30 +77,29 @@ from compliant.experiments import Claim, ExperimentResult
 from compliant.learn import PoWER
 from compliant.learn.rewards import nullspace_reward, nullspace_reward_floor
 from compliant.models.dmp import DMP, StiffnessSystem
+from compliant.policies.nullspace import NullspacePolicy
 from compliant.progress import progress
-from compliant.sim.arm import TOOL_DOWN, MujocoArm, Obstacle
+from compliant.sim.arm import MujocoArm, Obstacle
 from compliant.sim.failure import (
     DEFAULT_LIMITS,
     FailureLimits,
     failure_reasons,
 )
+from compliant.sim.nullspace_scene import (
+    POST_NAME,
+    POST_RADIUS,
+    POST_TOP,
+    STROKE_DIRECTION,
+    STROKE_LENGTH,
+    STROKE_START,
+    TOOL_TILT_DEG,
+    SwivelKinematics,
+    post_obstacle,
+    tool_rotation,
+)
 
 # ----------------------------------------------------------------------------- the scene
-#: Start of the stroke [m]: 0.62 m from the base axis at the azimuth of the report's x(0).
-STROKE_START = np.array([-0.496, -0.372, 0.22])
-#: Stroke direction (unit, horizontal) and length [m]: 30 cm sideways, perpendicular to the
-#: radial direction at the start.
-STROKE_DIRECTION = np.array([-0.6, 0.8, 0.0])
-STROKE_LENGTH = 0.30
-#: Tool orientation: TOOL_DOWN tilted by 50° about a horizontal axis (base frame).
-TOOL_TILT_DEG = 50.0
-TOOL_TILT_AXIS = np.array([-0.2272, -0.9739, 0.0])
-#: The post: a vertical capsule (radius, half-length of its cylinder) [m] whose rounded top is
-#: at POST_TOP; only its top matters, its foot is below the floor.
-POST_XY = np.array([-0.384, -0.032])
-POST_RADIUS = 0.04
-POST_TOP = 0.421
-POST_NAME = "post"
+# The stroke, the tool, the post and the swivel kinematics: compliant.sim.nullspace_scene.
 #: Knot spacing of the null-space reference [s]; q_d between knots is a cubic spline.
 KNOT_DT = 0.02
 #: The arm's simulation step [s] (``assets/lwr4.xml``).
@@ -239,33 +238,6 @@ class NullspaceSettings:
         return cls(n_rollouts=80)
 
 
-def tool_rotation() -> np.ndarray:
-    """The tool orientation R_d (3, 3) held along the stroke."""
-    axis = TOOL_TILT_AXIS / np.linalg.norm(TOOL_TILT_AXIS)
-    tilt = Rotation.from_rotvec(math.radians(TOOL_TILT_DEG) * axis).as_matrix()
-    return tilt @ TOOL_DOWN
-
-
-def post_obstacle(xy=POST_XY) -> Obstacle:
-    """The post as an :class:`~compliant.sim.arm.Obstacle` (a capsule standing on the floor).
-
-    Parameters
-    ----------
-    xy : array_like, shape (2,)
-        Horizontal position of its axis [m]; default the scene's, on the elbow's path.
-    """
-    xy = np.asarray(xy, dtype=float)
-    if xy.shape != (2,) or not np.isfinite(xy).all():
-        raise ValueError(f"xy: expected 2 finite coordinates [m], got {xy!r}")
-    half = 0.5 * (POST_TOP - POST_RADIUS)  # cylinder half-length: the foot reaches z = 0 − r
-    return Obstacle(
-        POST_NAME,
-        "capsule",
-        (POST_RADIUS, half),
-        (float(xy[0]), float(xy[1]), POST_TOP - POST_RADIUS - half),
-    )
-
-
 def stroke(settings: NullspaceSettings) -> tuple[np.ndarray, np.ndarray]:
     """The demonstrated end-effector stroke: times (T,) [s] and positions (T, 3) [m].
 
@@ -280,113 +252,6 @@ def stroke(settings: NullspaceSettings) -> tuple[np.ndarray, np.ndarray]:
 
     travel = min_jerk(out) - min_jerk(back)
     return t, STROKE_START + STROKE_LENGTH * travel[:, None] * STROKE_DIRECTION
-
-
-class SwivelKinematics:
-    """The elbow's self-motion of a 7-joint S-R-S arm (the LWR4+) and its inverse kinematics.
-
-    With the flange pose fixed the shoulder S and wrist W are fixed, and the elbow E can only
-    move on the circle of centre C and radius h about the line S–W (link lengths
-    a = |SE|, b = |EW|). Its swivel φ is measured from the upward direction v (the base z
-    axis made orthogonal to S–W) towards w = u × v, u the unit vector from S to W.
-
-    Uses its own ``MjData``: the simulation's state is never touched.
-
-    Parameters
-    ----------
-    arm : MujocoArm
-        Any LWR4+ model (with or without obstacles).
-    margin : float
-        Joint-limit margin [rad] of the reachable swivel arc.
-    """
-
-    def __init__(self, arm: MujocoArm, margin: float = math.radians(2.0)):
-        m = self.model = arm.model
-        self.data = mujoco.MjData(m)
-        self._site = {
-            n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n)
-            for n in ("shoulder", "elbow", "wrist", "flange")
-        }
-        self.lower = arm.joint_limits[:, 0] + margin
-        self.upper = arm.joint_limits[:, 1] - margin
-        self.set(np.zeros(m.nq))
-        pos = {n: self.data.site_xpos[i].copy() for n, i in self._site.items()}
-        self.shoulder = pos["shoulder"]
-        self.a = float(np.linalg.norm(pos["elbow"] - pos["shoulder"]))
-        self.b = float(np.linalg.norm(pos["wrist"] - pos["elbow"]))
-        self.hand = float(np.linalg.norm(pos["flange"] - pos["wrist"]))
-        # The arm's collision geoms (link capsules and the tool); obstacles are world geoms.
-        self.links = [g for g in range(m.ngeom) if m.geom_contype[g] and m.geom_bodyid[g] > 0]
-        self._J = np.zeros((9, m.nv))
-        self._fromto = np.zeros(6)
-
-    def set(self, q: np.ndarray) -> None:
-        """Forward kinematics of the private data at ``q``."""
-        self.data.qpos[:] = q
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def site(self, name: str) -> np.ndarray:
-        return self.data.site_xpos[self._site[name]]
-
-    def circle(self, x: np.ndarray, R: np.ndarray):
-        """Centre C (3,), radius h [m] and the unit vectors u, v, w of the swivel circle."""
-        wrist = x - self.hand * R[:, 2]
-        u = wrist - self.shoulder
-        c = float(np.linalg.norm(u))
-        u = u / c
-        along = (self.a**2 + c**2 - self.b**2) / (2.0 * c)
-        h = math.sqrt(max(self.a**2 - along**2, 0.0))
-        v = np.array([0.0, 0.0, 1.0]) - u[2] * u
-        v /= np.linalg.norm(v)
-        return self.shoulder + along * u, h, u, v, np.cross(u, v)
-
-    def elbow_at(self, x, R, phi: float) -> np.ndarray:
-        C, h, _, v, w = self.circle(x, R)
-        return C + h * (math.cos(phi) * v + math.sin(phi) * w)
-
-    def swivel_of(self, x, R, point) -> float:
-        """Swivel [rad] of the circle point closest to ``point`` (3,)."""
-        C, _, _, v, w = self.circle(x, R)
-        e = point - C
-        return math.atan2(e @ w, e @ v)
-
-    def solve(self, x, R, elbow, q, iters: int = 30, tol: float = 1e-10):
-        """Joints putting the flange at (x, R) and the elbow at ``elbow`` (Gauss–Newton).
-
-        Returns the configuration and the largest residual [m or rad].
-        """
-        m, d, J = self.model, self.data, self._J
-        fl, el = self._site["flange"], self._site["elbow"]
-        q = np.array(q, dtype=float)
-        err = np.inf
-        for _ in range(iters):
-            self.set(q)
-            r = np.concatenate(
-                [
-                    x - d.site_xpos[fl],
-                    orientation_error(R, d.site_xmat[fl].reshape(3, 3)),
-                    elbow - d.site_xpos[el],
-                ]
-            )
-            err = float(np.abs(r).max())
-            if err < tol:
-                break
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_jacSite(m, d, J[:3], J[3:6], fl)
-            mujoco.mj_jacSite(m, d, J[6:9], None, el)
-            q += np.linalg.lstsq(J, r, rcond=None)[0]
-        return q, err
-
-    def feasible(self, q, err: float) -> bool:
-        return err < 1e-7 and bool(np.all(q >= self.lower) and np.all(q <= self.upper))
-
-    def clearance(self, q, obstacle_geom: int) -> float:
-        """Smallest signed distance [m] between the arm's link geoms and one obstacle geom."""
-        self.set(q)
-        return min(
-            mujoco.mj_geomDistance(self.model, self.data, g, obstacle_geom, 1.0, self._fromto)
-            for g in self.links
-        )
 
 
 # ------------------------------------------------------------------------ scene building
@@ -819,20 +684,26 @@ def rollout(task: RolloutTask) -> RolloutResult:
     hold = round(dt / arm.dt)
     n_steps = round(cfg.horizon / dt)
     every = round(cfg.reward_dt / dt)
-    # References: the task DMP, the elbow's joint reference, the stiffness of Eq. 28.
-    _, x_d, xd_d, xdd_d = DMP.from_params(**scene.ee_dmp).rollout(dt=dt)
+    # The policy's schedules: the task DMP, the elbow's joint reference, Eq. 28's stiffness.
     swivel_ref, q_knots = elbow_reference(scene, task.theta_tra, kin)
-    t = np.arange(n_steps + 1) * dt
-    spline = CubicSpline(scene.knots, q_knots, bc_type="clamped")
-    q_d, qd_d, qdd_d = spline(t), spline(t, 1), spline(t, 2)
-    nominal = CubicSpline(scene.knots, scene.q_nominal, bc_type="clamped")
-    stiff = StiffnessSystem(3, cfg.n_basis, cfg.gamma_sti, cfg.k_min, cfg.k_max)
-    _, K = stiff.rollout(cfg.k0, dt=dt, duration=cfg.horizon, weights=task.theta_sti)
-
     R_d = scene.R_d
+    policy = NullspacePolicy(
+        NullSpaceImpedance(arm, task_stiffness=cfg.task_stiffness, task_damping=cfg.task_damping),
+        DMP.from_params(**scene.ee_dmp),
+        scene.knots,
+        q_knots,
+        StiffnessSystem(3, cfg.n_basis, cfg.gamma_sti, cfg.k_min, cfg.k_max),
+        task.theta_sti,
+        cfg.k0,
+        R_d,
+        dt,
+        cfg.horizon,
+    )
+    t, x_d, K = policy.t, policy.x_d, policy.K
+    nominal = CubicSpline(scene.knots, scene.q_nominal, bc_type="clamped")
+
     arm.reset(scene.q0)
-    ctrl = NullSpaceImpedance(arm, task_stiffness=cfg.task_stiffness, task_damping=cfg.task_damping)
-    ctrl.reset(orientation=R_d)  # constant: set once rather than checked every step
+    policy.reset()  # the orientation is constant: set once rather than checked every step
     n_r = n_steps // every + 1
     distance = np.full(n_r, 1.0)
     p, p_d = np.zeros((n_r, 3)), np.zeros((n_r, 3))
@@ -876,17 +747,7 @@ def rollout(task: RolloutTask) -> RolloutResult:
     for i in range(n_steps):
         if i % every == 0:
             sample(i)
-        tau = ctrl.torque(
-            arm.q,
-            arm.qd,
-            x_d[i],
-            K[i],
-            xd_d=xd_d[i],
-            xdd_d=xdd_d[i],
-            q_d=q_d[i],
-            qd_d=qd_d[i],
-            qdd_d=qdd_d[i],
-        )
+        tau = policy.torque(i, arm.q, arm.qd)
         # NaN compares False: a refused command counts as saturated (the arm holds instead).
         if not bool(np.all(np.abs(tau) <= tau_limit)):
             saturated[i] = True

@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 
 from compliant.experiments import ExperimentResult
-from compliant.experiments.nullspace import POST_NAME, POST_RADIUS, POST_TOP, POST_XY
 from compliant.sim.arm import MujocoArm
+from compliant.sim.nullspace_scene import POST_NAME, POST_RADIUS, POST_TOP, POST_XY
 
 _COLORS = {"constant": "C3", "learned": "C0", "unobstructed": "0.5"}
 _LABELS = {

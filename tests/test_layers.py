@@ -1,0 +1,209 @@
+"""The layer table of docs/architecture.md, enforced on every module's imports (parsed, not run).
+
+A module imports only from its own layer and the layers above it; imports under
+``if TYPE_CHECKING:`` are type hints and do not count. Besides the table: a front module
+(the command line, the user's skills, the plots, the benchmarks) imports from an experiment
+module only its entry point (what ``compliant reproduce`` and ``compliant bench`` call), and
+an experiment imports from another experiment only its entry point, unless both are parts of
+the same experiment. The base module ``compliant.experiments`` (``Claim``,
+``ExperimentResult``, ``void_claims``) is open to the front.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "compliant"
+
+#: Layers from the top (importable by all below) to the bottom, as in docs/architecture.md.
+LAYERS = (
+    "numerics",
+    "data",
+    "models",
+    "gains",
+    "control",
+    "policies",
+    "learning",
+    "simulation",
+    "experiments",
+    "front",
+)
+#: First component of a module under ``compliant`` → its layer (``progress`` is a utility
+#: beside the numerics: it writes to a terminal only, and any layer may import it).
+PACKAGE_LAYER = {
+    "checks": "numerics",
+    "gaussian": "numerics",
+    "linalg": "numerics",
+    "progress": "numerics",
+    "data": "data",
+    "models": "models",
+    "gains": "gains",
+    "control": "control",
+    "policies": "policies",
+    "learn": "learning",
+    "sim": "simulation",
+    "experiments": "experiments",
+    "cli": "front",
+    "skills": "front",
+    "report": "front",
+    "plots": "front",
+    "parallel": "front",
+    "video": "front",
+    "__main__": "front",
+    "__init__": "front",  # the package root gathers the public API of every layer
+}
+#: What ``compliant reproduce`` and ``compliant bench`` call, per experiment module.
+ENTRY_POINTS = {
+    "compliant.experiments.transport": {"run_transport"},
+    "compliant.experiments.stiffness": {"run_stiffness"},
+    "compliant.experiments.nullspace": {"run_nullspace"},
+    "compliant.experiments.lasa": {"run_lasa"},
+}
+#: Experiment module → the experiment it is part of (the report's halves on the arm).
+EXPERIMENT_OF = {
+    "compliant.experiments.arm_stiffness": "stiffness",
+    "compliant.experiments.arm_transport": "transport",
+}
+#: Known departures, (importer, imported module, name), each to go with the move it names.
+DEPARTURES = {
+    # The transport runner on the arm moves to compliant/policies (the lead's part of issue 12,
+    # item 5); until then `compliant simulate` of a TP-GMM on the arm imports it.
+    ("compliant.skills", "compliant.experiments.arm_transport", "run_transport_on_arm"),
+    # The LASA benchmark times the experiment's own SEDS settings and shape split; they move
+    # below the experiments with the LASA settings (not part of this change).
+    ("benchmarks.bench_lasa", "compliant.experiments.lasa", "MAX_COMPONENTS"),
+    ("benchmarks.bench_lasa", "compliant.experiments.lasa", "SEDS_SETTINGS"),
+    ("benchmarks.bench_lasa", "compliant.experiments.lasa", "shape_split"),
+}
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def layer_of(module: str) -> str:
+    """The layer of ``compliant...`` or ``benchmarks...`` (benchmarks are front)."""
+    parts = module.split(".")
+    if parts[0] == "benchmarks":
+        return "front"
+    if parts[0] != "compliant":
+        raise ValueError(f"module: expected compliant.* or benchmarks.*, got {module!r}")
+    return PACKAGE_LAYER[parts[1] if len(parts) > 1 else "__init__"]
+
+
+def _experiment(module: str) -> str:
+    return EXPERIMENT_OF.get(module, module.rsplit(".", 1)[-1])
+
+
+def _type_checking_only(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def run_time_imports(tree: ast.AST, importer: str, is_package: bool):
+    """(imported module, name or None) of every import executed at run time (any depth)."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If) and _type_checking_only(node):
+            stack.extend(node.orelse)
+            continue
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, None
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: resolve against the importer's package
+                package = importer.split(".")
+                package = package if is_package else package[:-1]
+                package = package[: len(package) - node.level + 1]
+                base = ".".join(package + ([base] if base else []))
+            for alias in node.names:
+                sub = f"{base}.{alias.name}"
+                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists() or (
+                    ROOT / Path(*sub.split("."))
+                ).is_dir()
+                # `from compliant import gaussian` imports the module compliant.gaussian.
+                yield (sub, None) if is_module else (base, alias.name)
+        stack.extend(ast.iter_child_nodes(node))
+
+
+def violations(importer: str, source: str, is_package: bool = False) -> list[str]:
+    """What in ``source`` (the text of module ``importer``) the layer rules forbid."""
+    own = layer_of(importer)
+    tree = ast.parse(source, filename=importer)
+    found = []
+    for target, name in run_time_imports(tree, importer, is_package):
+        if not target.startswith("compliant"):
+            continue
+        if (importer, target, name) in DEPARTURES:
+            continue
+        theirs = layer_of(target)
+        what = f"{importer} imports {target}" + (f".{name}" if name else "")
+        if LAYERS.index(theirs) > LAYERS.index(own):
+            found.append(f"{what}: {theirs} is below {own}")
+        elif theirs == "experiments" and target != "compliant.experiments":
+            same = own == "experiments" and _experiment(target) == _experiment(importer)
+            if not same and name not in ENTRY_POINTS.get(target, ()):
+                entry = ", ".join(sorted(ENTRY_POINTS.get(target, ()))) or "none"
+                found.append(f"{what}: an experiment's internals (its entry points: {entry})")
+    return found
+
+
+SOURCES = sorted(PACKAGE.rglob("*.py")) + sorted((ROOT / "benchmarks").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_module_imports_only_from_its_own_layer_or_above(path):
+    source = path.read_text(encoding="utf-8")
+    assert violations(module_name(path), source, path.name == "__init__.py") == []
+
+
+@pytest.mark.parametrize(
+    "importer, source, message",
+    [
+        (
+            "compliant.plots.nullspace",
+            "from compliant.experiments.nullspace import POST_XY\n",
+            "an experiment's internals",
+        ),
+        (
+            "benchmarks.bench_arm_loop",
+            "from compliant.experiments.arm_stiffness import StiffnessPolicy\n",
+            "an experiment's internals",
+        ),
+        ("compliant.policies.stiffness", "from compliant.sim.arm import MujocoArm\n", "below"),
+        ("compliant.models.seds", "import compliant.control\n", "control is below models"),
+        ("compliant.sim.arm", "from compliant import skills\n", "front is below simulation"),
+        (
+            "compliant.experiments.nullspace",
+            "from compliant.experiments.arm_stiffness import arm_claims\n",
+            "an experiment's internals",
+        ),
+    ],
+)
+def test_layer_check_reports_a_forbidden_import(importer, source, message):
+    found = violations(importer, source)
+    assert len(found) == 1 and message in found[0], found
+
+
+def test_layer_check_ignores_type_hints_and_allows_entry_points():
+    tree = ast.parse(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n"
+        "    from compliant.sim.transport import Pose\n"
+        "def f():\n"
+        "    from compliant.experiments.stiffness import run_stiffness\n"
+    )
+    imports = list(run_time_imports(tree, "compliant.cli", False))
+    assert ("compliant.sim.transport", "Pose") not in imports
+    assert ("compliant.experiments.stiffness", "run_stiffness") in imports
+    hints = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import compliant.sim\n"
+    assert violations("compliant.policies.transport", hints) == []
