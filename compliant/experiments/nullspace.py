@@ -29,7 +29,10 @@ Scene, stated
   kept inside the reachable arc without a kink (:func:`elbow_reference`), and turned into
   the joint reference q_d(t) that :class:`~compliant.control.NullSpaceImpedance` takes
   (flange pose and elbow position solved together, 9 residuals, 7 joints; a cubic spline
-  through 20 ms knots gives q̇_d and q̈_d).
+  through 20 ms knots gives q̇_d and q̈_d). Every tick's command (the task DMP, that spline
+  and the stiffness of Eq. 28 fed to the controller) comes from
+  :class:`compliant.policies.nullspace.NullspacePolicy`; the stroke, the tool and the post
+  are defined in :mod:`compliant.sim.nullspace_scene`.
 * **Contact.** MuJoCo's default (rigid) contact; the controller gets no external-torque
   measurement, so a contact disturbs the task through ``J M⁻¹ τ_ext`` and K_ee, D_ee reject
   it. The force reported is that of the post on the arm, per 1 ms step; the first touch is an
