@@ -358,9 +358,9 @@ def _arc_end(kin, x, R, q, phi_ok, phi_bad) -> tuple[float, np.ndarray]:
 def build_scene(settings: NullspaceSettings, post: Obstacle | None = None) -> NullspaceScene:
     """The stroke, its DMPs, the nominal posture, the reachable swivel arc and the clearances.
 
-    ``post`` (default :func:`post_obstacle`, on the elbow's path) must be named
-    :data:`POST_NAME`. ``dataclasses.replace(scene, obstacle=None)`` is the same stroke
-    without the post.
+    ``post`` (default :func:`compliant.sim.nullspace_scene.post_obstacle`, on the elbow's
+    path) must be named :data:`~compliant.sim.nullspace_scene.POST_NAME`.
+    ``dataclasses.replace(scene, obstacle=None)`` is the same stroke without the post.
     """
     R = tool_rotation()
     t_demo, x_demo = stroke(settings)
