@@ -97,18 +97,19 @@ def test_demonstrations_record_frames_of_initial_and_placed_pose():
     assert np.linalg.norm(demos[0].x[i] - handle) < 0.02
 
 
-def test_partner_pace_moves_placement_release_and_end_by_the_extra_carry_time():
-    from compliant.sim.transport import timeline
+def test_a_slower_partner_places_when_the_carry_arrives_a_faster_one_on_time():
+    from compliant.sim.transport import ARRIVED, min_jerk, timeline
 
+    assert min_jerk(np.array([ARRIVED]))[0] == pytest.approx(0.999, abs=1e-4)
     carry = SCENE.t_place - SCENE.t_lift
-    for scale in (0.7, 1.4):
-        tl = timeline(SCENE, Variation(time_scale=scale))
-        shift = carry * (scale - 1.0)
-        assert tl.t_place == pytest.approx(SCENE.t_place + shift)
-        assert tl.t_release == pytest.approx(SCENE.t_release + shift)
-        assert tl.duration == pytest.approx(SCENE.duration + shift)
-        assert tl.t_grasp == SCENE.t_grasp and tl.t_lift == SCENE.t_lift
-    assert timeline(SCENE, Variation()) is SCENE
+    tl = timeline(SCENE, Variation(time_scale=1.4))
+    shift = carry * 1.4 * ARRIVED - carry
+    assert tl.t_place == pytest.approx(SCENE.t_place + shift)
+    assert tl.t_release == pytest.approx(SCENE.t_release + shift)
+    assert tl.duration == pytest.approx(SCENE.duration + shift)
+    assert tl.t_grasp == SCENE.t_grasp and tl.t_lift == SCENE.t_lift
+    for scale in (0.7, 1.0, 1.04):  # arrives in time: nothing moves
+        assert timeline(SCENE, Variation(time_scale=scale)) is SCENE
 
 
 def test_pause_holds_the_object_at_rest_mid_carry_for_its_duration():
