@@ -15,7 +15,7 @@ SEDS skills also on the Barrett WAM, :meth:`compliant.sim.MujocoArm.wam`):
   :func:`~compliant.data.synthetic.point_to_point_3d`) runs as it is.
 * **TP-GMM + minimal intervention** (report §1): :func:`run_tpgmm_on_arm`, a reproduction of
   the collaborative transport for given object poses through
-  :func:`compliant.experiments.arm_transport.run_transport_on_arm`.
+  :func:`compliant.sim.arm_reproductions.run_transport_on_arm`.
 
 Model files are read with :func:`load_model`, which dispatches on the file's ``kind`` and
 never unpickles (see :mod:`compliant.data.io`). The ``info`` dict a model file carries is
@@ -781,7 +781,7 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
     on time gives ζ̄_t and Σ̂_t on the scene's 10 s grid, the minimal-intervention plan
     (Eq. 2–9, the transport experiment's settings) drives the arm through the
     operational-space law, and the simulated partner carries the other end on its nominal
-    plan (:func:`compliant.experiments.arm_transport.run_transport_on_arm`).
+    plan (:func:`compliant.sim.arm_reproductions.run_transport_on_arm`).
 
     Parameters
     ----------
@@ -804,13 +804,13 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         ``start``, ``goal``.
     """
     from compliant.experiments import void_claims
-    from compliant.experiments.arm_transport import run_transport_on_arm
     from compliant.gains.minimal_intervention import (
         REPORT_R,
         MinimalIntervention,
         force_input_weight,
     )
     from compliant.policies.transport import MI_FLOORS, reference
+    from compliant.sim.arm_reproductions import run_transport_on_arm
     from compliant.sim.arm_transport import ArmTransportWorld
     from compliant.sim.transport import Pose, TransportScene, Variation, pregrasp
 

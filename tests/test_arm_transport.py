@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from compliant.control import OperationalSpace
-from compliant.experiments.arm_transport import run_transport_on_arm
 from compliant.experiments.transport import extrapolation_poses
 from compliant.models import TPGMM
 from compliant.policies.transport import FIELDS
 from compliant.sim import MujocoArm
+from compliant.sim.arm_reproductions import run_transport_on_arm
 from compliant.sim.arm_transport import (
     ARM_BASE,
     GRIP_ORIENTATION,

@@ -66,13 +66,9 @@ ENTRY_POINTS = {
 #: Experiment module → the experiment it is part of (the report's halves on the arm).
 EXPERIMENT_OF = {
     "compliant.experiments.arm_stiffness": "stiffness",
-    "compliant.experiments.arm_transport": "transport",
 }
 #: Known departures, (importer, imported module, name), each to go with the move it names.
 DEPARTURES = {
-    # The transport runner on the arm moves to compliant/policies (the lead's part of issue 12,
-    # item 5); until then `compliant simulate` of a TP-GMM on the arm imports it.
-    ("compliant.skills", "compliant.experiments.arm_transport", "run_transport_on_arm"),
     # The LASA benchmark times the experiment's own SEDS settings and shape split; they move
     # below the experiments with the LASA settings (not part of this change).
     ("benchmarks.bench_lasa", "compliant.experiments.lasa", "MAX_COMPONENTS"),

@@ -24,7 +24,6 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from compliant.experiments import Claim, ExperimentResult
-from compliant.experiments.arm_transport import run_transport_on_arm
 from compliant.gains.minimal_intervention import (
     REPORT_R,
     MinimalIntervention,
@@ -40,6 +39,7 @@ from compliant.policies.transport import (
     reference,
 )
 from compliant.progress import progress
+from compliant.sim.arm_reproductions import run_transport_on_arm
 from compliant.sim.failure import DEFAULT_LIMITS
 from compliant.sim.transport import (
     GOAL_BOX,

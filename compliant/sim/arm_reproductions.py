@@ -1,4 +1,5 @@
-"""The collaborative transport on the arm (report §1.3): the learnt behaviour, torque-controlled.
+"""The transport's reproductions played on the arm (report §1.3): the learnt behaviour,
+torque-controlled, and scored.
 
 The reproductions of :func:`compliant.experiments.transport.run_transport` (TP-GMM learnt in
 the task-space world, the minimal-intervention plan for new object poses) are run again with
@@ -6,7 +7,7 @@ the MuJoCo LWR4+ as the robot (:mod:`compliant.sim.arm_transport`): the MI comma
 the desired hand acceleration ``u + f`` of the operational-space law, and ζ = [x, ẋ, f] is
 measured on the arm, f by the wrist force/torque sensor.
 
-Call it at the end of ``run_transport``::
+``run_transport`` calls it at its end, and ``compliant simulate`` for a TP-GMM skill::
 
     metrics["arm"] = run_transport_on_arm(model, scene, runs, quick)
 """
