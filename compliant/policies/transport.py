@@ -11,14 +11,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from compliant.gains.minimal_intervention import MIPlan
-from compliant.models import TPGMM
+from compliant.checks import check_positive
+from compliant.gains.minimal_intervention import MIPlan, frame_reference
+from compliant.models import TPGMM, TPHSMM
 
 if TYPE_CHECKING:  # the simulation layer is below this one: its types only, duck-typed
     from compliant.sim.transport import Pose, TransportScene
 
 #: The transport data layout: time, hand position, velocity and sensed force.
 FIELDS = ("t", "x", "dx", "f")
+#: The time-free layout of the TP-HSMM: the same without time.
+STATE_FIELDS = ("x", "dx", "f")
 
 #: Variances added to Σ̂_t before inversion (Eq. 5) [m², m²/s², N²]: the resolution below
 #: which a demonstrated variability is not believed: 1 mm, 3 cm/s and 0.2 N. Hands guided by
@@ -27,9 +30,9 @@ FIELDS = ("t", "x", "dx", "f")
 MI_FLOORS = np.array([1e-6] * 3 + [9e-4] * 3 + [0.04] * 3)
 
 
-def frames_for(start: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray]:
-    """Frame arrays of the [t, x, ẋ, f] layout: A (2, 10, 10), b (2, 10)."""
-    expanded = [start.frame().expand(FIELDS), goal.frame().expand(FIELDS)]
+def frames_for(start: Pose, goal: Pose, fields=FIELDS) -> tuple[np.ndarray, np.ndarray]:
+    """Frame arrays of the [t, x, ẋ, f] layout (or ``fields``): A (2, D, D), b (2, D)."""
+    expanded = [start.frame().expand(fields), goal.frame().expand(fields)]
     return np.stack([f.A for f in expanded]), np.stack([f.b for f in expanded])
 
 
@@ -67,3 +70,124 @@ def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
         return -stiffness * (x - zeta_bar[i, :3]) - damping * (dx - zeta_bar[i, 3:6]) + ff[i]
 
     return control
+
+
+class TransportSkill:
+    """The collaborative transport one control tick at a time: a learnt model and the
+    minimal-intervention gains of Eq. 4–9 → the robot's input u of Eq. 3 [m/s²].
+
+    Two kinds of model:
+
+    - :class:`~compliant.models.TPHSMM` over [x, ẋ, f] (time-free). The phase is the HSMM's
+      activation h, moved by the observed ζ = [x, ẋ, f] through the emission likelihood (so
+      the partner's progress, felt through the object, moves it), one filter step per model
+      ``dt``. Each state k has its MI gains K_k and feed-forward u_ff,k, solved when the frames
+      are set (one batched Riccati solve for the K states, Eq. 8–9 with Q = Σ_k⁻¹ and ζ̄̇_k =
+      [x̄̇_k, 0, 0]); at every tick ``u = −(Σ h_k K_k)(ζ − Σ h_k μ_k) + Σ h_k u_ff,k``. The
+      blend of per-state gains is not the Riccati solution for the blended covariance; it is
+      exact at each state and needs no solve per tick. Every K_k stabilises Eq. 3, and the
+      blended closed loop is checked Hurwitz over activations sampled on the simplex
+      (``tests/test_transport_skill.py``).
+
+      **Not working yet** (issue 12): closing the loop on the robot's own ζ does not complete
+      the transport on the task-space world. With the full [x, ẋ, f] emission the phase
+      stalls in the first state (the robot tracks that state's mean, so its own observation
+      keeps confirming it); with the force alone (``emission_dims=[6, 7, 8]``) it skips to the
+      final state (f = 0 fits the reach as well as the retreat). The time-driven path below is
+      the one the experiments use.
+    - :class:`~compliant.models.TPGMM` over [t, x, ẋ, f] (time-driven, the report's method):
+      the plan of :meth:`MinimalIntervention.plan` on the GMR reference for the frames of the
+      start, indexed by the tick (its clock), its last step held past its end. Frames passed to
+      :meth:`step` are followed online (product of Eq. 1, GMR and one Riccati solve at that
+      tick, :func:`~compliant.gains.minimal_intervention.frame_reference`).
+
+    Parameters
+    ----------
+    model : TPHSMM or TPGMM
+    mi : MinimalIntervention
+        Gain law (dim 3).
+    dt : float
+        Control tick [s] (1 kHz: 0.001).
+    horizon : float
+        Time-driven models: length of the plan solved at :meth:`reset` [s].
+    emission_dims : sequence of int, optional
+        Time-free models: the features of ζ the filter's emission uses (all by default).
+    """
+
+    def __init__(self, model, mi, dt: float = 0.001, horizon: float = 10.0, emission_dims=None):
+        self.model, self.mi = model, mi
+        self.emission_dims = emission_dims
+        self.dt = check_positive("dt", dt)
+        self.horizon = check_positive("horizon", horizon)
+        self.time_free = isinstance(model, TPHSMM)
+        if not (self.time_free or isinstance(model, TPGMM)):
+            raise TypeError(f"model: expected a fitted TPHSMM or TPGMM, got {type(model).__name__}")
+        d = 9 if self.time_free else 10
+        if getattr(model, "n_features_in_", d) != d:
+            raise ValueError(
+                f"model: expected {d} features ({'[x, ẋ, f]' if self.time_free else '[t, x, ẋ, f]'}"
+                f" in 3-D), got {model.n_features_in_}"
+            )
+        if self.time_free:
+            ratio = model.dt / self.dt
+            self.every = max(1, round(ratio))
+            if abs(ratio - self.every) > 1e-6 * ratio:
+                raise ValueError(
+                    f"dt: the model's step {model.dt} s must be a whole number of ticks of {dt} s"
+                )
+
+    # ------------------------------------------------------------------------------ set up
+    def reset(self, A, b) -> None:
+        """Start a reproduction with the frames of the start: A (P, D, D), b (P, D) in the
+        model's layout."""
+        self.tick = 0
+        self.A, self.b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
+        if self.time_free:
+            self.filter = self.model.online(self.A, self.b, dims=self.emission_dims)
+            self._state_gains()
+            self.h = self.filter.h.copy()
+        else:
+            times = np.arange(round(self.horizon / self.dt) + 1) * self.dt
+            gmr = self.model.product(self.A, self.b).regress([0], list(range(1, 10)))
+            zeta_bar, cov = gmr.predict(times[:, None])
+            self.plan = self.mi.plan(zeta_bar, cov, self.dt)
+            self._K = self.plan.K  # (T, 3, 9), formed once
+            self.moved = False
+
+    def _state_gains(self) -> None:
+        gmm = self.model.product(self.A, self.b)
+        mu, cov = gmm.means_, gmm.covariances_
+        dmu = np.zeros_like(mu)
+        dmu[:, :3] = mu[:, 3:6]  # each state moves at its own mean velocity
+        plan = self.mi.plan(mu, cov, self.model.dt, dzeta_bar=dmu)
+        self.means, self.gains, self.u_ff = mu, plan.K, plan.u_ff  # (K, 9), (K, 3, 9), (K, 3)
+
+    # ------------------------------------------------------------------------------- tick
+    def step(self, zeta, A=None, b=None) -> np.ndarray:
+        """One tick: ζ = [x, ẋ, f] (9,) measured now → u (3,) [m/s²]; pass ``A``, ``b`` when
+        the frames moved since the last tick."""
+        zeta = np.asarray(zeta, dtype=float)
+        if zeta.shape != (9,):
+            raise ValueError(f"zeta: expected shape (9,) = [x, ẋ, f], got {zeta.shape}")
+        moved = A is not None or b is not None
+        if moved:
+            self.A = self.A if A is None else np.asarray(A, dtype=float)
+            self.b = self.b if b is None else np.asarray(b, dtype=float)
+        i, self.tick = self.tick, self.tick + 1
+        if self.time_free:
+            if moved:
+                self.filter.update_frames(self.A, self.b)
+                self._state_gains()
+            if i % self.every == 0:
+                self.h = self.filter.step(zeta)
+            h = self.h
+            K = np.tensordot(h, self.gains, axes=1)
+            return -(K @ (zeta - h @ self.means)) + h @ self.u_ff
+        if moved or self.moved:
+            self.moved = True
+            ref = frame_reference(
+                self.model, self.A, self.b, min(i, len(self.plan.K) - 1) * self.dt
+            )
+            return self.mi.command(zeta, *ref)
+        i = min(i, len(self._K) - 1)
+        return -(self._K[i] @ (zeta - self.plan.zeta_bar[i])) + self.plan.u_ff[i]
