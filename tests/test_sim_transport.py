@@ -158,3 +158,32 @@ def timeline_times(var):
     from compliant.sim.transport import timeline
 
     return timeline(SCENE, var).times
+
+
+def test_scores_are_physical_forces_by_phase_and_the_handles_placement_error():
+    from compliant.sim.transport import TransportLog
+    from compliant.sim.transport_scores import score_transport
+
+    t = SCENE.times
+    log = TransportLog.zeros(t)
+    log.steps = len(t)
+    carry = (t >= SCENE.t_lift) & (t < SCENE.t_place)
+    log.f[carry] = [3.0, 0.0, -4.0]  # 5 N at the robot's grasp while carrying
+    log.partner_force[carry] = [0.0, 12.0, 0.0]
+    log.f[(t >= SCENE.t_place) & (t < SCENE.t_release)] = [0.0, 0.0, -2.0]
+    log.grasped[(t >= SCENE.t_grasp) & (t < SCENE.t_release)] = True
+    # The object rests 2 mm beyond the goal along its own x axis: so does the robot's handle.
+    axis = np.array([np.cos(GOAL.yaw), np.sin(GOAL.yaw), 0.0])
+    log.object_position[:] = GOAL.position + 0.002 * axis
+    log.object_yaw[:] = GOAL.yaw
+    zeta_bar = np.zeros((len(t), 9))
+    zeta_bar[:, 8] = -4.0  # the robot expected 4 N down, all along
+    s = score_transport(log, SCENE, GOAL, zeta_bar)
+    assert s["carry_peak_force_N"] == pytest.approx(5.0) and s["carry_rms_force_N"] == 5.0
+    assert s["forces"]["robot"] == {"grasp": 0.0, "carry": 5.0, "place": 2.0}
+    assert s["forces"]["partner"]["carry"] == pytest.approx(12.0)
+    assert s["placement_error_m"] == pytest.approx(0.002)
+    assert s["object_error_m"] == pytest.approx(0.002)
+    # ‖f − f̄‖ while grasped: 4 N before the lift (f = 0), 3 N carrying, 2 N placing.
+    assert s["unpredicted_peak_force_N"] == pytest.approx(4.0)
+    assert not s["diverged"]

@@ -25,7 +25,7 @@ from compliant.policies.transport import MI_FLOORS, mi_controller, reference
 from compliant.progress import progress
 from compliant.sim.arm_transport import ArmTransportLog, ArmTransportWorld, simulate_on_arm
 from compliant.sim.transport import TransportScene, pregrasp
-from compliant.sim.transport_scores import aggregate, score_transport
+from compliant.sim.transport_scores import aggregate, score_transport, unmeasured
 
 #: Reproductions run on the arm at ``quick`` scale: the first ones and the last.
 QUICK_REPRODUCTIONS = 3
@@ -164,23 +164,4 @@ def run_transport_on_arm(
 
 
 def _unreachable(reason: str) -> dict:
-    inf = float("inf")
-    return {
-        "diverged": True,
-        "failure": [f"unreachable: {reason}"],
-        **dict.fromkeys(
-            (
-                "placement_error_m",
-                "object_error_m",
-                "object_yaw_error_deg",
-                "carry_peak_force_N",
-                "carry_rms_force_N",
-                "peak_force_N",
-                "unpredicted_peak_force_N",
-                "tracking_rms_m",
-            ),
-            inf,
-        ),
-        "saturated_steps": 0,
-        "refused_commands": 0,
-    }
+    return {**unmeasured([f"unreachable: {reason}"]), "saturated_steps": 0, "refused_commands": 0}

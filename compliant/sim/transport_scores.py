@@ -23,8 +23,23 @@ from compliant.sim.transport import Pose, TransportLog, TransportScene, handle_p
 
 PHASES = ("grasp", "carry", "place")
 
-#: Scores of a run that stopped before its end: nothing after the stop was measured.
-_UNMEASURED = float("inf")
+#: The numbers :func:`score_transport` gives, kinematic and force; the last two need ζ̄.
+SCORE_KEYS = (
+    "placement_error_m",
+    "object_error_m",
+    "object_yaw_error_deg",
+    "carry_peak_force_N",
+    "carry_rms_force_N",
+    "peak_force_N",
+    "unpredicted_peak_force_N",
+    "tracking_rms_m",
+)
+
+
+def unmeasured(failure: list[str], with_reference: bool = True) -> dict:
+    """The scores of a run that failed before anything could be measured (``inf`` each)."""
+    keys = SCORE_KEYS if with_reference else SCORE_KEYS[:-2]
+    return {"diverged": True, "failure": list(failure), **dict.fromkeys(keys, float("inf"))}
 
 
 def hold_last(reference: np.ndarray, n: int) -> np.ndarray:
@@ -75,20 +90,9 @@ def score_transport(
         (max ‖f − f̄‖ while the robot grasps), ``tracking_rms_m`` (RMS ‖x − x̄‖),
         ``diverged``, ``failure``. A run stopped before its end scores ``inf`` everywhere.
     """
+    if log.steps < len(log.t):  # stopped early: nothing after the stop was measured
+        return {**unmeasured(log.failure, zeta_bar is not None), "diverged": bool(log.diverged)}
     out = {"diverged": bool(log.diverged), "failure": list(log.failure)}
-    keys = (
-        "placement_error_m",
-        "object_error_m",
-        "object_yaw_error_deg",
-        "carry_peak_force_N",
-        "carry_rms_force_N",
-        "peak_force_N",
-    )
-    if log.steps < len(log.t):
-        out.update({k: _UNMEASURED for k in keys})
-        if zeta_bar is not None:
-            out.update(unpredicted_peak_force_N=_UNMEASURED, tracking_rms_m=_UNMEASURED)
-        return out
     masks = phase_masks(log.timing or scene, log.t)
     release = int(np.flatnonzero(masks["place"])[-1])
     handle = handle_points(
