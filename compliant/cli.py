@@ -19,7 +19,7 @@ import numpy as np
 from compliant import __version__
 from compliant.data import FIELDS, DemoSet
 from compliant.gains.minimal_intervention import REPORT_R, force_input_weight
-from compliant.models import DMP, GMM, SEDS, TPGMM
+from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.initialization import INITS
 from compliant.models.seds import OBJECTIVES
 from compliant.report import (
@@ -42,16 +42,20 @@ from compliant.skills import (
 
 #: Options of ``fit`` that only some models take, and which.
 _FIT_OPTIONS = {
-    "fields": ("--fields", ("gmm", "tpgmm")),
+    "fields": ("--fields", ("gmm", "tpgmm", "tphsmm")),
     "objective": ("--objective", ("seds",)),
     "target": ("--target", ("seds",)),
     "max_components": ("--max-components", ("seds",)),
     "basis": ("--basis", ("dmp",)),
     "demo": ("--demo", ("dmp",)),
-    "reg": ("--reg", ("gmm", "tpgmm", "seds")),
+    "reg": ("--reg", ("gmm", "tpgmm", "tphsmm", "seds")),
     "init": ("--init", ("gmm", "tpgmm", "seds")),
-    "max_iter": ("--max-iter", ("gmm", "tpgmm", "seds")),
+    "max_iter": ("--max-iter", ("gmm", "tpgmm", "tphsmm", "seds")),
+    "dt": ("--dt", ("tphsmm",)),
 }
+
+#: The candidates of ``fit tphsmm --components auto``: K = 2 … this (fewer for short demos).
+TPHSMM_MAX_COMPONENTS = 15
 
 
 def _vector(option: str, text: str | None, size: int | None = None) -> np.ndarray | None:
@@ -103,13 +107,14 @@ def _components(text: str | None, model: str) -> int | str:
     if text is None:
         if model == "seds":
             return "auto"
-        raise ValueError(f"--components: required for fit {model} (the number K)")
-    if text == "auto" and model == "seds":
+        what = "the number K or 'auto'" if model == "tphsmm" else "the number K"
+        raise ValueError(f"--components: required for fit {model} ({what})")
+    if text == "auto" and model in ("seds", "tphsmm"):
         return "auto"
     try:
         return int(text)
     except ValueError:
-        allowed = "an integer or 'auto'" if model == "seds" else "an integer"
+        allowed = "an integer or 'auto'" if model in ("seds", "tphsmm") else "an integer"
         raise ValueError(f"--components: expected {allowed}, got {text!r}") from None
 
 
@@ -172,6 +177,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
         return _fit_seds(args, demos, components)
     if args.model == "dmp":
         return _fit_dmp(args, demos)
+    if args.model == "tphsmm":
+        return _fit_tphsmm(args, demos, components)
     fields = _fields(args.fields, demos)
     X, lengths = demos.stack(fields)
     kwargs = dict(
@@ -186,11 +193,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         model = GMM(**kwargs).fit(X, lengths)
         bic = model.bic(X)
     else:
-        if not demos.has_frames:
-            raise ValueError(
-                f"DATA: {args.data!r} has no frames; a TP-GMM needs them "
-                "(CSV columns frame{j}_p_{i} and frame{j}_R_{r}{c})"
-            )
+        _require_frames(args.data, demos, "a TP-GMM")
         A, b = demos.stack_frames(fields)
         model = TPGMM(**kwargs).fit(X, A, b, lengths)
         bic = model.bic(X, A, b)
@@ -203,13 +206,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         "n_samples": len(X),
     }
     if args.model == "tpgmm":
-        # Where the first demonstration's frames were: the default poses of `simulate`.
-        info["first_demo_frames"] = frames_info(demos)
-        if {"dx", "f"} <= set(fields):
-            # Rᵛ of the minimal-intervention controller `simulate` builds for this skill.
-            info["force_input_weight"] = force_input_weight(
-                REPORT_R, [d.t for d in demos], [d.dx for d in demos], [d.f for d in demos]
-            )[1]
+        info.update(_transport_info(fields, demos))
     model.save(args.out, info=info)
     print(
         f"fitted {type(model).__name__} with K={components} on {len(demos)} "
@@ -274,6 +271,134 @@ def _fit_dmp(args: argparse.Namespace, demos: DemoSet) -> int:
     return 0
 
 
+def _require_frames(data: str, demos: DemoSet, model: str) -> None:
+    if not demos.has_frames:
+        raise ValueError(
+            f"DATA: {data!r} has no frames; {model} needs them "
+            "(CSV columns frame{j}_p_{i} and frame{j}_R_{r}{c})"
+        )
+
+
+def _transport_info(fields, demos: DemoSet) -> dict:
+    """What a transport skill's file records beyond its layout: the first demonstration's
+    frames (the default poses of ``simulate``) and, with ``dx`` and ``f`` in the layout, the
+    Rᵛ of the minimal-intervention controller built for it."""
+    info = {"first_demo_frames": frames_info(demos)}
+    if {"dx", "f"} <= set(fields):
+        info["force_input_weight"] = force_input_weight(
+            REPORT_R, [d.t for d in demos], [d.dx for d in demos], [d.f for d in demos]
+        )[1]
+    return info
+
+
+def _time_free_fields(spec: str | None, demos: DemoSet) -> tuple[str, ...]:
+    """``fit tphsmm``'s layout: default ``x,dx,f`` (``x,dx`` without force); never ``t``."""
+    if spec is None:
+        return ("x", "dx", "f") if demos.has_force else ("x", "dx")
+    fields = _fields(spec, demos)
+    if "t" in fields:
+        raise ValueError(
+            f"--fields: got {spec!r}; a TP-HSMM is time-free — a time column would make its "
+            "phase a clock. Expected a subset of x,dx,f"
+        )
+    return fields
+
+
+def _sample_period(demos: DemoSet) -> float:
+    """The demonstrations' median sample period [s]."""
+    steps = np.concatenate([np.diff(d.t) for d in demos])
+    if steps.size == 0 or not np.median(steps) > 0:
+        raise ValueError("DATA: cannot take a sample period from the demonstrations' times")
+    return float(np.median(steps))
+
+
+def _tphsmm_components(components, seed, X, A, b, lengths, reg: float, max_iter: int):
+    """K of ``fit tphsmm``: the given number, or the BIC minimum over K = 2 … 15 of the
+    TP-GMM the states come from (at most the shortest demonstration's length). Returns K and
+    the selection record for the file's info (None for a given K)."""
+    if components != "auto":
+        return components, None
+    top = min(TPHSMM_MAX_COMPONENTS, int(lengths.min()))
+    if top < 2:
+        raise ValueError("DATA: a demonstration has fewer than 2 samples; no states to split")
+    ks = list(range(2, top + 1))
+    bic = [
+        TPGMM(k, reg, "kbins", max_iter, random_state=seed).fit(X, A, b, lengths).bic(X, A, b)
+        for k in ks
+    ]
+    k = ks[int(np.argmin(bic))]
+    return k, {"rule": "BIC minimum of the TP-GMM", "K": ks, "bic": [float(v) for v in bic]}
+
+
+def _fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str) -> int:
+    _require_frames(args.data, demos, "a TP-HSMM")
+    fields = _time_free_fields(args.fields, demos)
+    X, lengths = demos.stack(fields)
+    A, b = demos.stack_frames(fields)
+    period = _sample_period(demos)
+    dt = period if args.dt is None else args.dt
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"--dt: expected a positive sample period [s], got {args.dt!r}")
+    reg = 1e-5 if args.reg is None else args.reg
+    max_iter = 100 if args.max_iter is None else args.max_iter
+    names = {"n_components": "--components", "reg": "--reg", "max_iter": "--max-iter"}
+    start = time.perf_counter()
+    try:
+        k, selection = _tphsmm_components(components, args.seed, X, A, b, lengths, reg, max_iter)
+        model = TPHSMM(k, dt=dt, reg=reg, max_iter=max_iter, random_state=args.seed)
+        model.fit(X, A, b, lengths)
+    except ValueError as exc:
+        raise _renamed(exc, {**names, "lengths": "--components"}) from exc
+    elapsed = time.perf_counter() - start
+    info = {
+        "fields": list(fields),
+        "dims": _dim_names(fields, demos),
+        "source": args.data,
+        "n_demos": len(demos),
+        "n_samples": len(X),
+        **_transport_info(fields, demos),
+        "dt_source": "the demonstrations' median sample period" if args.dt is None else "--dt",
+    }
+    if selection is not None:
+        info["components_selection"] = selection
+    model.save(args.out, info=info)
+    print("\n".join(_tphsmm_lines(model, demos, fields, X, selection, period, args.dt)))
+    print(
+        f"EM of the states' TP-GMM: {model.n_iter_} iterations, converged={model.converged_}; "
+        f"{elapsed:.2f} s in all"
+    )
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _tphsmm_lines(model, demos, fields, X, selection, period, given_dt) -> list[str]:
+    k = len(model.priors_)
+    lines = [
+        f"fitted TPHSMM with K={k} states on {len(demos)} demonstrations, {len(X)} samples, "
+        f"layout {'+'.join(fields)} (D={X.shape[1]}), P={model.n_frames_} frames"
+    ]
+    if selection is not None:
+        ks, bic = selection["K"], selection["bic"]
+        edge = "; the minimum is at the largest K tried" if k == ks[-1] else ""
+        lines.append(
+            f"K={k}: BIC minimum over K = {ks[0]}..{ks[-1]} of the TP-GMM "
+            f"(BIC {min(bic):.1f}){edge}"
+        )
+    if given_dt is None:
+        lines.append(f"dt = {model.dt:.6g} s: the demonstrations' median sample period")
+    else:
+        lines.append(
+            f"dt = {model.dt:.6g} s (--dt; the demonstrations' median sample period is "
+            f"{period:.6g} s, and durations are counted in samples of dt)"
+        )
+    mean = model.duration_means_
+    lines.append(
+        f"state durations: means {mean.min():.3g}–{mean.max():.3g} s; D_max = "
+        f"{model.max_duration_} samples ({model.max_duration_ * model.dt:.3g} s)"
+    )
+    return lines
+
+
 def _dim_names(fields, demos: DemoSet) -> list[str]:
     sizes = {"t": 1, "x": demos.n_dims, "dx": demos.n_dims, "f": demos.n_force_dims or 0}
     return [
@@ -287,6 +412,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         SEDS: describe_seds,
         DMP: describe_dmp,
         TPGMM: describe_tpgmm,
+        TPHSMM: describe_tphsmm,
         GMM: describe_gmm,
         DemoSet: describe_demos,
     }
@@ -401,6 +527,49 @@ def describe_tpgmm(tp: TPGMM) -> str:
         lines.append(f"frame {j}:")
         lines += _component_rows(tp.priors_, tp.means_[j], tp.covariances_[j])
     return "\n".join(lines)
+
+
+def describe_tphsmm(hsmm: TPHSMM) -> str:
+    """Summary of a TP-HSMM: sizes, durations, each state's likeliest successor, end
+    probabilities."""
+    info = getattr(hsmm, "info", None) or {}
+    k, dt, d_max = len(hsmm.priors_), hsmm.dt, hsmm.max_duration_
+    lines = [
+        f"TPHSMM: K={k} states, P={hsmm.n_frames_} frames, D={hsmm.n_features_in_} dimensions, "
+        f"dt={dt:.6g} s, D_max={d_max} samples ({d_max * dt:.4g} s), emission weight "
+        f"{hsmm.emission_weight:g}",
+        *_info_lines(hsmm),
+    ]
+    if isinstance(info.get("dt_source"), str):
+        lines.append(f"dt from: {info['dt_source']}")
+    selection = info.get("components_selection")
+    if isinstance(selection, dict) and isinstance(selection.get("rule"), str):
+        ks = selection.get("K")
+        tried = ""
+        if isinstance(ks, list) and ks and all(type(v) is int for v in ks):
+            tried = f" over K = {min(ks)}..{max(ks)}"
+        lines.append(f"K chosen by: {selection['rule']}{tried}")
+    frames = info.get("first_demo_frames")
+    if isinstance(frames, list) and frames:
+        lines.append(f"first demonstration's frames recorded ({len(frames)})")
+    lines.append("per state: initial probability, duration mean ± std, likeliest successor, end")
+    for s in range(k):
+        lines.append(
+            f"  k={s}  π {hsmm.priors_[s]:.3f}  duration {hsmm.duration_means_[s]:.3g} ± "
+            f"{hsmm.duration_stds_[s]:.3g} s  → {_successor(hsmm.transition_[s], s)}  "
+            f"end {hsmm.end_[s]:.3f}"
+        )
+    return "\n".join(lines)
+
+
+def _successor(row: np.ndarray, state: int) -> str:
+    """The likeliest next state and its probability; a uniform row (no transition out of the
+    state was seen, only the prior count) says so instead of naming an arbitrary state."""
+    others = np.delete(row, state)
+    if others.max() - others.min() <= 1e-9 * max(others.max(), 1e-300):
+        return f"any ({others.max():.3f} each: no transition seen)"
+    nxt = int(np.argmax(row))
+    return f"{nxt} ({row[nxt]:.3f})"
 
 
 def describe_demos(demos: DemoSet) -> str:
@@ -593,6 +762,12 @@ def _simulation(args: argparse.Namespace, model):
     from compliant import skills
 
     names = _SIMULATE_OPTIONS
+    if isinstance(model, TPHSMM):
+        # TransportSkill's time-free closed loop does not complete the task yet.
+        raise ValueError(
+            f"MODEL: {args.path!r} holds a TPHSMM; time-free transport skills are not runnable "
+            "on the simulator yet (fit tpgmm for a time-driven skill that is)"
+        )
     if isinstance(model, SEDS):
         for option in ("start_pose", "goal_pose"):
             if getattr(args, option) is not None:
@@ -697,12 +872,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     fit = sub.add_parser("fit", help="fit a model to a demonstration file")
-    fit.add_argument("model", choices=["gmm", "tpgmm", "seds", "dmp"], help="model to fit")
+    fit.add_argument(
+        "model", choices=["gmm", "tpgmm", "tphsmm", "seds", "dmp"], help="model to fit"
+    )
     fit.add_argument("data", help="demonstrations: .csv (see README) or .npz (DemoSet.save)")
     fit.add_argument(
         "--components",
         "-k",
-        help="number K (gmm, tpgmm: required; seds: K or 'auto' = by BIC, the default)",
+        help="number K (gmm, tpgmm: required; tphsmm: required, K or 'auto' = the TP-GMM's BIC "
+        "minimum over K = 2..15; seds: K or 'auto' = by BIC, the default)",
     )
     fit.add_argument("--out", "-o", required=True, help="model file to write (.npz)")
     fit.add_argument(
@@ -711,12 +889,12 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--fields",
         help=f"gmm, tpgmm: comma-separated layout, subset of {','.join(FIELDS)} "
-        "(default: all the data has)",
+        "(default: all the data has); tphsmm: subset of x,dx,f (default x,dx,f, no t)",
     )
     fit.add_argument(
         "--reg",
         type=float,
-        help="covariance regularisation in variance units (default 1e-6)",
+        help="covariance regularisation in variance units (default 1e-6; tphsmm 1e-5)",
     )
     fit.add_argument("--init", choices=INITS, help="initialisation (default kbins)")
     fit.add_argument(
@@ -728,6 +906,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument(
         "--max-components", type=int, help="seds: largest K tried by --components auto (15)"
+    )
+    fit.add_argument(
+        "--dt",
+        type=float,
+        help="tphsmm: the filter's sample period [s] (default: the demonstrations' median)",
     )
     fit.add_argument("--basis", type=int, help="dmp: basis functions per dimension (20)")
     fit.add_argument(
@@ -795,7 +978,9 @@ def build_parser() -> argparse.ArgumentParser:
     show.set_defaults(func=cmd_show)
 
     plot = sub.add_parser("plot", help="draw a saved model or demonstration file")
-    plot.add_argument("path", help="a .npz written by compliant (GMM, TPGMM, SEDS, DMP, DemoSet)")
+    plot.add_argument(
+        "path", help="a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, DMP, DemoSet)"
+    )
     plot.add_argument("--out", "-o", required=True, help="figure to write (.png, .pdf, .svg)")
     plot.add_argument(
         "--force", action="store_true", help="write over an existing --out file (never the input)"

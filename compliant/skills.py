@@ -39,11 +39,18 @@ from compliant.checks import as_float_array, check_choice, check_int, check_posi
 from compliant.data import DemoSet, load_npz, read_csv
 from compliant.experiments import Claim, ExperimentResult
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM
+from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.seds import SEDSConvergenceWarning, select_components
 
 #: What :func:`load_model` reads, by the ``kind`` recorded in the file.
-KINDS = {"GMM": GMM, "TPGMM": TPGMM, "SEDS": SEDS, "DMP": DMP, "DemoSet": DemoSet}
+KINDS = {
+    "GMM": GMM,
+    "TPGMM": TPGMM,
+    "TPHSMM": TPHSMM,
+    "SEDS": SEDS,
+    "DMP": DMP,
+    "DemoSet": DemoSet,
+}
 
 #: Demonstration paths kept in a model file's info for figures: at most this many
 #: demonstrations, each resampled to at most this many points (JSON stays a few tens of kB).
@@ -98,7 +105,7 @@ def load_demos(path: str | os.PathLike) -> DemoSet:
 
 
 def load_model(path: str | os.PathLike):
-    """Any file ``compliant`` writes: a GMM, TPGMM, SEDS, DMP or DemoSet, by its recorded kind.
+    """Any file ``compliant`` writes: a GMM, TPGMM, TPHSMM, SEDS, DMP or DemoSet, by its kind.
 
     Loading never executes code from the file (``allow_pickle=False``, JSON metadata).
 

@@ -1,4 +1,4 @@
-"""Every saved kind (GMM, TP-GMM, SEDS, DMP, DemoSet) survives damaged and hostile files.
+"""Every saved kind (GMM, TP-GMM, TP-HSMM, SEDS, DMP, DemoSet) survives damaged and hostile files.
 
 Two fuzzers, both with hypothesis: byte mutations plus truncation of a valid file (mostly caught
 by the zip layer's CRCs and headers), and structural mutations that rewrite a *valid* archive
@@ -19,12 +19,19 @@ from hypothesis import strategies as st
 from compliant.cli import main
 from compliant.data import DemoSet, load_npz, save_npz, two_frame_transport
 from compliant.data.synthetic import point_to_point_3d
-from compliant.models import DMP, GMM, SEDS, TPGMM
+from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.seds import SEDSConvergenceWarning
 from compliant.skills import load_model
 
-KINDS = ("GMM", "TPGMM", "SEDS", "DMP", "DemoSet")
-CLASSES = {"GMM": GMM, "TPGMM": TPGMM, "SEDS": SEDS, "DMP": DMP, "DemoSet": DemoSet}
+KINDS = ("GMM", "TPGMM", "TPHSMM", "SEDS", "DMP", "DemoSet")
+CLASSES = {
+    "GMM": GMM,
+    "TPGMM": TPGMM,
+    "TPHSMM": TPHSMM,
+    "SEDS": SEDS,
+    "DMP": DMP,
+    "DemoSet": DemoSet,
+}
 FUZZ = settings(
     max_examples=60,
     deadline=None,
@@ -58,6 +65,8 @@ def valid_files(tmp_path_factory):
     transport = two_frame_transport(n_demos=2, n_steps=30, random_state=0)
     X, lengths = transport.stack(("t", "x", "dx", "f"))
     A, b = transport.stack_frames(("t", "x", "dx", "f"))
+    Xh, _ = transport.stack(("x", "dx", "f"))  # time-free: a TP-HSMM's layout
+    Ah, bh = transport.stack_frames(("x", "dx", "f"))
     reach = point_to_point_3d(n_demos=3, n_steps=30, random_state=0)
     Xr, lr = reach.stack(("x",))
     dXr, _ = reach.stack(("dx",))
@@ -67,6 +76,7 @@ def valid_files(tmp_path_factory):
     models = {
         "GMM": GMM(n_components=2, random_state=0).fit(rng.normal(size=(40, 2))),
         "TPGMM": TPGMM(n_components=2, random_state=0).fit(X, A, b, lengths),
+        "TPHSMM": TPHSMM(n_components=2, random_state=0).fit(Xh, Ah, bh, lengths),
         "SEDS": seds,
         "DMP": DMP(n_dims=3, n_basis=8).imitate(reach[0].t, reach[0].x),
         "DemoSet": transport,
@@ -94,6 +104,15 @@ def check_valid(kind: str, obj) -> None:
             A = np.broadcast_to(np.eye(d), (obj.n_frames_, d, d))
             gmm = obj.product(A, np.zeros((obj.n_frames_, d)))
             assert np.all(np.isfinite(gmm.score_samples(gmm.means_)))
+        elif kind == "TPHSMM":
+            d = obj.n_features_in_
+            A = np.broadcast_to(np.eye(d), (obj.n_frames_, d, d))
+            b = np.zeros((obj.n_frames_, d))
+            gmm = obj.product(A, b)
+            assert np.all(np.isfinite(gmm.score_samples(gmm.means_)))
+            # The phase filter over the states' own means, and open loop: activations.
+            for h in (obj.filter(gmm.means_, A, b), obj.activation(3)):
+                assert np.all(np.isfinite(h)) and np.allclose(h.sum(axis=1), 1.0)
         elif kind == "SEDS":
             top = np.linalg.eigvalsh(obj.A_ + np.swapaxes(obj.A_, 1, 2)).max()
             assert top < 0

@@ -1,9 +1,10 @@
 """Figures of saved models and of skills run on the arm (``compliant plot``, ``simulate``).
 
 * :func:`model_figure` draws any file :func:`compliant.skills.load_model` reads: GMM and
-  TP-GMM component ellipses (1σ, first two position dimensions; a TP-GMM per frame, in that
-  frame's coordinates), SEDS streamlines with the component ellipses and the stiffness
-  eigenvalues along a motion, a DMP's rollout, a demonstration set's paths.
+  TP-GMM component ellipses (1σ, first two position dimensions; a TP-GMM, and a TP-HSMM's
+  states, per frame, in that frame's coordinates), SEDS streamlines with the component
+  ellipses and the stiffness eigenvalues along a motion, a DMP's rollout, a demonstration
+  set's paths.
 * :func:`simulation_figures` draws the result of :func:`compliant.skills.run_seds_on_arm` or
   :func:`compliant.skills.run_tpgmm_on_arm`.
 """
@@ -18,7 +19,7 @@ from matplotlib.patches import Ellipse
 from compliant.data import DemoSet
 from compliant.experiments import ExperimentResult
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM
+from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
 
 #: Time step [s] and longest duration [s] of the SEDS motion drawn by :func:`seds_figure`.
@@ -109,19 +110,34 @@ def gmm_figure(gmm: GMM) -> Figure:
 
 def tpgmm_figure(tp: TPGMM) -> Figure:
     """Component ellipses (1σ) of a TP-GMM in each frame's own coordinates."""
-    names = _dim_names(tp, tp.n_features_in_)
-    P = tp.n_frames_
+    title = f"TP-GMM, K = {len(tp.priors_)}, P = {tp.n_frames_}: components (1σ) per frame"
+    return _per_frame_figure(tp, tp.priors_, title)
+
+
+def tphsmm_figure(hsmm: TPHSMM) -> Figure:
+    """State ellipses (1σ) of a TP-HSMM in each frame's own coordinates, labelled with each
+    state's share of the samples (its TP-GMM weight)."""
+    title = (
+        f"TP-HSMM, K = {len(hsmm.priors_)}, P = {hsmm.n_frames_}: states (1σ) per frame "
+        "(label: share of samples)"
+    )
+    return _per_frame_figure(hsmm, hsmm.weights_, title)
+
+
+def _per_frame_figure(model, weights, title: str) -> Figure:
+    names = _dim_names(model, model.n_features_in_)
+    P = model.n_frames_
     fig, axes = plt.subplots(1, P, figsize=(5.5 * P, 5), squeeze=False)
     for f, ax in enumerate(axes[0]):
-        if tp.n_features_in_ == 1:
-            _density_1d(ax, tp.priors_, tp.means_[f], tp.covariances_[f], names[0])
+        if model.n_features_in_ == 1:
+            _density_1d(ax, weights, model.means_[f], model.covariances_[f], names[0])
         else:
             i, j = plot_dims(names)
-            _ellipses(ax, tp.means_[f], tp.covariances_[f], i, j, tp.priors_)
+            _ellipses(ax, model.means_[f], model.covariances_[f], i, j, weights)
             ax.set(xlabel=f"{names[i]} in frame {f}", ylabel=f"{names[j]} in frame {f}")
         ax.set_title(f"frame {f}")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"TP-GMM, K = {len(tp.priors_)}, P = {P}: components (1σ) per frame")
+    fig.suptitle(title)
     fig.tight_layout()
     return fig
 
@@ -297,7 +313,7 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
 
     Parameters
     ----------
-    model : GMM, TPGMM, SEDS, DMP or DemoSet
+    model : GMM, TPGMM, TPHSMM, SEDS, DMP or DemoSet
     start : array_like, shape (d,), optional
         SEDS only: start of the drawn motion [m].
     stiffness : bool
@@ -311,6 +327,8 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
         )
     if isinstance(model, TPGMM):
         return tpgmm_figure(model)
+    if isinstance(model, TPHSMM):
+        return tphsmm_figure(model)
     if isinstance(model, GMM):
         return gmm_figure(model)
     if isinstance(model, DMP):
