@@ -304,12 +304,17 @@ def _time_free_fields(spec: str | None, demos: DemoSet) -> tuple[str, ...]:
     return fields
 
 
-def _sample_period(demos: DemoSet) -> float:
-    """The demonstrations' median sample period [s]."""
+#: Sample periods spread (largest − least) over more than this fraction of their median: the
+#: demonstrations are not on one grid, and durations counted in samples of dt are off.
+SAMPLE_PERIOD_SPREAD = 0.01
+
+
+def _sample_periods(demos: DemoSet) -> np.ndarray:
+    """The demonstrations' sample periods [s]: their median, least and largest."""
     steps = np.concatenate([np.diff(d.t) for d in demos])
     if steps.size == 0 or not np.median(steps) > 0:
         raise ValueError("DATA: cannot take a sample period from the demonstrations' times")
-    return float(np.median(steps))
+    return np.array([np.median(steps), steps.min(), steps.max()])
 
 
 def _tphsmm_components(components, seed, X, A, b, lengths, reg: float, max_iter: int):
@@ -335,8 +340,8 @@ def _fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str)
     fields = _time_free_fields(args.fields, demos)
     X, lengths = demos.stack(fields)
     A, b = demos.stack_frames(fields)
-    period = _sample_period(demos)
-    dt = period if args.dt is None else args.dt
+    periods = _sample_periods(demos)
+    dt = periods[0] if args.dt is None else args.dt
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"--dt: expected a positive sample period [s], got {args.dt!r}")
     reg = 1e-5 if args.reg is None else args.reg
@@ -358,11 +363,12 @@ def _fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str)
         "n_samples": len(X),
         **_transport_info(fields, demos),
         "dt_source": "the demonstrations' median sample period" if args.dt is None else "--dt",
+        "sample_period_s": dict(zip(("median", "min", "max"), periods.tolist(), strict=True)),
     }
     if selection is not None:
         info["components_selection"] = selection
     model.save(args.out, info=info)
-    print("\n".join(_tphsmm_lines(model, demos, fields, X, selection, period, args.dt)))
+    print("\n".join(_tphsmm_lines(model, demos, fields, X, selection, periods, args.dt)))
     print(
         f"EM of the states' TP-GMM: {model.n_iter_} iterations, converged={model.converged_}; "
         f"{elapsed:.2f} s in all"
@@ -371,7 +377,7 @@ def _fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str)
     return 0
 
 
-def _tphsmm_lines(model, demos, fields, X, selection, period, given_dt) -> list[str]:
+def _tphsmm_lines(model, demos, fields, X, selection, periods, given_dt) -> list[str]:
     k = len(model.priors_)
     lines = [
         f"fitted TPHSMM with K={k} states on {len(demos)} demonstrations, {len(X)} samples, "
@@ -389,7 +395,14 @@ def _tphsmm_lines(model, demos, fields, X, selection, period, given_dt) -> list[
     else:
         lines.append(
             f"dt = {model.dt:.6g} s (--dt; the demonstrations' median sample period is "
-            f"{period:.6g} s, and durations are counted in samples of dt)"
+            f"{periods[0]:.6g} s, and durations are counted in samples of dt)"
+        )
+    median, lo, hi = periods
+    if hi - lo > SAMPLE_PERIOD_SPREAD * median:
+        lines.append(
+            f"warning: the sample periods range over {lo:.4g}–{hi:.4g} s; the durations count "
+            "samples as if each lasted dt, so they are off where the sampling differs "
+            "(resample the demonstrations onto one grid)"
         )
     mean = model.duration_means_
     lines.append(

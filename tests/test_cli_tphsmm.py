@@ -198,3 +198,31 @@ def test_plot_draws_the_states_per_frame(fitted, tmp_path):
     out = tmp_path / "h.png"
     assert main(["plot", str(fitted), "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _slowed_first_demo(path: Path) -> None:
+    """The example transport with its first demonstration's clock running twice as slow."""
+    lines = TRANSPORT.read_text().splitlines()
+    header = lines[0].split(",")
+    demo, t = header.index("demo"), header.index("t")
+    out = [lines[0]]
+    for line in lines[1:]:
+        cells = line.split(",")
+        if cells[demo] == "0":
+            cells[t] = repr(2 * float(cells[t]))
+        out.append(",".join(cells))
+    path.write_text("\n".join(out) + "\n")
+
+
+def test_demonstrations_on_different_grids_are_flagged(tmp_path, capsys):
+    data = tmp_path / "mixed.csv"
+    _slowed_first_demo(data)
+    assert _fit(tmp_path / "h.npz", data=data) == 0
+    assert "warning: the sample periods range over" in capsys.readouterr().out
+    periods = TPHSMM.load(tmp_path / "h.npz").info["sample_period_s"]
+    assert periods["max"] == pytest.approx(2 * periods["min"], rel=1e-6)
+
+
+def test_demonstrations_on_one_grid_are_not_flagged(tmp_path, capsys):
+    assert _fit(tmp_path / "h.npz") == 0
+    assert "warning" not in capsys.readouterr().out
