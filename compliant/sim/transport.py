@@ -523,17 +523,10 @@ def record_demonstrations(
     """Kinesthetic demonstrations with different initial and target object poses.
 
     Each demonstration draws a start pose, a goal pose and a shared path variation for the
-    teacher and the partner (their pace varies by 3 %: the object is put down when their
-    carry is over), simulates the transport and records [t, x, ẋ, f] of the robot hand every
-    ``sample_every`` simulation steps, with the two object frames (initial, target). The target
-    frame is the pose the object was actually put down at.
-
-    The demonstrations are registered in time on their gripper events (:func:`task_events`:
-    the grasp and the release), moved onto the events' mean by a piecewise-linear warp of
-    ``t`` (:func:`register`): a
-    time-driven model (GMR on t) assumes its demonstrations aligned, as in Calinon, Guenter &
-    Billard (2007), who aligned theirs by dynamic time warping. The velocities are the
-    measured ones; only the time stamps move (by at most the 3 % pace difference).
+    teacher and the partner (their pace varies by 3 %, which moves no placement: see
+    :func:`timeline`), simulates the transport and records [t, x, ẋ, f] of the robot hand
+    every ``sample_every`` simulation steps, with the two object frames (initial, target). The
+    target frame is the pose the object was actually put down at.
 
     Returns
     -------
@@ -541,7 +534,7 @@ def record_demonstrations(
     poses : list of (start, goal) pairs
     """
     rng = as_generator(random_state)
-    runs, poses = [], []
+    demos, poses = [], []
     for _ in range(n_demos):
         start = random_pose(rng, START_BOX, MAX_YAW)
         goal = random_pose(rng, GOAL_BOX, MAX_YAW)
@@ -561,10 +554,7 @@ def record_demonstrations(
         n = len(log.t[k])
         dx = log.dx[k] + scene.velocity_noise * rng.standard_normal((n, 3))
         f = log.f[k] + scene.force_noise * rng.standard_normal((n, 3))
-        runs.append((log, k, dx, f, start, placed))
+        demo = Demonstration(log.t[k], log.x[k], dx=dx, f=f, frames=[start.frame(), placed.frame()])
+        demos.append(demo)
         poses.append((start, placed))
-    demos = [
-        Demonstration(log.t[k], log.x[k], dx=dx, f=f, frames=[start.frame(), placed.frame()])
-        for log, k, dx, f, start, placed in runs
-    ]
     return DemoSet(demos), poses
