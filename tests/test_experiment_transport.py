@@ -165,6 +165,19 @@ def test_metrics_json_has_the_physical_force_keys_per_controller(result, tmp_pat
     assert "| claim | measured | holds |" in (folder / "report.md").read_text()
 
 
+def test_time_driven_mi_is_scored_with_partners_who_do_not_follow_the_script(result):
+    partner = result.metrics["partner"]
+    assert set(partner) == {"pace_0.7", "pace_1.0", "pace_1.4", "pause_2", "back_0.05"}
+    for scores in partner.values():
+        for key in FORCE_KEYS:
+            assert key in scores["mi"]
+    # The report's limit, measured: a clock-driven robot pulls ahead of a slower partner.
+    nominal, slow = partner["pace_1.0"]["mi"], partner["pace_1.4"]["mi"]
+    assert slow["carry_peak_force_N"] > 2 * nominal["carry_peak_force_N"]
+    assert slow["placement_error_m"] > 10 * nominal["placement_error_m"]
+    assert nominal["placement_error_m"] == pytest.approx(result.metrics["mi"]["placement_error_m"])
+
+
 def test_online_command_with_moving_target_frame_follows_the_frame(result):
     """Frames may move during the task: the product and GMR are recomputed every step."""
     from compliant.gains.minimal_intervention import MinimalIntervention, frame_reference

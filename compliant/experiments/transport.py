@@ -18,7 +18,7 @@ by the sweep's range on each axis (:func:`tradeoff`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.stats import spearmanr
@@ -54,6 +54,17 @@ from compliant.sim.transport import (
     simulate,
 )
 from compliant.sim.transport_scores import aggregate, score_transport
+
+#: Partners who do not follow the script (issue 12): carry pace relative to the demonstrated
+#: one, a 2 s pause at mid-carry, a 5 cm back-off along the path; on top of each
+#: reproduction's own bump and placement error.
+PARTNER_VARIATIONS = {
+    "pace_0.7": {"time_scale": 0.7},
+    "pace_1.0": {},
+    "pace_1.4": {"time_scale": 1.4},
+    "pause_2": {"pause": 2.0},
+    "back_0.05": {"back": 0.05},
+}
 
 #: The arm claim's bound on the robot handle's placement error [m]: the spread of the grip
 #: offsets with which the teacher's hand closed on the handle in the demonstrations is ~1 cm.
@@ -219,7 +230,8 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         stiffness: ``stiffness`` [1/s²], ``damping`` [1/s] and the same scores), ``tradeoff``
         (:func:`tradeoff` of MI against the sweep), ``coupled`` (Eq. 5 with the full
         covariance, first reproduction), ``gain_variability_correlation``,
-        ``care_residual_max``, ``plan_us_per_step``, ``arm``.
+        ``care_residual_max``, ``plan_us_per_step``, ``arm``, ``partner`` (per variation of
+        :data:`PARTNER_VARIATIONS`, ``{"mi": scores}``: the time-driven MI with that partner).
     """
     cfg = TransportSettings.quick() if quick else TransportSettings()
     rng = np.random.default_rng(random_state)
@@ -264,6 +276,11 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         for name, spec in specs.items():
             tasks.append((scene, run["start"], run["goal"], spec, run["zeta_bar"], partner))
             keys.append((n, name))
+        # The time-driven MI with partners who do not follow the script (its limit, §1.3).
+        for name, change in PARTNER_VARIATIONS.items():
+            varied = replace(partner, **change)
+            tasks.append((scene, run["start"], run["goal"], run["plan"], run["zeta_bar"], varied))
+            keys.append((n, f"partner:{name}"))
     logs = list(map_fn(_simulate_task, progress(tasks, "transport runs")))
     for (n, name), log in zip(keys, logs, strict=True):
         runs[n].setdefault("logs", {})[name] = log
@@ -274,6 +291,10 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         }
 
     metrics = {"mi": aggregate([r["scores"]["mi"] for r in runs])}
+    metrics["partner"] = {
+        name: {"mi": aggregate([r["scores"][f"partner:{name}"] for r in runs])}
+        for name in PARTNER_VARIATIONS
+    }
     metrics["mi"]["per_reproduction"] = [r["scores"]["mi"] for r in runs]
     metrics["sweep"] = [
         {
@@ -371,6 +392,19 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         f"{arm['base_position_m']} m) MI's command u + f is a desired acceleration of the grip "
         "point, realised by the operational-space law; the object is a free 4 kg body on a "
         "table and f comes from the wrist F/T sensor."
+    )
+
+    def partner_result(name: str) -> str:
+        p = metrics["partner"][name]["mi"]
+        text = f"{p['placement_error_m'] * 1e3:.1f} mm, {p['carry_peak_force_N']:.1f} N"
+        return text + (" (failed: " + "; ".join(p["failure"]) + ")" if p["diverged"] else "")
+
+    summary += (
+        " With partners who do not follow the script the time-driven MI (its clock is the "
+        "report's stated limit) places the handle / peaks in the carry at: "
+        + "; ".join(f"{name} {partner_result(name)}" for name in PARTNER_VARIATIONS)
+        + " (metrics partner.<variation>.mi; no claim yet: the time-free skill that should "
+        "do better is unfinished)."
     )
     return ExperimentResult(
         "transport",
