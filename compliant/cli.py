@@ -198,13 +198,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         model = TPGMM(**kwargs).fit(X, A, b, lengths)
         bic = model.bic(X, A, b)
     elapsed = time.perf_counter() - start
-    info = {
-        "fields": list(fields),
-        "dims": _dim_names(fields, demos),
-        "source": args.data,
-        "n_demos": len(demos),
-        "n_samples": len(X),
-    }
+    info = _fit_info(args.data, fields, demos, len(X))
     if args.model == "tpgmm":
         info.update(_transport_info(fields, demos))
     model.save(args.out, info=info)
@@ -277,6 +271,17 @@ def _require_frames(data: str, demos: DemoSet, model: str) -> None:
             f"DATA: {data!r} has no frames; {model} needs them "
             "(CSV columns frame{j}_p_{i} and frame{j}_R_{r}{c})"
         )
+
+
+def _fit_info(source, fields, demos: DemoSet, n_samples: int) -> dict:
+    """What every mixture fit records in its model file's info."""
+    return {
+        "fields": list(fields),
+        "dims": _dim_names(fields, demos),
+        "source": source,
+        "n_demos": len(demos),
+        "n_samples": n_samples,
+    }
 
 
 def _transport_info(fields, demos: DemoSet) -> dict:
@@ -356,11 +361,7 @@ def _fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str)
         raise _renamed(exc, {**names, "lengths": "--components"}) from exc
     elapsed = time.perf_counter() - start
     info = {
-        "fields": list(fields),
-        "dims": _dim_names(fields, demos),
-        "source": args.data,
-        "n_demos": len(demos),
-        "n_samples": len(X),
+        **_fit_info(args.data, fields, demos, len(X)),
         **_transport_info(fields, demos),
         "dt_source": "the demonstrations' median sample period" if args.dt is None else "--dt",
         "sample_period_s": dict(zip(("median", "min", "max"), periods.tolist(), strict=True)),

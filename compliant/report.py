@@ -31,7 +31,7 @@ from pathlib import Path
 
 from compliant import __version__
 from compliant.data.io import atomic_open
-from compliant.experiments import Claim, ExperimentResult
+from compliant.results import Claim, ExperimentResult
 
 #: The summary of a reproduction in its output folder (beside one folder per experiment).
 SUMMARY_FILES = ("report.md", "report.html")

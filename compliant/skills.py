@@ -37,10 +37,10 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_choice, check_int, check_positive
 from compliant.data import DemoSet, load_npz, read_csv
-from compliant.experiments import Claim, ExperimentResult
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.seds import SEDSConvergenceWarning, select_components
+from compliant.results import Claim, ExperimentResult
 
 #: What :func:`load_model` reads, by the ``kind`` recorded in the file.
 KINDS = {
@@ -523,8 +523,8 @@ def run_seds_on_arm(
         arm cannot reach, or an impulse after the end of the run.
     """
     from compliant.control import CartesianImpedance
-    from compliant.experiments import void_claims
     from compliant.policies.stiffness import StiffnessPolicy, acceleration
+    from compliant.results import void_claims
     from compliant.sim import MujocoArm
     from compliant.sim.arm import TOOL_DOWN
 
@@ -810,13 +810,13 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         (ArmTransportLog), ``zeta_bar`` (T, 9), ``scene``,
         ``start``, ``goal``.
     """
-    from compliant.experiments import void_claims
     from compliant.gains.minimal_intervention import (
         REPORT_R,
         MinimalIntervention,
         force_input_weight,
     )
     from compliant.policies.transport import MI_FLOORS, reference
+    from compliant.results import void_claims
     from compliant.sim.arm_reproductions import run_transport_on_arm
     from compliant.sim.arm_transport import ArmTransportWorld
     from compliant.sim.transport import Pose, TransportScene, Variation, pregrasp

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from compliant.data.synthetic import POINT_TO_POINT_START
-from compliant.experiments import ExperimentResult
 from compliant.experiments.arm_stiffness import GOAL_TOLERANCE, arm_claims, run_stiffness_on_arm
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
@@ -18,6 +17,7 @@ from compliant.policies.stiffness import (
     reference_trajectory,
 )
 from compliant.report import write_result
+from compliant.results import ExperimentResult
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ A module imports only from its own layer and the layers above it; imports under
 (the command line, the user's skills, the plots, the benchmarks) imports from an experiment
 module only its entry point (what ``compliant reproduce`` and ``compliant bench`` call), and
 an experiment imports from another experiment only its entry point, unless both are parts of
-the same experiment. The base module ``compliant.experiments`` (``Claim``,
-``ExperimentResult``, ``void_claims``) is open to the front.
+the same experiment. What a run reports (``Claim``, ``ExperimentResult``, ``void_claims``) lives
+in ``compliant.results``, beside the numerics.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ PACKAGE_LAYER = {
     "gaussian": "numerics",
     "linalg": "numerics",
     "progress": "numerics",
+    "results": "numerics",
     "data": "data",
     "models": "models",
     "gains": "gains",
@@ -145,7 +146,7 @@ def violations(importer: str, source: str, is_package: bool = False) -> list[str
         what = f"{importer} imports {target}" + (f".{name}" if name else "")
         if LAYERS.index(theirs) > LAYERS.index(own):
             found.append(f"{what}: {theirs} is below {own}")
-        elif theirs == "experiments" and target != "compliant.experiments":
+        elif theirs == "experiments":
             same = own == "experiments" and _experiment(target) == _experiment(importer)
             if not same and name not in ENTRY_POINTS.get(target, ()):
                 entry = ", ".join(sorted(ENTRY_POINTS.get(target, ()))) or "none"
@@ -183,6 +184,7 @@ def test_module_imports_only_from_its_own_layer_or_above(path):
             "from compliant.experiments.arm_stiffness import arm_claims\n",
             "an experiment's internals",
         ),
+        ("compliant.skills", "from compliant.experiments import void_claims\n", "internals"),
     ],
 )
 def test_layer_check_reports_a_forbidden_import(importer, source, message):

@@ -15,7 +15,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from compliant.experiments import ExperimentResult
 from compliant.experiments.nullspace import (
     NullspaceSettings,
     RolloutTask,
@@ -32,6 +31,7 @@ from compliant.experiments.nullspace import (
 from compliant.learn.rewards import nullspace_reward_floor
 from compliant.plots import nullspace as nullspace_plots
 from compliant.report import write_result
+from compliant.results import ExperimentResult
 from compliant.sim.failure import FailureLimits
 from compliant.sim.nullspace_scene import POST_XY, post_obstacle
 

@@ -13,8 +13,8 @@ from compliant import cli
 from compliant.cli import EXPERIMENTS, main
 from compliant.data import write_csv
 from compliant.data.synthetic import point_to_point_3d
-from compliant.experiments import Claim, ExperimentResult
 from compliant.parallel import map_function
+from compliant.results import Claim, ExperimentResult
 
 RUN_KEYS = {"id", "seed", "version", "command", "settings", "started_utc"}
 

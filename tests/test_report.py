@@ -3,8 +3,8 @@ import json
 import matplotlib.pyplot as plt
 import numpy as np
 
-from compliant.experiments import Claim, ExperimentResult
 from compliant.report import write_result, write_summary
+from compliant.results import Claim, ExperimentResult
 
 
 def make_result(name="demo"):

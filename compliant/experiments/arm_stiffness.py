@@ -63,10 +63,10 @@ import numpy as np
 from compliant.checks import check_positive
 from compliant.control import CartesianImpedance
 from compliant.data.synthetic import POINT_TO_POINT_GOAL, POINT_TO_POINT_START
-from compliant.experiments import Claim, void_claims
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import StiffnessPolicy, acceleration, reference_trajectory
+from compliant.results import Claim, void_claims
 from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, failure_reasons
 
 K_CONSTANT = 300.0  # N/m, the comparison K = diag(300, 300, 300)

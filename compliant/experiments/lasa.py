@@ -40,7 +40,6 @@ from scipy.stats import spearmanr
 
 from compliant.checks import check_choice, check_int
 from compliant.data.lasa import SINGLE_PATTERN_SHAPES, load_lasa
-from compliant.experiments import Claim, ExperimentResult
 from compliant.models.seds import (
     K_RULES,
     SEDS,
@@ -49,6 +48,7 @@ from compliant.models.seds import (
     select_components,
 )
 from compliant.progress import progress
+from compliant.results import Claim, ExperimentResult
 
 #: Means over the 26 shapes of the published SEDS results with this protocol.
 PUBLISHED_SEDS = {

@@ -76,12 +76,12 @@ from scipy.spatial.transform import Rotation
 from compliant.checks import check_int, check_positive
 from compliant.control import NullSpaceImpedance
 from compliant.control.robot import orientation_error
-from compliant.experiments import Claim, ExperimentResult
 from compliant.learn import PoWER
 from compliant.learn.rewards import nullspace_reward, nullspace_reward_floor
 from compliant.models.dmp import DMP, StiffnessSystem
 from compliant.policies.nullspace import NullspacePolicy
 from compliant.progress import progress
+from compliant.results import Claim, ExperimentResult
 from compliant.sim.arm import MujocoArm, Obstacle
 from compliant.sim.failure import (
     DEFAULT_LIMITS,

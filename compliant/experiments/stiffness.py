@@ -34,11 +34,11 @@ from compliant.data.synthetic import (
     constrained_ends_2d,
     point_to_point_3d,
 )
-from compliant.experiments import Claim, ExperimentResult
 from compliant.experiments.arm_stiffness import arm_claims, arm_summary, run_stiffness_on_arm
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import arm_stiffness_map, fit_seds
+from compliant.results import Claim, ExperimentResult
 
 #: Variance floors of the fits [m²] (see the module docstring).
 REG_FIG4 = 1e-4

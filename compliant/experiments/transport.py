@@ -23,7 +23,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.stats import spearmanr
 
-from compliant.experiments import Claim, ExperimentResult
 from compliant.gains.minimal_intervention import (
     REPORT_R,
     MinimalIntervention,
@@ -39,6 +38,7 @@ from compliant.policies.transport import (
     reference,
 )
 from compliant.progress import progress
+from compliant.results import Claim, ExperimentResult
 from compliant.sim.arm_reproductions import run_transport_on_arm
 from compliant.sim.failure import DEFAULT_LIMITS
 from compliant.sim.transport import (

@@ -7,7 +7,7 @@ import math
 import matplotlib.pyplot as plt
 import numpy as np
 
-from compliant.experiments import ExperimentResult
+from compliant.results import ExperimentResult
 
 
 def shapes_grid(result: ExperimentResult, n_grid: int = 40):

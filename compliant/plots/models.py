@@ -17,9 +17,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from compliant.data import DemoSet
-from compliant.experiments import ExperimentResult
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
+from compliant.results import ExperimentResult
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
 
 #: Time step [s] and longest duration [s] of the SEDS motion drawn by :func:`seds_figure`.

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 
-from compliant.experiments import ExperimentResult
+from compliant.results import ExperimentResult
 from compliant.sim.arm import MujocoArm
 from compliant.sim.nullspace_scene import POST_NAME, POST_RADIUS, POST_TOP, POST_XY
 

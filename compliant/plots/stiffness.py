@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Ellipse
 
-from compliant.experiments import ExperimentResult
+from compliant.results import ExperimentResult
 
 
 def _ellipse(ax, mean, cov, n_std=1.0, **kwargs):

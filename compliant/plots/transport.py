@@ -5,7 +5,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from compliant.experiments import ExperimentResult
+from compliant.results import ExperimentResult
 from compliant.sim.transport import handle_points
 
 _COLORS = {"mi": "C0", "coupled": "C7"}
