@@ -229,7 +229,8 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         ``failure``, ``per_reproduction``), ``sweep`` (a list, one entry per constant
         stiffness: ``stiffness`` [1/s²], ``damping`` [1/s] and the same scores), ``tradeoff``
         (:func:`tradeoff` of MI against the sweep), ``coupled`` (Eq. 5 with the full
-        covariance, first reproduction), ``gain_variability_correlation``,
+        covariance, every reproduction: the same scores, ``failed_reproductions``,
+        ``kf_max_eigenvalue``), ``gain_variability_correlation``,
         ``care_residual_max``, ``plan_us_per_step``, ``arm``, ``partner`` (per variation of
         :data:`PARTNER_VARIATIONS`, ``{"mi": scores}``: the time-driven MI with that partner).
     """
@@ -278,13 +279,19 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
             keys.append((n, name))
         # The time-driven MI with partners who do not follow the script (its limit, §1.3).
         for name, change in PARTNER_VARIATIONS.items():
-            varied = replace(partner, **change)
-            tasks.append((scene, run["start"], run["goal"], run["plan"], run["zeta_bar"], varied))
-            keys.append((n, f"partner:{name}"))
+            if change:  # the partner as it is: that is the "mi" run, not run twice
+                varied = replace(partner, **change)
+                tasks.append(
+                    (scene, run["start"], run["goal"], run["plan"], run["zeta_bar"], varied)
+                )
+                keys.append((n, f"partner:{name}"))
     logs = list(map_fn(_simulate_task, progress(tasks, "transport runs")))
     for (n, name), log in zip(keys, logs, strict=True):
         runs[n].setdefault("logs", {})[name] = log
     for run in runs:
+        for name, change in PARTNER_VARIATIONS.items():
+            if not change:
+                run["logs"][f"partner:{name}"] = run["logs"]["mi"]
         run["scores"] = {
             k: score_transport(v, scene, run["goal"], run["zeta_bar"])
             for k, v in run["logs"].items()
