@@ -56,6 +56,108 @@ def mi_controller(plan: MIPlan):
     return control
 
 
+class PartnerPhase:
+    """The phase of a learnt transport set by the partner's progress, not by a clock.
+
+    φ [s] is a point of the demonstrated timeline: the reference, its covariance and the
+    minimal-intervention gains at φ are those the time-driven plan has at t = φ. Each tick φ
+    advances by ρ·dt, with the rate
+
+        ρ = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min, else ρ = 1,
+
+    τ̂ = x̄̇/‖x̄̇‖ the direction the reference moves in and f − f̄ the force at the grasp that the
+    demonstrations did not predict. A partner who lags holds the object back: that force points
+    against the motion and the phase slows (it stops at −F₀ along τ̂ and waits for the
+    partner); a partner ahead pulls and the phase catches up, up to ρ_max. Where the reference
+    does not move (the reach before the grasp, the rest after the placement) nobody but the
+    robot moves the phase, and it runs at the demonstrated pace.
+
+    Why the force and not the HSMM's emission on [x, ẋ, f]: the robot tracks its own
+    reference, so its position and velocity confirm whatever phase it believes (measured: the
+    TP-HSMM's activation stalls in its first state; see :class:`TransportSkill`). The force
+    along the path is what the partner adds and the robot's reference does not explain. This is
+    a phase-rate admittance in the spirit of the adaptive state durations of Rozo et al. (2016)
+    and of phase estimation for human–robot interaction (Maeda et al. 2017), with the input
+    being the unpredicted force.
+
+    Parameters
+    ----------
+    dt : float
+        Control tick [s].
+    push_scale : float
+        F₀ [N]: the unpredicted force along the path that stops the phase (and, forward, doubles
+        its rate).
+    rate_bounds : (float, float)
+        ρ_min, ρ_max. ρ_min = 0 keeps the phase monotone: a partner who backs off is resisted
+        by the impedance at the phase it stopped at, never followed back.
+    min_speed : float
+        v_min [m/s]: below this reference speed the path has no direction to push along.
+
+    References
+    ----------
+    Rozo, L., Silvério, J., Calinon, S., & Caldwell, D. G. (2016). Learning controllers for
+    reactive and proactive behaviors in human–robot collaboration. Frontiers in Robotics and
+    AI 3:30.
+    Maeda, G., Ewerton, M., Neumann, G., Lioutikov, R., & Peters, J. (2017). Phase estimation
+    for fast action recognition and trajectory generation in human–robot collaboration.
+    International Journal of Robotics Research 36(13–14), 1579–1594.
+    """
+
+    def __init__(
+        self, dt: float, push_scale: float = 5.0, rate_bounds=(0.0, 2.0), min_speed: float = 0.02
+    ):
+        self.dt = check_positive("dt", dt)
+        self.push_scale = check_positive("push_scale", push_scale)
+        lo, hi = (float(v) for v in rate_bounds)
+        if not 0.0 <= lo < 1.0 < hi:
+            raise ValueError(f"rate_bounds: expected 0 ≤ ρ_min < 1 < ρ_max, got {rate_bounds!r}")
+        self.rate_bounds = (lo, hi)
+        self.min_speed = check_positive("min_speed", min_speed)
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase, self.rate = 0.0, 1.0
+
+    def advance(self, f: np.ndarray, zeta_bar: np.ndarray) -> float:
+        """Move φ by one tick from the sensed force ``f`` (3,) [N] and the reference row
+        ``zeta_bar`` (9,) at the current φ; returns the new φ [s]."""
+        v = zeta_bar[3:6]
+        speed = float(np.sqrt(v @ v))
+        self.rate = 1.0
+        if speed > self.min_speed:
+            push = float((f - zeta_bar[6:9]) @ v) / speed
+            self.rate = min(
+                max(1.0 + push / self.push_scale, self.rate_bounds[0]), self.rate_bounds[1]
+            )
+        self.phase += self.rate * self.dt
+        return self.phase
+
+
+def partner_controller(plan: MIPlan, phase: PartnerPhase):
+    """Eq. 7 along a time-driven plan indexed by the partner's phase φ instead of the clock.
+
+    The plan's step at φ (its grid is ``phase.dt``) gives ζ̄, K and u_ff: no Riccati solve
+    per tick, and the gains are exactly the plan's at that point of the demonstrated timeline.
+    The reference velocity and feed-forward are the plan's as they are: the phase slows or
+    stops the reference's progress, not the covariance that set the gains. Records φ and ρ at
+    every tick in ``control.phases`` and ``control.rates`` (lists) for the figures.
+    """
+    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
+    last = len(zeta_bar) - 1
+    phase.reset()
+
+    def control(i, x, dx, f):
+        j = min(round(phase.phase / phase.dt), last)
+        u = -(K[j] @ (np.concatenate([x, dx, f]) - zeta_bar[j])) + u_ff[j]
+        phase.advance(f, zeta_bar[j])
+        control.phases.append(phase.phase)
+        control.rates.append(phase.rate)
+        return u
+
+    control.phases, control.rates = [], []
+    return control
+
+
 def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
     """Constant impedance, critically damped for the unit apparent mass of Eq. 3:
     u = −k e − 2√k ė + x̄̈ − f̄, with the reference's acceleration and the expected force as
