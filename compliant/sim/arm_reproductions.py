@@ -15,16 +15,17 @@ measured on the arm, f by the wrist force/torque sensor.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from compliant.gains.minimal_intervention import REPORT_R, MinimalIntervention
+from compliant.gains.minimal_intervention import REPORT_R, MinimalIntervention, MIPlan
 from compliant.models import TPGMM
 from compliant.policies.transport import MI_FLOORS, mi_controller, reference
 from compliant.progress import progress
 from compliant.sim.arm_transport import ArmTransportLog, ArmTransportWorld, simulate_on_arm
-from compliant.sim.transport import TransportScene, pregrasp
+from compliant.sim.transport import Controller, TransportScene, Variation, pregrasp
 from compliant.sim.transport_scores import aggregate, score_transport, unmeasured
 
 #: Reproductions run on the arm at ``quick`` scale: the first ones and the last.
@@ -39,6 +40,8 @@ def run_transport_on_arm(
     logs: list | None = None,
     friction_compensation: bool = False,
     r_v: float | None = None,
+    controller: Callable[[MIPlan], Controller] = mi_controller,
+    partner_change: dict | None = None,
 ) -> dict:
     """Run reproductions of the transport experiment on the arm and score them.
 
@@ -67,6 +70,15 @@ def run_transport_on_arm(
         :func:`~compliant.sim.arm_transport.simulate_on_arm`); off by default.
     r_v : float, optional
         Rᵛ of the plans computed here (for runs that carry none); Rᵘ by default.
+    controller : callable
+        ``controller(plan)`` → the controller of one run: the time-driven
+        :func:`~compliant.policies.transport.mi_controller` by default; e.g.
+        ``lambda plan: partner_controller(plan, PartnerPhase(scene.dt))`` for the skill that
+        follows its partner.
+    partner_change : dict, optional
+        Fields of :class:`~compliant.sim.transport.Variation` replaced in every run's partner
+        (``{"time_scale": 1.4}``, ``{"pause": 2.0}``, ``{"back": 0.05}``): a partner who does
+        not follow the script.
 
     Returns
     -------
@@ -111,11 +123,13 @@ def run_transport_on_arm(
             plan = planner.plan(zeta_bar, cov, scene.dt)
         partner = run.get("partner")
         nominal += partner is None
+        if partner_change:
+            partner = replace(partner or Variation(), **partner_change)
         log: ArmTransportLog = simulate_on_arm(
             scene,
             start,
             goal,
-            mi_controller(plan),
+            controller(plan),
             partner,
             world=world,
             friction_compensation=friction_compensation,
@@ -132,11 +146,13 @@ def run_transport_on_arm(
                 "saturated_steps": rep["saturated_steps"],
                 "refused_commands": rep["refused_commands"],
                 "us_per_step": rep["us_per_step"],
-                "partner_variation": "nominal" if partner is None else "as in the task space",
+                "partner_variation": "nominal"
+                if partner is None
+                else ("as in the task space" if not partner_change else str(partner_change)),
             }
         )
         task_score = run.get("scores", {}).get("mi")
-        if task_score is not None:
+        if task_score is not None and controller is mi_controller and not partner_change:
             score["task_space_placement_error_m"] = task_score["placement_error_m"]
         per.append(score)
         total_steps += done
