@@ -744,13 +744,49 @@ _SIMULATE_OPTIONS = {
     "duration": "--duration",
     "start_pose": "--start-pose",
     "goal_pose": "--goal-pose",
+    "partner": "--partner",
 }
+
+#: ``simulate --partner``'s keys: the :class:`~compliant.sim.transport.Variation` field each
+#: sets, its range (bounded so that a run stays a few seconds to a minute) and its meaning.
+PARTNER_KEYS = {
+    "pace": ("time_scale", 0.25, 4.0, "the carry's duration relative to the demonstrations"),
+    "pause": ("pause", 0.0, 30.0, "a pause at mid-carry [s]"),
+    "back": ("back", 0.0, 0.3, "how far the partner moves back along the path mid-carry [m]"),
+}
+
+
+def _partner(text: str | None):
+    """``--partner pace=1.4,pause=2,back=0.05`` → a transport ``Variation`` (None without it)."""
+    if text is None:
+        return None
+    from compliant.sim.transport import Variation
+
+    expected = "comma-separated key=value items with keys " + ", ".join(
+        f"{k} ({lo:g}–{hi:g}: {what})" for k, (_, lo, hi, what) in PARTNER_KEYS.items()
+    )
+    fields = {}
+    for item in text.split(","):
+        key, eq, value = (part.strip() for part in item.partition("="))
+        if not eq or key not in PARTNER_KEYS:
+            raise ValueError(f"--partner: expected {expected}; got {item.strip()!r} in {text!r}")
+        if key in fields:
+            raise ValueError(f"--partner: {key} given twice in {text!r}")
+        name, lo, hi, what = PARTNER_KEYS[key]
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not (np.isfinite(number) and lo <= number <= hi):
+            raise ValueError(
+                f"--partner: {key} is {what}; expected a number in [{lo:g}, {hi:g}], got {value!r}"
+            )
+        fields[key] = (name, number)
+    return Variation(**dict(fields.values()))
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run a skill into ``--out``/simulate as one run (``compliant.report.staged_output``)."""
-    from compliant.plots.models import simulation_figures
-
     model = load_model(args.path)
     try:
         job = _simulation(args, model)  # every option checked before the output or the run
@@ -762,12 +798,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             result = job()
         except ValueError as exc:
             raise _renamed(exc, _SIMULATE_OPTIONS) from exc
-        write_result(result, stage, simulation_figures(result), run=_run_record(args, None))
+        write_result(result, stage, _simulate_figures(result), run=_run_record(args, None))
     folder = Path(args.out) / result.name
     print(f"simulate: {time.perf_counter() - started:.1f} s, wrote {folder}")
     print("\n".join(result_lines(result)))
     print(f"{tally([result])}.")
     return 0 if result.all_claims_hold else 1
+
+
+def _simulate_figures(result) -> dict:
+    """``simulate``'s figures: those of the run and, for a transport skill, those of the skill
+    that follows its partner beside them (``<name>_timefree``)."""
+    from compliant.plots.models import simulation_figures
+    from compliant.results import ExperimentResult
+
+    figures = simulation_figures(result)
+    follower = result.data.get("timefree")
+    if follower is not None:
+        other = simulation_figures(ExperimentResult(result.name, {}, data=follower))
+        figures.update({f"{key}_timefree": fig for key, fig in other.items()})
+    return figures
 
 
 def _simulation(args: argparse.Namespace, model):
@@ -783,7 +833,7 @@ def _simulation(args: argparse.Namespace, model):
             "on the simulator yet (fit tpgmm for a time-driven skill that is)"
         )
     if isinstance(model, SEDS):
-        for option in ("start_pose", "goal_pose"):
+        for option in ("start_pose", "goal_pose", "partner"):
             if getattr(args, option) is not None:
                 raise ValueError(f"{names[option]}: an option of a TP-GMM skill, not of SEDS")
         impulse = _impulse(args.impulse, args.impulse_duration)
@@ -827,6 +877,7 @@ def _simulation(args: argparse.Namespace, model):
             poses["start_pose"],
             poses["goal_pose"],
             quick=args.quick,
+            partner=_partner(args.partner),
         )
     raise ValueError(
         f"MODEL: simulate runs a SEDS (+ stiffness) or a TP-GMM skill; {args.path!r} holds "
@@ -1044,6 +1095,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--goal-pose", help="tpgmm: object's target pose x,y,yaw [m, m, rad] (frame 1)"
+    )
+    sim.add_argument(
+        "--partner",
+        help="tpgmm: the partner departs from the demonstrations, comma-separated key=value: "
+        "pace=1.4 (the carry takes 1.4× as long), pause=2 (a 2 s pause mid-carry), back=0.05 "
+        "(5 cm back along the path mid-carry, then on); default as demonstrated",
     )
     sim.set_defaults(func=cmd_simulate)
     return parser

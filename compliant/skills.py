@@ -30,6 +30,7 @@ import os
 import time
 import warnings
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -73,8 +74,10 @@ N_REACH_CHECKS = 12
 TIMING_WINDOW = 250
 #: Duration of a push given without one [s] (the report's 5 ms collision).
 DEFAULT_IMPULSE_DURATION = 0.005
-#: A transport skill's robot handle must end this close to its target [m].
-PLACEMENT_TOLERANCE = 0.03
+#: A transport skill's robot handle must end this close to its target [m]: the transport
+#: experiment's arm claim (the grip offsets with which the teacher's hand closed on the handle
+#: in the demonstrations spread by about 1 cm).
+PLACEMENT_TOLERANCE = 0.01
 #: The transport layout a TP-GMM must have to run on the arm.
 TRANSPORT_FIELDS = ("t", "x", "dx", "f")
 #: The arms a SEDS skill runs on, by their :class:`~compliant.sim.MujocoArm` class method: the
@@ -781,47 +784,42 @@ def check_transport_model(model: TPGMM) -> None:
         )
 
 
-def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -> ExperimentResult:
-    """One reproduction of the collaborative transport with the LWR4+ (report §1.3).
+#: The controllers :func:`run_tpgmm_on_arm` runs side by side, by their metrics key.
+TRANSPORT_CONTROLLERS = {
+    "mi": "the time-driven MI (the plan indexed by the clock, report §1.2)",
+    "timefree": "the skill that follows its partner (the same plan indexed by the partner's phase)",
+}
 
-    Eq. 1 adapts the model to the object's initial (frame 0) and target (frame 1) poses, GMR
-    on time gives ζ̄_t and Σ̂_t on the scene's 10 s grid, the minimal-intervention plan
-    (Eq. 2–9, the transport experiment's settings) drives the arm through the
-    operational-space law, and the simulated partner carries the other end on its nominal
-    plan (:func:`compliant.sim.arm_reproductions.run_transport_on_arm`).
 
-    Parameters
-    ----------
-    model : TPGMM
-        On [t, x, ẋ, f] in 2 frames (:func:`check_transport_model`).
-    start, goal : Pose, optional
-        Object poses on the table (positions in the arm scene's world frame [m], yaw [rad]);
-        default the first demonstration's frames recorded in the model's info.
-    quick : bool
-        Passed on (one reproduction either way).
+def partner_follower(plan, dt: float):
+    """The controller of the skill that follows its partner: ``plan`` indexed by a
+    :class:`~compliant.policies.transport.PartnerPhase` of tick ``dt`` [s] instead of the
+    clock (:func:`~compliant.policies.transport.partner_controller`)."""
+    from compliant.policies.transport import PartnerPhase, partner_controller
 
-    Returns
-    -------
-    ExperimentResult
-        ``name="simulate"``; metrics those of ``run_transport_on_arm`` plus ``settings``,
-        ``diverged`` and ``failure`` (why the run failed, :mod:`compliant.sim.failure`);
-        claim: the robot's handle is placed within :data:`PLACEMENT_TOLERANCE` of its
-        target (``placement_error_m``); it does not hold for a failed run. ``data``: ``log``
-        (ArmTransportLog), ``zeta_bar`` (T, 9), ``scene``,
-        ``start``, ``goal``.
-    """
-    from compliant.gains.minimal_intervention import (
-        REPORT_R,
-        MinimalIntervention,
-        force_input_weight,
-    )
-    from compliant.policies.transport import MI_FLOORS, reference
-    from compliant.results import void_claims
-    from compliant.sim.arm_reproductions import run_transport_on_arm
-    from compliant.sim.arm_transport import ArmTransportWorld
-    from compliant.sim.transport import Pose, TransportScene, Variation, pregrasp
+    return partner_controller(plan, PartnerPhase(dt))
 
-    check_transport_model(model)
+
+def describe_partner(variation) -> str:
+    """The partner of a run in words: ``"as demonstrated"`` or its departures."""
+    parts = []
+    if variation.time_scale != 1.0:
+        parts.append(f"carry {variation.time_scale:g}× the demonstrated duration")
+    if variation.pause > 0:
+        parts.append(f"a {variation.pause:g} s pause mid-carry")
+    if variation.back > 0:
+        parts.append(f"{variation.back * 1e3:g} mm back along the path mid-carry, then on")
+    return ", ".join(parts) if parts else "as demonstrated (its nominal plan)"
+
+
+def _as_demonstrated(variation) -> bool:
+    return variation.time_scale == 1.0 and variation.pause == 0 and variation.back == 0
+
+
+def _transport_poses(model, start, goal):
+    """The object's initial and target Poses: as given, or the first demonstration's."""
+    from compliant.sim.transport import Pose
+
     poses = []
     for name, value, index in (("start_pose", start, 0), ("goal_pose", goal, 1)):
         if value is None:
@@ -834,17 +832,19 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
         elif not isinstance(value, Pose):
             raise ValueError(f"{name}: expected a Pose, got {type(value).__name__}")
         poses.append(value)
-    start, goal = poses
-    scene = TransportScene()
-    world = ArmTransportWorld(scene)
-    for name, p in (("start_pose", start), ("goal_pose", goal)):
-        try:  # where the robot's hand waits before the grasp and after the release
-            world.hand_configuration(pregrasp(scene, p, -1.0))
-        except ValueError as exc:
-            raise ValueError(
-                f"{name}: the robot's handle of an object at {np.round(p.position, 3).tolist()} m,"
-                f" yaw {math.degrees(p.yaw):.1f}° is out of the arm's reach ({exc})"
-            ) from exc
+    return poses
+
+
+def _transport_plan(model, scene, start, goal):
+    """ζ̄_t on the scene's grid, the minimal-intervention plan (the transport experiment's
+    settings) and the record of its input weights."""
+    from compliant.gains.minimal_intervention import (
+        REPORT_R,
+        MinimalIntervention,
+        force_input_weight,
+    )
+    from compliant.policies.transport import MI_FLOORS, reference
+
     zeta_bar, cov = reference(model, scene, start, goal)
     r = REPORT_R
     inputs = dict((getattr(model, "info", None) or {}).get("force_input_weight") or {})
@@ -856,53 +856,205 @@ def run_tpgmm_on_arm(model: TPGMM, start=None, goal=None, quick: bool = False) -
     planner = MinimalIntervention(
         dim=3, r=r, r_v=float(inputs["r_v"]), reg=MI_FLOORS, couple_force=False
     )
-    plan = planner.plan(zeta_bar, cov, scene.dt)
-    logs: list = []
-    run = {"start": start, "goal": goal, "zeta_bar": zeta_bar, "plan": plan, "partner": Variation()}
-    metrics = run_transport_on_arm(model, scene, [run], quick=quick, logs=logs)
+    return zeta_bar, planner.plan(zeta_bar, cov, scene.dt), inputs
+
+
+def _run_controller(model, scene, run: dict, make, quick: bool) -> tuple[dict, Any, Any]:
+    """One controller on the arm (``make(plan)`` builds it): its metrics (those of
+    ``run_transport_on_arm`` plus ``wall_time_s``, and ``diverged`` / ``failure`` from the
+    log's own verdict), its log and the controller object."""
+    from compliant.sim.arm_reproductions import run_transport_on_arm
+
+    made, logs = [], []
+
+    def build(plan):
+        made.append(make(plan))
+        return made[-1]
+
+    tic = time.perf_counter()
+    metrics = run_transport_on_arm(model, scene, [run], quick=quick, logs=logs, controller=build)
+    metrics["wall_time_s"] = time.perf_counter() - tic
+    log = logs[0] if logs else None
+    failure = list(log.report["failure"]) if log is not None else list(metrics["failure"])
+    metrics["diverged"], metrics["failure"] = bool(failure), failure
+    return metrics, log, made[0] if made else None
+
+
+def _held(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``rows`` at ``index`` clipped to its last row: the reference a plan-indexed controller
+    used at each tick (a plan's last step is held past its end)."""
+    return rows[np.minimum(index, len(rows) - 1)]
+
+
+def _placement_text(metrics: dict, log, goal) -> str:
+    """How far a run placed the robot's handle, or where the object was when it stopped."""
+    err = metrics["placement_error_m"]
+    if np.isfinite(err):
+        return f"{err * 1e3:.1f} mm, carry peak force {metrics['carry_peak_force_N']:.1f} N"
+    if log is not None and log.report["steps"]:
+        last = log.object_position[log.report["steps"] - 1]
+        return (
+            f"the object was {np.linalg.norm(last - goal.position) * 1e3:.1f} mm from the target "
+            "when the run stopped"
+        )
+    return "not measured"
+
+
+def run_tpgmm_on_arm(
+    model: TPGMM, start=None, goal=None, quick: bool = False, partner=None
+) -> ExperimentResult:
+    """One reproduction of the collaborative transport with the LWR4+ (report §1.3), by two
+    controllers side by side: the time-driven MI and the skill that follows its partner.
+
+    Eq. 1 adapts the model to the object's initial (frame 0) and target (frame 1) poses, GMR
+    on time gives ζ̄_t and Σ̂_t on the scene's 10 s grid and the minimal-intervention plan
+    (Eq. 2–9, the transport experiment's settings) its gains. The simulated partner carries
+    the other end (:func:`compliant.sim.arm_reproductions.run_transport_on_arm`), on its
+    nominal plan or departing from it as ``partner`` says. The same plan is run twice: indexed
+    by the clock (``mi``, the report's method: a partner slower or faster than the
+    demonstrations is pulled or pushed along) and by the partner's phase (``timefree``,
+    :func:`partner_follower`: the phase slows, stops or catches up with the force the partner
+    adds along the path).
+
+    Parameters
+    ----------
+    model : TPGMM
+        On [t, x, ẋ, f] in 2 frames (:func:`check_transport_model`).
+    start, goal : Pose, optional
+        Object poses on the table (positions in the arm scene's world frame [m], yaw [rad]);
+        default the first demonstration's frames recorded in the model's info.
+    quick : bool
+        Passed on (one reproduction either way).
+    partner : Variation, optional
+        The partner's pace (``time_scale``), pause [s] and back-off [m]
+        (:class:`compliant.sim.transport.Variation`); as demonstrated by default.
+
+    Returns
+    -------
+    ExperimentResult
+        ``name="simulate"``; metrics ``mi`` and ``timefree``, each those of
+        ``run_transport_on_arm`` (``placement_error_m``, ``carry_peak_force_N``, ...) with
+        ``diverged``, ``failure`` (why that run failed, :mod:`compliant.sim.failure`) and
+        ``wall_time_s``; ``timefree`` also ``phase_delay_s`` (how far its phase fell behind
+        the clock by the end [s]: the time it waited for its partner). At the top level the
+        ``mi`` scores (the report's method, as this command reported before it ran both),
+        except ``diverged`` and ``failure``, which cover both runs; ``partner`` (the
+        variation), ``input_weights``, ``settings``. Claims: the skill that follows its
+        partner places the robot's handle within :data:`PLACEMENT_TOLERANCE`; with the
+        partner as demonstrated the time-driven MI does too, and with a partner who departs
+        from it, the follower's carry peak force is below the time-driven MI's. A claim does
+        not hold when a run it rests on failed. ``data``: ``log``, ``zeta_bar`` (the
+        reference the time-driven MI used at each tick), ``scene``, ``start``, ``goal`` and
+        ``timefree`` (the same for the follower, with ``phase`` [s] per tick).
+    """
+    from compliant.policies.transport import mi_controller
+    from compliant.sim.arm_transport import ArmTransportWorld
+    from compliant.sim.transport import TransportScene, Variation, pregrasp
+
+    check_transport_model(model)
+    if partner is None:
+        partner = Variation()
+    elif not isinstance(partner, Variation):
+        raise ValueError(f"partner: expected a Variation, got {type(partner).__name__}")
+    start, goal = _transport_poses(model, start, goal)
+    scene = TransportScene()
+    world = ArmTransportWorld(scene)
+    for name, p in (("start_pose", start), ("goal_pose", goal)):
+        try:  # where the robot's hand waits before the grasp and after the release
+            world.hand_configuration(pregrasp(scene, p, -1.0))
+        except ValueError as exc:
+            raise ValueError(
+                f"{name}: the robot's handle of an object at {np.round(p.position, 3).tolist()} m,"
+                f" yaw {math.degrees(p.yaw):.1f}° is out of the arm's reach ({exc})"
+            ) from exc
+    zeta_bar, plan, inputs = _transport_plan(model, scene, start, goal)
+    run = {"start": start, "goal": goal, "zeta_bar": zeta_bar, "plan": plan, "partner": partner}
+    mi, mi_log, _ = _run_controller(model, scene, run, mi_controller, quick)
+    follow = partial(partner_follower, dt=scene.dt)
+    tf, tf_log, follower = _run_controller(model, scene, run, follow, quick)
+    phase = np.asarray(getattr(follower, "phases", []), dtype=float)
+    if phase.size:
+        tf["phase_delay_s"] = float(tf_log.t[len(phase) - 1] + scene.dt - phase[-1])
+    failure = [f"mi: {r}" for r in mi["failure"]] + [f"timefree: {r}" for r in tf["failure"]]
+    metrics = {**mi, "mi": mi, "timefree": tf, "diverged": bool(failure), "failure": failure}
+    metrics["partner"] = {
+        "pace": float(partner.time_scale),
+        "pause_s": float(partner.pause),
+        "back_m": float(partner.back),
+        "description": describe_partner(partner),
+    }
     metrics["input_weights"] = inputs
     metrics["settings"] = {
         "robot": "lwr4",
         "start_pose": [*start.position.tolist(), float(start.yaw)],
         "goal_pose": [*goal.position.tolist(), float(goal.yaw)],
-        "partner": "nominal plan",
-        "duration_s": float(scene.duration),
+        "partner": describe_partner(partner),
+        "controllers": dict(TRANSPORT_CONTROLLERS),
+        "duration_s": float(mi_log.t[-1]) if mi_log is not None else float(scene.duration),
         "dt_s": float(scene.dt),
     }
-    log = logs[0] if logs else None
-    # The log's own verdict (compliant.sim.failure's limits).
-    failure = list(log.report["failure"]) if log is not None else list(metrics["failure"])
-    metrics["diverged"] = bool(failure)
-    metrics["failure"] = failure
-    err = metrics["placement_error_m"]
-    if np.isfinite(err):
-        measured = f"{err * 1e3:.1f} mm, carry peak force {metrics['carry_peak_force_N']:.1f} N"
-    elif log is not None and log.report["steps"]:
-        # A run stopped early scores inf; say where the object was when it stopped.
-        last = log.object_position[log.report["steps"] - 1]
-        measured = f"the object was {np.linalg.norm(last - goal.position) * 1e3:.1f} mm from "
-        measured += "the target when the run stopped"
-    else:
-        measured = "not measured"
-    claims = [
-        Claim(
-            f"the robot's handle is placed within {PLACEMENT_TOLERANCE * 1e3:g} mm of its target",
-            measured,
-            bool(err <= PLACEMENT_TOLERANCE),
-        )
-    ]
-    claims = void_claims(claims, failure, "the run")
-    data = {
-        "log": log,
-        "zeta_bar": zeta_bar,
-        "scene": scene,
-        "start": start,
-        "goal": goal,
+    metrics["carry_peak_force_ratio"] = float(
+        tf["carry_peak_force_N"] / mi["carry_peak_force_N"]
+        if mi["carry_peak_force_N"] > 0
+        else float("nan")
+    )
+    claims = _transport_claims(mi, tf, mi_log, tf_log, goal, _as_demonstrated(partner))
+    data = {"log": mi_log, "scene": scene, "start": start, "goal": goal}
+    n = len(mi_log.t) if mi_log is not None else len(zeta_bar)
+    data["zeta_bar"] = _held(zeta_bar, np.arange(n))
+    ticks = np.round(np.concatenate([[0.0], phase[:-1]]) / scene.dt).astype(int)
+    n = len(tf_log.t) if tf_log is not None else len(zeta_bar)
+    used = np.concatenate([ticks, np.full(n - len(ticks), ticks[-1] if len(ticks) else 0)])
+    data["timefree"] = {
+        **{k: data[k] for k in ("scene", "start", "goal")},
+        "log": tf_log,
+        "zeta_bar": _held(zeta_bar, used[:n]),
+        "phase": phase,
     }
     summary = (
         "A TP-GMM + minimal-intervention transport skill on the simulated LWR4+: the model "
         "adapted to the object's initial and target poses (Eq. 1), GMR on time, the MI plan "
-        "through the operational-space law, the partner on its nominal plan."
+        "through the operational-space law. The partner: "
+        + describe_partner(partner)
+        + ". Two controllers on the same plan: "
+        + "; ".join(f"`{k}`, {v}" for k, v in TRANSPORT_CONTROLLERS.items())
+        + "."
         + _failure_sentence(failure)
     )
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
+
+
+def _transport_claims(mi, tf, mi_log, tf_log, goal, as_demonstrated: bool) -> list[Claim]:
+    """The claims of :func:`run_tpgmm_on_arm`, each void when a run it rests on failed."""
+    from compliant.results import void_claims
+
+    tol = f"{PLACEMENT_TOLERANCE * 1e3:g} mm"
+    claims = void_claims(
+        [
+            Claim(
+                f"the skill that follows its partner places the robot's handle within {tol} "
+                "of its target",
+                _placement_text(tf, tf_log, goal),
+                bool(tf["placement_error_m"] <= PLACEMENT_TOLERANCE),
+            )
+        ],
+        tf["failure"],
+        "the follower's run",
+    )
+    if as_demonstrated:
+        claim = Claim(
+            f"the time-driven MI places the robot's handle within {tol} of its target",
+            _placement_text(mi, mi_log, goal),
+            bool(mi["placement_error_m"] <= PLACEMENT_TOLERANCE),
+        )
+        return claims + void_claims([claim], mi["failure"], "the time-driven MI's run")
+    mi_f, tf_f = mi["carry_peak_force_N"], tf["carry_peak_force_N"]
+    claim = Claim(
+        "with a partner who departs from the demonstrations, following it lowers the carry "
+        "peak force below the time-driven MI's",
+        f"{tf_f:.1f} N against {mi_f:.1f} N (the time-driven MI places the handle "
+        f"{mi['placement_error_m'] * 1e3:.1f} mm off)",
+        bool(tf_f < mi_f),
+    )
+    claim = void_claims([claim], mi["failure"], "the time-driven MI's run")
+    return claims + void_claims(claim, tf["failure"], "the follower's run")

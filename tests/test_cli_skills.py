@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 from compliant.cli import main
-from compliant.data import Demonstration, DemoSet, write_csv
+from compliant.data import Demonstration, DemoSet, two_frame_transport, write_csv
 from compliant.data.synthetic import constrained_ends_2d, point_to_point_3d
 from compliant.models import DMP, SEDS, TPGMM
+from compliant.skills import load_demos
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "point_to_point.csv"
+TRANSPORT = ROOT / "examples" / "transport_demos.csv"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -77,6 +79,18 @@ def test_bundled_example_is_what_make_examples_writes(tmp_path):
     spec.loader.exec_module(module)
     module.main(["--out", str(tmp_path)])
     assert (tmp_path / "point_to_point.csv").read_bytes() == EXAMPLE.read_bytes()
+    # The transport example is recorded in the physical world: the same demonstrations (to
+    # the CSV's 9 digits; the simulation's last bits may differ between machines).
+    for name in ("transport_demos.csv", "transport_demos.npz"):
+        written, bundled = load_demos(tmp_path / name), load_demos(ROOT / "examples" / name)
+        assert len(written) == len(bundled) == 6
+        fields = ("t", "x", "dx", "f")
+        np.testing.assert_allclose(
+            written.stack(fields)[0], bundled.stack(fields)[0], rtol=1e-6, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            written.stack_frames(("x",))[1], bundled.stack_frames(("x",))[1], atol=1e-9
+        )
 
 
 @pytest.fixture
@@ -145,19 +159,79 @@ def test_plot_seds_without_stiffness_and_from_a_given_start(worked_example, tmp_
     assert png.read_bytes().startswith(PNG)
 
 
-def test_simulate_a_transport_tpgmm_from_the_recorded_frames(tmp_path):
-    from compliant.sim.transport import TransportScene, record_demonstrations
+@pytest.fixture(scope="module")
+def transport_example(tmp_path_factory):
+    """The README's transport example: a TP-GMM (K = 12) fitted on the bundled demonstrations,
+    simulated on the arm with the partner as demonstrated."""
+    folder = tmp_path_factory.mktemp("transport")
+    model, out = folder / "m.npz", folder / "o"
+    fit = main(["fit", "tpgmm", str(TRANSPORT), "--components", "12", "--out", str(model)])
+    code = main(["simulate", str(model), "--quick", "--out", str(out)])
+    return fit, code, model, json.loads((out / "simulate" / "metrics.json").read_text()), out
 
-    demos, _ = record_demonstrations(TransportScene(), 3, random_state=0)
-    data, model, out = tmp_path / "arm.npz", tmp_path / "tp.npz", tmp_path / "out"
-    demos.save(data)
-    assert main(["fit", "tpgmm", str(data), "-k", "8", "--reg", "1e-5", "-o", str(model)]) == 0
+
+def test_the_bundled_transport_example_places_the_object_on_the_arm(transport_example):
+    fit, code, model, metrics, out = transport_example
+    assert (fit, code) == (0, 0)
     assert len(TPGMM.load(model).info["first_demo_frames"]) == 2
-    assert main(["simulate", str(model), "--out", str(out)]) == 0
-    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
-    assert metrics["placement_error_m"] <= 0.03 and metrics["n_reproductions"] == 1
+    # Both controllers ran with the partner as demonstrated and place the handle within 1 cm.
+    for name in ("mi", "timefree"):
+        run = metrics[name]
+        assert run["placement_error_m"] <= 0.01, name
+        assert run["diverged"] is False and run["failure"] == [] and run["n_reproductions"] == 1
+    # The top level keeps the time-driven MI's scores (the report's method).
+    assert metrics["placement_error_m"] == metrics["mi"]["placement_error_m"]
     assert metrics["diverged"] is False and metrics["failure"] == []
-    assert (out / "simulate" / "paths.png").read_bytes().startswith(PNG)
+    assert metrics["partner"] == {
+        "pace": 1.0,
+        "pause_s": 0.0,
+        "back_m": 0.0,
+        "description": "as demonstrated (its nominal plan)",
+    }
+    # A partner at the demonstrated pace leaves the follower's phase near the clock (measured:
+    # 0.3 s behind after 10 s), far from the 2.4 s a carry 1.4× as long adds.
+    assert abs(metrics["timefree"]["phase_delay_s"]) < 0.5
+    for name in ("paths", "forces", "paths_timefree", "forces_timefree"):
+        assert (out / "simulate" / f"{name}.png").read_bytes().startswith(PNG)
+
+
+def test_following_a_slower_partner_presses_less_than_the_time_driven_mi(
+    transport_example, tmp_path, capsys
+):
+    """A carry 1.4× as long as demonstrated: the time-driven MI's clock runs ahead of the
+    partner and drags the object, the follower's phase waits."""
+    model, out = transport_example[2], tmp_path / "o"
+    argv = ["simulate", str(model), "--quick", "--partner", "pace=1.4", "--out", str(out)]
+    assert main(argv) == 0
+    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
+    mi, follower = metrics["mi"], metrics["timefree"]
+    assert follower["carry_peak_force_N"] < mi["carry_peak_force_N"]
+    assert follower["placement_error_m"] <= 0.01
+    assert not (mi["diverged"] or follower["diverged"] or metrics["diverged"])
+    assert metrics["partner"]["pace"] == 1.4
+    assert metrics["run"]["settings"]["partner"] == "pace=1.4"
+    assert follower["phase_delay_s"] > 1.5  # it waited for the slower carry (2.4 s longer)
+    text = capsys.readouterr().out
+    assert "[holds] with a partner who departs from the demonstrations" in text
+
+
+def test_a_follower_that_keeps_the_clock_fails_the_partner_claim(
+    transport_example, tmp_path, capsys, monkeypatch
+):
+    """The claim that following the partner lowers the carry force fails when the "follower"
+    is the time-driven MI itself (equal forces): exit 1."""
+    from compliant import skills
+    from compliant.policies.transport import mi_controller
+
+    monkeypatch.setattr(skills, "partner_follower", lambda plan, dt: mi_controller(plan))
+    model, out = transport_example[2], tmp_path / "o"
+    argv = ["simulate", str(model), "--quick", "--partner", "pause=2", "--out", str(out)]
+    assert main(argv) == 1
+    metrics = json.loads((out / "simulate" / "metrics.json").read_text())
+    assert metrics["timefree"]["carry_peak_force_N"] == pytest.approx(
+        metrics["mi"]["carry_peak_force_N"]
+    )
+    assert "DOES NOT HOLD] with a partner who departs" in capsys.readouterr().out
 
 
 def test_a_push_that_blows_the_simulation_up_is_a_failed_run(worked_example, tmp_path, capsys):
@@ -174,19 +248,20 @@ def test_a_push_that_blows_the_simulation_up_is_a_failed_run(worked_example, tmp
     assert "THE RUN FAILED" in (out / "simulate" / "report.md").read_text()
 
 
-def test_the_bundled_transport_example_fitted_as_a_tpgmm_is_a_failed_run(tmp_path, capsys):
-    """The kinematic stand-in of examples/transport_demos.csv drives the arm past its joint
-    limits with its motors saturated: the run is reported failed (exit 1), not fine. (When
-    the example file is replaced by physically recorded demonstrations, this test needs a
-    model built to fail instead.)"""
-    model, out = tmp_path / "tp.npz", tmp_path / "out"
-    data = ROOT / "examples" / "transport_demos.csv"
+def test_a_tpgmm_fitted_on_the_kinematic_stand_in_is_a_failed_run(tmp_path, capsys):
+    """The kinematic stand-in of the transport (``two_frame_transport``, no physics) drives the
+    arm past its joint limits with its motors saturated: both runs are reported failed (exit
+    1), not fine."""
+    data, model, out = tmp_path / "kinematic.csv", tmp_path / "tp.npz", tmp_path / "out"
+    write_csv(two_frame_transport(n_demos=6, n_steps=200, random_state=0), data)
     assert main(["fit", "tpgmm", str(data), "-k", "6", "--out", str(model)]) == 0
     assert main(["simulate", str(model), "--quick", "--out", str(out)]) == 1
     metrics = json.loads((out / "simulate" / "metrics.json").read_text())
     assert metrics["diverged"] is True
+    assert metrics["mi"]["diverged"] is True and metrics["timefree"]["diverged"] is True
     failure = " ".join(metrics["failure"])
     assert "past its limit" in failure and "saturated" in failure
+    assert failure.count("mi: ") >= 1 and failure.count("timefree: ") >= 1
     assert "DOES NOT HOLD" in capsys.readouterr().out
 
 
@@ -251,6 +326,7 @@ def test_hostile_info_entries_give_clear_errors(worked_example, tmp_path, capsys
         (["simulate", "{seds}", "--impulse", "1,0,0@60", "--quick"], "ends after the run"),
         (["simulate", "{seds}", "--start", "2,2,2"], "--start: [2.0, 2.0, 2.0] m is not reachable"),
         (["simulate", "{seds}", "--start-pose", "0,0,0"], "--start-pose: an option of a TP-GMM"),
+        (["simulate", "{seds}", "--partner", "pace=1.4"], "--partner: an option of a TP-GMM"),
         (["simulate", "{seds}", "--stiffness", "300,50"], "--stiffness: expected 0 ≤ SMIN"),
         (["simulate", "{csv}"], "not a readable .npz"),
     ],
@@ -296,3 +372,34 @@ def test_a_skill_beyond_the_lwr4s_reach_is_refused_naming_the_arm(seds_in_front,
 def test_simulate_runs_a_tpgmm_on_the_lwr4_only(bare_tpgmm, capsys):
     assert main(["simulate", str(bare_tpgmm), "--robot", "wam"]) == 2
     assert "--robot: the transport scene is built around the LWR4+" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("partner", "message"),
+    [
+        ("speed=1.4", "--partner: expected comma-separated key=value items with keys pace"),
+        ("pace", "--partner: expected comma-separated key=value items"),
+        ("pace=fast", "--partner: pace is the carry's duration relative to the demonstrations;"),
+        ("pace=0", "expected a number in [0.25, 4], got '0'"),
+        ("pace=nan", "expected a number in [0.25, 4]"),
+        ("pause=-1", "--partner: pause is a pause at mid-carry [s]; expected a number in [0, 30]"),
+        ("back=1", "--partner: back is how far the partner moves back"),
+        ("pace=1.2,pace=1.4", "--partner: pace given twice"),
+        ("pace=1.2,", "--partner: expected comma-separated key=value items"),
+    ],
+)
+def test_a_bad_partner_is_refused_naming_partner_before_any_run(
+    bare_tpgmm, tmp_path, capsys, partner, message
+):
+    out = tmp_path / "out"
+    assert main(["simulate", str(bare_tpgmm), "--partner", partner, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_partner_items_set_the_variation():
+    from compliant.cli import _partner
+
+    v = _partner("pace=1.4, pause=2,back=0.05")
+    assert (v.time_scale, v.pause, v.back) == (1.4, 2.0, 0.05)
+    assert _partner("pause=2").time_scale == 1.0 and _partner(None) is None

@@ -50,7 +50,8 @@ def test_fit_prints_k_the_duration_range_and_d_max(tmp_path, capsys):
     text = capsys.readouterr().out
     model = TPHSMM.load(out)
     mean = model.duration_means_
-    assert "fitted TPHSMM with K=4 states on 6 demonstrations, 1200 samples" in text
+    n = load_demos(TRANSPORT).n_samples
+    assert f"fitted TPHSMM with K=4 states on 6 demonstrations, {n} samples" in text
     assert f"means {mean.min():.3g}–{mean.max():.3g} s" in text
     assert f"D_max = {model.max_duration_} samples" in text
     assert "median sample period" in text
@@ -141,7 +142,8 @@ def test_bad_components_are_refused_naming_components(tmp_path, capsys, k, messa
 
 
 def test_more_states_than_samples_in_a_demo_is_refused_naming_components(tmp_path, capsys):
-    assert _fit(tmp_path / "h.npz", k="300") == 2
+    k = int(load_demos(TRANSPORT).lengths.min()) + 1
+    assert _fit(tmp_path / "h.npz", k=str(k)) == 2
     assert "--components" in capsys.readouterr().err
 
 
