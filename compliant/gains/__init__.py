@@ -2,6 +2,7 @@
 variability the models learned."""
 
 from compliant.gains.minimal_intervention import MinimalIntervention
+from compliant.gains.online import OnlineReference
 from compliant.gains.stiffness import StiffnessMap
 
-__all__ = ["MinimalIntervention", "StiffnessMap"]
+__all__ = ["MinimalIntervention", "OnlineReference", "StiffnessMap"]

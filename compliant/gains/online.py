@@ -1,0 +1,416 @@
+"""One online tick of the minimal-intervention transport with frames that move (issue 12).
+
+:class:`OnlineReference` computes, for the frames read at a tick and the phase φ [s], what
+:func:`~compliant.gains.minimal_intervention.frame_reference` followed by
+:meth:`~compliant.gains.minimal_intervention.MinimalIntervention.command` computes — the
+product of Eq. 1 for the frames of now, GMR at t = φ, the Riccati solution of Eq. 8 with
+Q = (Σ̂ + reg)⁻¹, the feed-forward of Eq. 9 and the law of Eq. 7 — with the same result to
+rounding, in a fraction of the time.
+
+What is precomputed, and why each shortcut is exact
+---------------------------------------------------
+*Eq. 1.* The product of the P frames' Gaussians N(A_j μ_k^(j) + b_j, A_j Σ_k^(j) A_jᵀ) has the
+precision and information vector (Calinon 2016, Eq. 5)
+
+    Λ_k = Σ_j A_j⁻ᵀ Λ_k^(j) A_j⁻¹,     η_k = Σ_j A_j⁻ᵀ (η_k^(j) + Λ_k^(j) A_j⁻¹ b_j),
+
+with Λ_k^(j) = (Σ_k^(j))⁻¹ and η_k^(j) = Λ_k^(j) μ_k^(j) independent of the frames: they are
+formed once. Per tick that leaves P small inverses, a few batched products and one batched
+solve Λ_k [Σ_k | μ_k] = [I | η_k] for the K components (the same algebra as
+:func:`compliant.gaussian.product`, rearranged).
+
+*GMR on one scalar t* (Ghahramani & Jordan 1994; Calinon 2016, Eq. 10–12): the gate is K
+univariate Gaussians and the conditionals are rank-one updates, evaluated at t and t ± h for
+the central difference of ``frame_reference``.
+
+*Eq. 8.* The Riccati solution is a smooth function of Q. Between ticks the frames and the
+phase move little, so the previous tick's S is an excellent start for Newton's method on the
+Riccati map (Kleinman 1968): the correction Δ solves the Lyapunov equation
+(A − GS)ᵀΔ + Δ(A − GS) = −Res(S). Written on the 45 unknowns of a symmetric 9×9 matrix, that
+equation is a 45×45 linear system; its inverse is kept and reused for later ticks (a chord,
+or simplified Newton, iteration: Kantorovich's theorem gives linear convergence at a rate
+‖L₀⁻¹(L(S) − L₀)‖, the relative change of the closed loop since the inverse was formed), and it
+is formed again at the current S whenever an iteration contracts by less than
+``refresh_rate`` (then the step is a true Newton step). Iterations stop when the correction is
+below ``rtol`` ‖S‖ (default 1e-13), far below the 1e-8 the law needs, so the answer is the
+Riccati solution to rounding, not an approximation of it. The answer is certified stabilizing
+by Lyapunov's theorem (S ≻ 0 and (A − GS)ᵀS + S(A − GS) = Res − Q − SGS ≺ 0, two Cholesky
+factorisations); if the iteration does not converge or the certificate fails, the tick falls
+back to :func:`compliant.linalg.solve_care`. The first tick (no previous S) uses
+:func:`~compliant.linalg.solve_care` too.
+
+This is a Riccati solve at every tick, warm-started — not a gain computed ahead. Gains can be
+computed ahead exactly only where Q does not change (static frames: the plan of
+:meth:`MinimalIntervention.plan`) or changes by a congruence the system commutes with: A, B and
+R are invariant under T = blockdiag(R₃, R₃, R₃) for a rotation R₃, so when both frames move by
+one rigid motion Q' = T Q Tᵀ and S' = T S Tᵀ exactly; frames that move relative to each other
+change Σ̂ in no such way, and need a solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import lapack
+
+from compliant import gaussian
+from compliant.checks import as_float_array, check_positive
+from compliant.gains.minimal_intervention import MinimalIntervention
+from compliant.linalg import solve_care
+from compliant.models.tpgmm import TPGMM
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+class OnlineReference:
+    """The online tick of :func:`frame_reference` + :meth:`MinimalIntervention.command`,
+    precomputed (see the module docstring for the algorithm and why it is exact).
+
+    Parameters
+    ----------
+    model : TPGMM
+        Fitted on the layout [t, x (d), ẋ (d), f (d)], D = 1 + 3d, P frames.
+    mi : MinimalIntervention
+        The gain law (its R, reg, ``feedforward`` and ``couple_force`` are used as they are).
+    h : float
+        Half-width of the central difference for ζ̄̇ [s], as in ``frame_reference``.
+    rtol : float
+        The Riccati iteration stops when ‖Δ‖_F ≤ rtol ‖S‖_F.
+    max_iter : int
+        Largest number of warm iterations per tick before falling back to ``solve_care``.
+    refresh_rate : float
+        Form the Lyapunov inverse again at the current S when an iteration shrinks the
+        correction by less than this factor (0 < refresh_rate < 1).
+
+    Attributes
+    ----------
+    S : ndarray, shape (3d, 3d) or None
+        Riccati solution of the last tick (the warm start of the next).
+    stats : dict
+        Counts of ``ticks``, warm ``iterations``, Lyapunov ``refreshes`` and cold ``solves``.
+    """
+
+    def __init__(
+        self,
+        model: TPGMM,
+        mi: MinimalIntervention,
+        h: float = 1e-3,
+        rtol: float = 1e-10,
+        max_iter: int = 8,
+        refresh_rate: float = 0.01,
+    ):
+        if not isinstance(model, TPGMM):
+            raise TypeError(f"model: expected a fitted TPGMM, got {type(model).__name__}")
+        model._check_fitted()
+        if not isinstance(mi, MinimalIntervention):
+            raise TypeError(f"mi: expected a MinimalIntervention, got {type(mi).__name__}")
+        d = mi.dim
+        if model.n_features_in_ != 1 + 3 * d:
+            raise ValueError(
+                f"model: expected {1 + 3 * d} features [t, x, ẋ, f] for mi.dim = {d}, got "
+                f"{model.n_features_in_}"
+            )
+        self.model, self.mi, self.d = model, mi, d
+        self.h = check_positive("h", h)
+        self._offsets = np.array([[0.0], [-self.h], [self.h]])
+        self._inv_2h = 1.0 / (2.0 * self.h)
+        self.rtol = check_positive("rtol", rtol)
+        self.max_iter = int(max_iter)
+        if not 0.0 < refresh_rate < 1.0:
+            raise ValueError(f"refresh_rate: expected a number in (0, 1), got {refresh_rate!r}")
+        self.refresh_rate = float(refresh_rate)
+        self._refresh2 = self.refresh_rate**2
+        self._precompute_model()
+        self._precompute_gains()
+        self.S = None
+        self._history = []
+        self._lu = None
+        self._frames = None
+        self.stats = {"ticks": 0, "iterations": 0, "refreshes": 0, "solves": 0}
+
+    # ------------------------------------------------------------------------ set up
+    def _precompute_model(self) -> None:
+        m = self.model
+        p, k, D = m.means_.shape
+        # Local precisions by Cholesky, as gaussian.product forms them.
+        inv_chol = gaussian.inverse_cholesky(gaussian.cholesky(m.covariances_, "covariances"))
+        lam = gaussian.symmetrize(np.swapaxes(inv_chol, -1, -2) @ inv_chol)  # (P, K, D, D)
+        self._lam = lam
+        self._eta = lam @ m.means_[..., None]  # (P, K, D, 1)
+        # The K products are solved as one block-diagonal (K·D) system in LAPACK's banded
+        # storage (bandwidth D − 1, no fill-in across blocks): one Cholesky call for all K.
+        n = k * D
+        r, c = np.tril_indices(D)
+        ab_row = np.tile(r - c, k)
+        ab_col = (np.arange(k)[:, None] * D + c[None]).ravel()
+        self._ab_shape = (D, n)
+        self._ab_index = (ab_row, ab_col)
+        self._lam_index = (np.repeat(np.arange(k), len(r)), np.tile(r, k), np.tile(c, k))
+        rhs = np.zeros((k, D, D + 1))
+        rhs[:, :, :D] = np.eye(D)
+        self._rhs = rhs.reshape(n, D + 1)
+        with np.errstate(divide="ignore"):
+            self._log_prior = np.log(m.priors_)
+        self._p, self._k, self._D = p, k, D
+        self._eye_D = np.eye(D)
+
+    def _precompute_gains(self) -> None:
+        mi, d = self.mi, self.d
+        n = 3 * d
+        self._A, self._B, self._R = mi.A, mi.B, mi.R
+        r_inv = 1.0 / np.diag(mi.R)
+        G = mi.B @ (r_inv[:, None] * mi.B.T)
+        if np.count_nonzero(G - np.diag(np.diag(G))):
+            raise ValueError("mi: expected B R⁻¹ Bᵀ diagonal (Eq. 3 with a diagonal R)")
+        self._g = np.diag(G).copy()  # G = B R⁻¹ Bᵀ is diagonal for Eq. 3
+        self._reg = np.diag(mi.reg)
+        self._block = np.ones((n, n))
+        if not mi.couple_force:
+            self._block[: 2 * d, 2 * d :] = 0.0
+            self._block[2 * d :, : 2 * d] = 0.0
+        self._r_u = mi.r_u
+        self._eye = np.eye(n)
+        # Symmetric vectorisation: x = the upper triangle of X (row-major). The Lyapunov
+        # operator L(X) = AcᵀX + XAc on it is an (n(n+1)/2)² matrix whose entries are entries
+        # of Ac: for X = E_kl + E_lk (E_kk if k = l), (AcᵀX + XAc)_ij = Ac_ki δ_lj + Ac_li δ_kj
+        # + δ_ik Ac_lj + δ_il Ac_kj (the second and fourth terms only for k < l).
+        iu = np.triu_indices(n)
+        self._iu = iu
+        pos = np.empty((n, n), dtype=int)
+        pos[iu] = np.arange(len(iu[0]))
+        pos[iu[1], iu[0]] = np.arange(len(iu[0]))
+        self._sym = pos  # X = x[pos]
+        i, j = iu[0][:, None], iu[1][:, None]
+        k, m = iu[0][None, :], iu[1][None, :]
+        off = k < m
+        pad = n * n  # index of a zero appended to Ac's entries
+        self._lyap_index = np.stack(
+            [
+                np.where(m == j, k * n + i, pad),
+                np.where(off & (k == j), m * n + i, pad),
+                np.where(i == k, m * n + j, pad),
+                np.where(off & (i == m), k * n + j, pad),
+            ]
+        )
+
+    # ------------------------------------------------------------------- reference
+    def _check_frames(self, A, b):
+        p, D = self._p, self._D
+        return as_float_array("A", A, shape=(p, D, D)), as_float_array("b", b, shape=(p, D))
+
+    def reference(self, A, b, phase: float):
+        """ζ̄, Σ̂ and ζ̄̇ at ``phase`` [s] for the frames ``A`` (P, D, D), ``b`` (P, D).
+
+        Equal to :func:`~compliant.gains.minimal_intervention.frame_reference` (``model``,
+        ``A``, ``b``, ``phase``, ``h``) to rounding.
+
+        Returns
+        -------
+        zeta_bar : ndarray, shape (3d,)
+        cov : ndarray, shape (3d, 3d)
+        dzeta_bar : ndarray, shape (3d,)
+            [x̄̇, central difference of [x̄̇, f̄] in φ with the frames held].
+        """
+        A, b = self._check_frames(A, b)
+        zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
+        return zeta_bar, 0.5 * (cov + cov.T), dzeta_bar
+
+    def _product(self, A):
+        """What Eq. 1 and GMR need of the frame matrices alone, formed again only when A
+        changes: the covariances Σ_k of the product, the conditionals' covariances Σ_k^{o|t},
+        the gate's constants, and the affine map from the frame origins b to the time means
+        μ_k^t, the conditionals' offsets μ_k^o − W_k μ_k^t and slopes W_k."""
+        key = A.tobytes()
+        if self._frames is not None and key == self._frames[0]:
+            return self._frames
+        p, k, D = self._p, self._k, self._D
+        try:
+            Ainv = np.linalg.inv(A)  # (P, D, D)
+        except np.linalg.LinAlgError:
+            raise ValueError("A: a frame matrix is singular") from None
+        M = np.swapaxes(Ainv, 1, 2)[:, None]  # A_j⁻ᵀ, (P, 1, D, D)
+        X = M @ self._lam  # A_j⁻ᵀ Λ_k^(j), (P, K, D, D)
+        lam = (X @ Ainv[:, None]).sum(axis=0)  # Λ_k, (K, D, D)
+        try:
+            cov = np.linalg.inv(0.5 * (lam + np.swapaxes(lam, 1, 2)))  # Σ_k
+        except np.linalg.LinAlgError:
+            raise ValueError("A: the product of Eq. 1 is singular for these frames") from None
+        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+        s_tt = cov[:, 0, 0]
+        s_ot = cov[:, 1:, 0]  # (K, 3d)
+        W = s_ot / s_tt[:, None]
+        cond = cov[:, 1:, 1:] - W[:, :, None] * s_ot[:, None, :]  # Σ_k^{o|t}
+        cond = 0.5 * (cond + np.swapaxes(cond, 1, 2))
+        # μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j): affine in b.
+        mu0 = (cov @ (M @ self._eta).sum(axis=0))[:, :, 0]  # (K, D)
+        Z = cov @ (X @ Ainv[:, None])  # ∂μ_k/∂b_j, (P, K, D, D)
+        Z = Z.transpose(1, 2, 0, 3).reshape(k, D, p * D)
+        n = D - 1
+        lin = np.zeros((k, 1 + 2 * n, p * D))
+        lin[:, 0] = Z[:, 0]
+        lin[:, 1 : 1 + n] = Z[:, 1:] - W[:, :, None] * Z[:, :1]
+        off = np.concatenate([mu0[:, :1], mu0[:, 1:] - W * mu0[:, :1], W], axis=1)
+        gate = self._log_prior - 0.5 * (np.log(s_tt) + _LOG_2PI)
+        self._frames = (
+            key,
+            lin.reshape(-1, p * D),
+            off.reshape(-1),
+            cond.reshape(k, -1),
+            gate,
+            -0.5 / s_tt,
+        )
+        return self._frames
+
+    def _reference(self, A, b, phase):
+        d, n = self.d, 3 * self.d
+        _, lin, off, cond, gate, neg_half_prec = self._product(A)
+        v = (lin @ b.reshape(-1) + off).reshape(self._k, 1 + 2 * n)
+        # GMR on t (dimension 0): a scalar gate per component, rank-one conditionals
+        # μ_k^{o|t} = base_k + W_k t.
+        times = phase + self._offsets  # [φ, φ − h, φ + h], (3, 1)
+        z = times - v[:, 0]  # (3, K)
+        log_w = neg_half_prec * (z * z) + gate
+        log_w -= log_w.max(axis=1, keepdims=True)
+        hw = np.exp(log_w)
+        hw /= hw.sum(axis=1, keepdims=True)
+        r = hw @ v[:, 1:]  # (3, 2·3d): Σ h base, Σ h W
+        mean = r[:, :n] + r[:, n:] * times  # (3, 3d)
+        h0 = hw[0]
+        dev = (v[:, 1 : 1 + n] + v[:, 1 + n :] * phase - mean[0]) * np.sqrt(h0)[:, None]
+        sigma = (h0 @ cond).reshape(n, n) + dev.T @ dev
+        rates = (mean[2, d:] - mean[1, d:]) * self._inv_2h
+        return mean[0], sigma, np.concatenate([mean[0, d : 2 * d], rates])
+
+    # ---------------------------------------------------------------------- gains
+    def _residual(self, S, Q):
+        AtS = self._A.T @ S
+        return AtS + AtS.T - (S * self._g) @ S + Q
+
+    def _refresh(self, S) -> None:
+        """LU factors of the symmetric Lyapunov operator at the closed loop A − GS."""
+        Ac = np.append((self._A - self._g[:, None] * S).ravel(), 0.0)
+        L = Ac[self._lyap_index].sum(axis=0)
+        lu, piv, info = lapack.dgetrf(L)
+        self._lu = None if info else (lu, piv)
+        self.stats["refreshes"] += 1
+
+    def riccati(self, Q) -> np.ndarray:
+        """Stabilizing solution S of Eq. 8 for the state cost ``Q`` (3d, 3d), warm-started from
+        the previous call (module docstring); the first call solves it cold."""
+        n = 3 * self.d
+        Q = as_float_array("Q", Q, shape=(n, n))
+        return self._riccati(Q, 1.0 / max(np.trace(np.linalg.inv(Q)), 1e-300))
+
+    def _riccati(self, Q, q_min):
+        """S for Q, of which ``q_min`` ≤ λ_min(Q) is a lower bound."""
+        S = self._warm(Q, q_min) if self._history else None
+        if S is None:
+            S = solve_care(self._A, self._B, Q, self._R)
+            self.stats["solves"] += 1
+            self._lu = None
+            self._history = []
+        self._history = [S, *self._history[:2]]
+        self.S = S
+        return S
+
+    def _predict(self):
+        """S extrapolated from the last ticks (a polynomial in the tick through them)."""
+        hist = self._history
+        if len(hist) == 3:
+            return 3.0 * (hist[0] - hist[1]) + hist[2]
+        if len(hist) == 2:
+            return 2.0 * hist[0] - hist[1]
+        return hist[0]
+
+    def _warm(self, Q, q_min):
+        S = self._predict()
+        iu, sym = self._iu, self._sym
+        if self._lu is None:
+            self._refresh(S)
+            if self._lu is None:
+                return None
+        tol2 = 0.5 * self.rtol**2 * np.einsum("ij,ij->", S, S)
+        last = np.inf
+        res = self._residual(S, Q)
+        for _ in range(self.max_iter):
+            x = lapack.dgetrs(*self._lu, res[iu])[0]  # −Δ on the upper triangle
+            step2 = x @ x  # ≥ ‖Δ‖_F² / 2
+            if not math.isfinite(step2):
+                return None
+            if step2 > self._refresh2 * last:
+                # Contracting too slowly: take a true Newton step from here instead.
+                self._refresh(S)
+                if self._lu is None:
+                    return None
+                x = lapack.dgetrs(*self._lu, res[iu])[0]
+                step2 = x @ x
+            S = S - x[sym]
+            self.stats["iterations"] += 1
+            res = self._residual(S, Q)
+            if step2 <= tol2:
+                return S if self._certified(S, res, q_min) else None
+            last = step2
+        return None
+
+    def _certified(self, S, res, q_min) -> bool:
+        # Lyapunov: S ≻ 0 and AcᵀS + SAc = Res − Q − SGS ≺ 0 ⇒ A − GS is Hurwitz; the
+        # second holds when ‖Res‖₂ ≤ ‖Res‖_F < q_min ≤ λ_min(Q) ≤ λ_min(Q + SGS).
+        if not np.sqrt(np.einsum("ij,ij->", res, res)) < q_min:
+            return False
+        return lapack.dpotrf(S)[1] == 0
+
+    def gains(self, cov):
+        """Q = (Σ̂ + reg)⁻¹ (the force block decoupled unless ``mi.couple_force``) and its
+        Riccati solution S, for a reference covariance ``cov`` (3d, 3d)."""
+        n = 3 * self.d
+        return self._gains(as_float_array("cov", cov, shape=(n, n)))
+
+    def _gains(self, cov):
+        c = (cov + self._reg) * self._block
+        _, Q, info = lapack.dposv(c, self._eye)
+        if info:
+            raise ValueError("cov: Σ̂ + reg is not positive definite")
+        Q = 0.5 * (Q + Q.T)
+        # λ_max(c) ≤ trace(c), so 1 / trace(c) ≤ λ_min(Q): the certificate's bound.
+        return Q, self._riccati(Q, 1.0 / np.trace(c))
+
+    # -------------------------------------------------------------------- command
+    def command(self, zeta, A, b, phase: float) -> np.ndarray:
+        """One tick: u of Eq. 7 [m/s²], (d,), for the measured ζ = [x, ẋ, f] (3d,), the frames
+        ``A`` (P, D, D), ``b`` (P, D) read now and the phase [s].
+
+        Equal to ``mi.command(zeta, *frame_reference(model, A, b, phase, h))`` to rounding.
+        """
+        d = self.d
+        zeta = as_float_array("zeta", zeta, shape=(3 * d,))
+        A, b = self._check_frames(A, b)
+        zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
+        _, S = self._gains(cov)
+        self.stats["ticks"] += 1
+        K = S[d : 2 * d] / self._r_u[:, None]  # (Rᵘ)⁻¹ B₁ᵀ S
+        u = K @ (zeta_bar - zeta)
+        if self.mi.feedforward:
+            # Eq. 9: (S G − Aᵀ) d = S (ζ̄̇ − A ζ̄).
+            rhs = S @ (dzeta_bar - self._A @ zeta_bar)
+            _, _, dvec, info = lapack.dgesv(S * self._g - self._A.T, rhs)
+            if info:
+                raise ValueError("the feed-forward system of Eq. 9 is singular")
+            u += dvec[d : 2 * d] / self._r_u
+        return u
+
+    def reset(self) -> None:
+        """Forget the warm start (the next tick solves Eq. 8 cold)."""
+        self.S = None
+        self._history = []
+        self._lu = None
+
+
+def _check_phase(phase) -> float:
+    try:
+        value = float(phase)
+    except (TypeError, ValueError):
+        raise TypeError(f"phase: expected a time in seconds, got {type(phase).__name__}") from None
+    if not np.isfinite(value):
+        raise ValueError(f"phase: expected a finite time [s], got {phase!r}")
+    return value

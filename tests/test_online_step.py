@@ -1,0 +1,212 @@
+"""OnlineReference: the online transport tick with the frames of now, exact against
+frame_reference + MinimalIntervention.command, and its warm-started Riccati solve."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from compliant.gains import OnlineReference
+from compliant.gains.minimal_intervention import MinimalIntervention, frame_reference
+from compliant.linalg import care_residual, solve_care
+from compliant.models import TPGMM
+from compliant.policies.transport import FIELDS, MI_FLOORS, frames_for
+from compliant.sim.transport import (
+    GOAL_BOX,
+    MAX_YAW,
+    START_BOX,
+    Pose,
+    TransportScene,
+    random_pose,
+    record_demonstrations,
+)
+
+SCENE = TransportScene(duration=4.0, t_grasp=1.0, t_lift=1.3, t_place=3.0, t_release=3.3)
+MI = MinimalIntervention(dim=3, r=0.01, r_v=2.4e-6, reg=MI_FLOORS, couple_force=False)
+
+
+@pytest.fixture(scope="module")
+def model():
+    demos = record_demonstrations(SCENE, 4, sample_every=20, random_state=3)[0]
+    X, lengths = demos.stack(FIELDS)
+    return TPGMM(n_components=6, reg=1e-5, random_state=0).fit(
+        X, *demos.stack_frames(FIELDS), lengths
+    )
+
+
+def _poses(rng):
+    return random_pose(rng, START_BOX, MAX_YAW), random_pose(rng, GOAL_BOX, MAX_YAW)
+
+
+def _zeta(rng):
+    return np.concatenate(
+        [rng.uniform(0.4, 0.7, 3), 0.2 * rng.standard_normal(3), 5 * rng.standard_normal(3)]
+    )
+
+
+def _reference_u(model, mi, zeta, A, b, phase):
+    return mi.command(zeta, *frame_reference(model, A, b, phase))
+
+
+def _relative(a, b):
+    return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+def test_reference_equals_frame_reference_for_random_frames_and_phases(model):
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        A, b = frames_for(*_poses(rng))
+        phase = rng.uniform(0.0, SCENE.duration)
+        for got, want in zip(
+            online.reference(A, b, phase), frame_reference(model, A, b, phase), strict=True
+        ):
+            assert _relative(got, want) < 1e-10
+
+
+def test_command_equals_the_reference_path_for_random_frames_and_phases(model):
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        A, b = frames_for(*_poses(rng))
+        phase, zeta = rng.uniform(0.0, SCENE.duration), _zeta(rng)
+        u = online.command(zeta, A, b, phase)
+        assert _relative(u, _reference_u(model, MI, zeta, A, b, phase)) < 1e-8
+
+
+def test_warm_ticks_along_moving_frames_match_the_reference_path_and_scipy(model):
+    # The goal slides 5 cm and turns 10° while the phase runs: frames moving relative to each
+    # other, every tick a warm Riccati solve.
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(2)
+    start, goal = _poses(rng)
+    zeta = _zeta(rng)
+    n = 400
+    for i in range(n):
+        moved = Pose(goal.position + [0.0, 0.05 * i / n, 0.0], goal.yaw + np.deg2rad(10) * i / n)
+        A, b = frames_for(start, moved)
+        phase = 0.8 + i * 1e-3
+        u = online.command(zeta, A, b, phase)
+        if i % 40 == 0 or i == n - 1:
+            assert _relative(u, _reference_u(model, MI, zeta, A, b, phase)) < 1e-8
+            Q, _ = MI._solve(frame_reference(model, A, b, phase)[1][None])
+            S_ref = scipy.linalg.solve_continuous_are(MI.A, MI.B, Q[0], MI.R)
+            assert _relative(online.S, S_ref) < 1e-8
+            K, K_ref = online.S[3:6], S_ref[3:6]  # (Rᵘ)⁻¹B₁ᵀS up to the common factor
+            assert _relative(K, K_ref) < 1e-8
+            assert care_residual(MI.A, MI.B, Q[0], MI.R, online.S) < 1e-10
+    assert online.stats["solves"] == 1  # only the first tick solved cold
+    assert online.stats["iterations"] < 4 * n
+
+
+def test_gains_of_the_previous_tick_would_fail_the_exactness_bound(model):
+    # What "no solve per tick" would command with frames that move relative to each other:
+    # the exactness bound of the tests above rejects it.
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(3)
+    start, goal = _poses(rng)
+    zeta = _zeta(rng)
+    online.command(zeta, *frames_for(start, goal), 1.5)
+    S_stale = online.S.copy()
+    A, b = frames_for(start, Pose(goal.position + [0.0, 0.01, 0.0], goal.yaw + 0.02))
+    zeta_bar, _, dzeta_bar = frame_reference(model, A, b, 1.5)
+    K_stale = S_stale[3:6] / MI.r_u[:, None]
+    u_stale = -(K_stale @ (zeta - zeta_bar))
+    dvec = np.linalg.solve(S_stale * online._g - MI.A.T, S_stale @ (dzeta_bar - MI.A @ zeta_bar))
+    u_stale += dvec[3:6] / MI.r_u
+    u_ref = _reference_u(model, MI, zeta, A, b, 1.5)
+    assert _relative(u_stale, u_ref) > 1e-6
+    assert _relative(online.command(zeta, A, b, 1.5), u_ref) < 1e-8
+
+
+def test_common_rigid_motion_of_both_frames_rotates_the_riccati_solution_exactly(model):
+    rng = np.random.default_rng(4)
+    start, goal = _poses(rng)
+    yaw, shift = 0.4, np.array([0.1, -0.2, 0.0])
+    R = Pose(np.zeros(3), yaw).rotation()
+
+    def moved(pose):
+        return Pose(R @ pose.position + shift, pose.yaw + yaw)
+
+    def riccati(s, g):
+        Q, _ = MI._solve(frame_reference(model, *frames_for(s, g), 1.7)[1][None])
+        return solve_care(MI.A, MI.B, Q[0], MI.R)
+
+    S = riccati(start, goal)
+    T = scipy.linalg.block_diag(R, R, R)
+    assert _relative(riccati(moved(start), moved(goal)), T @ S @ T.T) < 1e-9
+    # Only the goal moving: no such shortcut, the gains change.
+    assert _relative(riccati(start, moved(goal)), T @ S @ T.T) > 1e-3
+
+
+def test_cold_solve_takes_over_when_the_warm_iteration_does_not_converge(model):
+    online = OnlineReference(model, MI, max_iter=1)
+    rng = np.random.default_rng(5)
+    zeta = _zeta(rng)
+    for phase in (0.5, 2.5, 3.5):  # far apart: one warm iteration cannot converge
+        A, b = frames_for(*_poses(rng))
+        u = online.command(zeta, A, b, phase)
+        assert _relative(u, _reference_u(model, MI, zeta, A, b, phase)) < 1e-8
+    assert online.stats["solves"] == 3
+
+
+def test_certificate_refuses_a_riccati_solution_that_does_not_stabilise(model):
+    online = OnlineReference(model, MI)
+    A, b = frames_for(*_poses(np.random.default_rng(6)))
+    Q, _ = MI._solve(frame_reference(model, A, b, 2.0)[1][None])
+    Q = Q[0]
+    G = MI.B @ np.linalg.solve(MI.R, MI.B.T)
+    H = np.block([[MI.A, -G], [-Q, -MI.A.T]])
+    vals, vecs = np.linalg.eig(H)
+    n = len(Q)
+    for keep in (vals.real < 0, vals.real > 0):  # stable subspace, then the anti-stabilising
+        U = vecs[:, keep]
+        S = np.real(U[n:] @ np.linalg.inv(U[:n]))
+        S = 0.5 * (S + S.T)
+        res = online._residual(S, Q)
+        q_min = 1.0 / np.trace(np.linalg.inv(Q))
+        stable = bool(np.all(np.linalg.eigvals(MI.A - G @ S).real < 0))
+        assert online._certified(S, res, q_min) == stable
+    assert not stable  # the second solution solves Eq. 8 but destabilises
+
+
+def test_frames_that_do_not_change_reuse_the_product_without_changing_the_answer(model):
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(7)
+    A, b = frames_for(*_poses(rng))
+    first = online.reference(A, b, 1.0)
+    cached = online._frames
+    b2 = b.copy()
+    b2[1, 1:4] += 0.03  # the goal translates: A unchanged, the cached product is reused
+    again = online.reference(A, b2, 1.0)
+    assert online._frames is cached
+    for got, want in zip(again, frame_reference(model, A, b2, 1.0), strict=True):
+        assert _relative(got, want) < 1e-10
+    assert _relative(again[0], first[0]) > 1e-3
+
+
+def test_bad_arguments_name_what_was_expected(model):
+    online = OnlineReference(model, MI)
+    A, b = frames_for(*_poses(np.random.default_rng(8)))
+    zeta = np.zeros(9)
+    with pytest.raises(TypeError, match="model"):
+        OnlineReference(object(), MI)
+    with pytest.raises(TypeError, match="mi"):
+        OnlineReference(model, object())
+    with pytest.raises(ValueError, match="model: expected 7 features"):
+        OnlineReference(model, MinimalIntervention(dim=2))
+    with pytest.raises(ValueError, match="refresh_rate"):
+        OnlineReference(model, MI, refresh_rate=1.5)
+    with pytest.raises(ValueError, match="A: expected shape"):
+        online.command(zeta, A[:1], b, 1.0)
+    with pytest.raises(ValueError, match="b: expected shape"):
+        online.command(zeta, A, b[:, :4], 1.0)
+    with pytest.raises(ValueError, match="zeta"):
+        online.command(np.zeros(6), A, b, 1.0)
+    with pytest.raises(ValueError, match="phase"):
+        online.command(zeta, A, b, np.nan)
+    with pytest.raises(TypeError, match="phase"):
+        online.command(zeta, A, b, "now")
+    singular = A.copy()
+    singular[0] = 0.0
+    with pytest.raises(ValueError, match="A: a frame matrix is singular"):
+        online.command(zeta, singular, b, 1.0)
