@@ -801,6 +801,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_result(result, stage, _simulate_figures(result), run=_run_record(args, None))
     folder = Path(args.out) / result.name
     print(f"simulate: {time.perf_counter() - started:.1f} s, wrote {folder}")
+    if "timefree" in result.metrics:  # a transport skill: its two controllers side by side
+        from compliant.skills import transport_table
+
+        print(f"partner: {result.metrics['partner']['description']}")
+        print("\n".join(transport_table(result.metrics)))
     print("\n".join(result_lines(result)))
     print(f"{tally([result])}.")
     return 0 if result.all_claims_hold else 1

@@ -15,7 +15,10 @@ SEDS skills also on the Barrett WAM, :meth:`compliant.sim.MujocoArm.wam`):
   :func:`~compliant.data.synthetic.point_to_point_3d`) runs as it is.
 * **TP-GMM + minimal intervention** (report §1): :func:`run_tpgmm_on_arm`, a reproduction of
   the collaborative transport for given object poses through
-  :func:`compliant.sim.arm_reproductions.run_transport_on_arm`.
+  :func:`compliant.sim.arm_reproductions.run_transport_on_arm`, with a partner as
+  demonstrated or at its own pace, pausing or backing off; the same plan is run indexed by the
+  clock (the report's time-driven MI) and by the partner's phase (the skill that follows its
+  partner, :class:`~compliant.policies.transport.PartnerPhase`), side by side.
 
 Model files are read with :func:`load_model`, which dispatches on the file's ``kind`` and
 never unpickles (see :mod:`compliant.data.io`). The ``info`` dict a model file carries is
@@ -880,6 +883,28 @@ def _run_controller(model, scene, run: dict, make, quick: bool) -> tuple[dict, A
     return metrics, log, made[0] if made else None
 
 
+def transport_table(metrics: dict) -> list[str]:
+    """The two controllers of a :func:`run_tpgmm_on_arm` result side by side, as the lines
+    of a Markdown table: placement error [mm], carry peak force [N], phase delay [s], run
+    time [s], whether the run failed and why."""
+    lines = [
+        "| controller | placement error | carry peak force | phase delay | run time | failed |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, what in (("mi", "time-driven MI"), ("timefree", "follows its partner")):
+        run = metrics[key]
+        delay = run.get("phase_delay_s")
+        lines.append(
+            f"| `{key}` ({what}) | {run['placement_error_m'] * 1e3:.1f} mm | "
+            f"{run['carry_peak_force_N']:.1f} N | "
+            + ("— (the clock)" if delay is None else f"{delay:.2f} s")
+            + f" | {run['wall_time_s']:.1f} s | "
+            + ("yes: " + "; ".join(run["failure"]) if run["diverged"] else "no")
+            + " |"
+        )
+    return lines
+
+
 def _held(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``rows`` at ``index`` clipped to its last row: the reference a plan-indexed controller
     used at each tick (a plan's last step is held past its end)."""
@@ -1018,8 +1043,11 @@ def run_tpgmm_on_arm(
         + describe_partner(partner)
         + ". Two controllers on the same plan: "
         + "; ".join(f"`{k}`, {v}" for k, v in TRANSPORT_CONTROLLERS.items())
-        + "."
+        + ". The phase delay is how far the follower's phase fell behind the clock by the "
+        "end: the time it waited for its partner."
         + _failure_sentence(failure)
+        + "\n\n"
+        + "\n".join(transport_table(metrics))
     )
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
 

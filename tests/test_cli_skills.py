@@ -213,6 +213,12 @@ def test_following_a_slower_partner_presses_less_than_the_time_driven_mi(
     assert follower["phase_delay_s"] > 1.5  # it waited for the slower carry (2.4 s longer)
     text = capsys.readouterr().out
     assert "[holds] with a partner who departs from the demonstrations" in text
+    # Printed side by side, as in report.md.
+    assert "partner: carry 1.4× the demonstrated duration" in text
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    assert [row.split("`")[1] for row in rows] == ["mi", "timefree"]
+    assert f"| {follower['carry_peak_force_N']:.1f} N |" in rows[1]
+    assert "\n".join(rows) in (out / "simulate" / "report.md").read_text()
 
 
 def test_a_follower_that_keeps_the_clock_fails_the_partner_claim(
