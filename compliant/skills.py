@@ -905,6 +905,16 @@ def transport_table(metrics: dict) -> list[str]:
     return lines
 
 
+def _phase_ticks(phase: np.ndarray, dt: float, n: int) -> np.ndarray:
+    """The plan step a phase-indexed controller used at each of ``n`` ticks (its phase
+    before the tick, in steps of ``dt``; the last one held after a stop); the clock when no
+    phase was recorded."""
+    if not phase.size:
+        return np.arange(n)
+    ticks = np.round(np.concatenate([[0.0], phase[:-1]]) / dt).astype(int)
+    return np.concatenate([ticks, np.full(max(n - len(ticks), 0), ticks[-1])])[:n]
+
+
 def _held(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``rows`` at ``index`` clipped to its last row: the reference a plan-indexed controller
     used at each tick (a plan's last step is held past its end)."""
@@ -1027,13 +1037,11 @@ def run_tpgmm_on_arm(
     data = {"log": mi_log, "scene": scene, "start": start, "goal": goal}
     n = len(mi_log.t) if mi_log is not None else len(zeta_bar)
     data["zeta_bar"] = _held(zeta_bar, np.arange(n))
-    ticks = np.round(np.concatenate([[0.0], phase[:-1]]) / scene.dt).astype(int)
     n = len(tf_log.t) if tf_log is not None else len(zeta_bar)
-    used = np.concatenate([ticks, np.full(n - len(ticks), ticks[-1] if len(ticks) else 0)])
     data["timefree"] = {
         **{k: data[k] for k in ("scene", "start", "goal")},
         "log": tf_log,
-        "zeta_bar": _held(zeta_bar, used[:n]),
+        "zeta_bar": _held(zeta_bar, _phase_ticks(phase, scene.dt, n)),
         "phase": phase,
     }
     summary = (
