@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 from compliant.experiments.transport import (
+    PARTNER_VARIATIONS,
     _simulate_task,
     arm_claim,
     failure_claim,
+    partner_claims,
     run_transport,
     tradeoff,
     tradeoff_claim,
@@ -160,7 +162,7 @@ def test_metrics_json_has_the_physical_force_keys_per_controller(result, tmp_pat
         assert isinstance(point["stiffness"], float)
     for body in ("robot", "partner"):
         assert set(metrics["mi"]["forces"][body]) == {"grasp", "carry", "place"}
-    for stem in ("fig1_paths", "fig2_gains", "grasp_forces", "tradeoff"):
+    for stem in ("fig1_paths", "fig2_gains", "grasp_forces", "tradeoff", "partner_pause"):
         assert (folder / f"{stem}.png").stat().st_size > 10_000
     assert "| claim | measured | holds |" in (folder / "report.md").read_text()
 
@@ -176,6 +178,41 @@ def test_time_driven_mi_is_scored_with_partners_who_do_not_follow_the_script(res
     assert slow["carry_peak_force_N"] > 2 * nominal["carry_peak_force_N"]
     assert slow["placement_error_m"] > 10 * nominal["placement_error_m"]
     assert nominal["placement_error_m"] == pytest.approx(result.metrics["mi"]["placement_error_m"])
+
+
+def test_both_controllers_are_scored_with_every_partner_in_both_worlds(result):
+    for partner in (result.metrics["partner"], result.metrics["arm"]["partner"]):
+        assert set(partner) == set(PARTNER_VARIATIONS)
+        for row in partner.values():
+            assert set(row) == {"mi", "time_free"}
+            for scores in row.values():
+                for key in FORCE_KEYS[:2] + ("diverged",):
+                    assert key in scores
+
+
+def test_partner_claims_fail_for_the_time_driven_mi_in_the_time_free_place(result):
+    """The claims on the partner hold for the skill that follows it and fail for the clock."""
+    for partner in (result.metrics["partner"], result.metrics["arm"]["partner"]):
+        assert all(c.holds for c in partner_claims(partner, "here"))
+        clock = {name: {"mi": row["mi"], "time_free": row["mi"]} for name, row in partner.items()}
+        own_pace, halves, placed = partner_claims(clock, "here")
+        assert not own_pace.holds and not halves.holds and not placed.holds
+
+
+def test_partner_claims_are_void_when_a_time_free_run_failed(result):
+    partner = {name: dict(row) for name, row in result.metrics["partner"].items()}
+    partner["back_0.05"]["time_free"] = {**partner["back_0.05"]["time_free"], "diverged": True}
+    assert not any(c.holds for c in partner_claims(partner, "here"))
+
+
+def test_the_time_free_phase_waits_for_a_pausing_partner_and_the_clock_does_not(result):
+    scene, run = result.data["scene"], result.data["runs"][0]
+    log = run["logs"]["partner:pause_2:time_free"]
+    mid = scene.t_lift + 0.5 * (scene.t_place - scene.t_lift)
+    during = (log.t >= mid + 0.3) & (log.t <= mid + 1.7)  # the partner is at rest
+    waited = np.ptp(log.phase[during[: log.steps]])
+    assert waited < 0.2  # s of the demonstrations, while 1.4 s of the clock passed
+    assert log.phase[log.steps - 1] > scene.t_place  # and went on when the partner did
 
 
 def test_online_command_with_moving_target_frame_follows_the_frame(result):

@@ -9,9 +9,11 @@ from compliant.policies.transport import (
     FIELDS,
     MI_FLOORS,
     STATE_FIELDS,
+    PartnerPhase,
     TransportSkill,
     frames_for,
     mi_controller,
+    partner_controller,
     reference,
 )
 from compliant.sim.transport import (
@@ -53,6 +55,30 @@ def test_time_driven_skill_commands_what_the_batched_plan_commands(demos, poses)
         u = skill.step(zeta)
         if i % 500 == 0 or i >= len(zeta_bar):
             np.testing.assert_allclose(u, control(i, zeta[:3], zeta[3:6], zeta[6:]), atol=1e-9)
+
+
+def test_partner_skill_commands_what_the_phase_indexed_plan_commands(demos, poses):
+    """TransportSkill with a PartnerPhase and partner_controller on the same plan agree tick
+    by tick, with forces that slow, stop and speed up the phase."""
+    X, lengths = demos.stack(FIELDS)
+    A, b = demos.stack_frames(FIELDS)
+    model = TPGMM(n_components=5, reg=1e-5, random_state=0).fit(X, A, b, lengths)
+    start, goal = poses
+    zeta_bar, cov = reference(model, SCENE, start, goal)
+    control = partner_controller(MI.plan(zeta_bar, cov, SCENE.dt), PartnerPhase(SCENE.dt))
+    skill = TransportSkill(
+        model, MI, dt=SCENE.dt, horizon=SCENE.duration, phase=PartnerPhase(SCENE.dt)
+    )
+    skill.reset(*frames_for(start, goal))
+    rng = np.random.default_rng(1)
+    for i in range(len(zeta_bar)):
+        zeta = zeta_bar[min(i, len(zeta_bar) - 1)] + 0.01 * rng.standard_normal(9)
+        zeta[6:] += 8.0 * np.sin(i / 300) * rng.standard_normal(3)
+        np.testing.assert_allclose(
+            skill.step(zeta), control(i, zeta[:3], zeta[3:6], zeta[6:]), atol=1e-9
+        )
+    assert skill.phase.phase == pytest.approx(control.phases[-1])
+    assert min(control.rates) == 0.0 and max(control.rates) == 2.0  # stopped and caught up
 
 
 @pytest.fixture(scope="module")

@@ -33,8 +33,10 @@ from compliant.models import TPGMM
 from compliant.policies.transport import (
     FIELDS,
     MI_FLOORS,
+    PartnerPhase,
     impedance_controller,
     mi_controller,
+    partner_controller,
     reference,
 )
 from compliant.progress import progress
@@ -65,6 +67,18 @@ PARTNER_VARIATIONS = {
     "pause_2": {"pause": 2.0},
     "back_0.05": {"back": 0.05},
 }
+
+#: The controllers run with every partner: the report's time-driven MI, and the same plan
+#: indexed by the partner's phase (:class:`~compliant.policies.transport.PartnerPhase`).
+PARTNER_CONTROLLERS = ("mi", "time_free")
+#: Partner variations where the time-free skill must at least halve the time-driven MI's carry
+#: peak force (the partners the clock cannot wait for), and the bound on its own carry peak
+#: force at every variation relative to its own at the demonstrated pace.
+OUTPACED = ("pace_1.4", "pause_2")
+OWN_PACE_RATIO = 1.5
+#: Reproductions of each partner variation on the arm (the first ones; the arm runs cost
+#: ~2 s each).
+ARM_PARTNER_REPRODUCTIONS = {True: 1, False: 3}
 
 #: The arm claim's bound on the robot handle's placement error [m]: the spread of the grip
 #: offsets with which the teacher's hand closed on the handle in the demonstrations is ~1 cm.
@@ -185,6 +199,62 @@ def arm_claim(arm: dict) -> Claim:
     )
 
 
+def partner_claims(partner: dict, where: str) -> list[Claim]:
+    """The claims on the partner who does not follow the script (issue 12).
+
+    ``partner[variation][controller]`` as :func:`aggregate` gives them, for the variations of
+    :data:`PARTNER_VARIATIONS` and the controllers of :data:`PARTNER_CONTROLLERS`; ``where``
+    names the world ("task space", "LWR4+"). Three claims on the time-free skill: its carry
+    peak force at every variation is at most :data:`OWN_PACE_RATIO` × its own at pace 1.0;
+    at the variations of :data:`OUTPACED` at most half the time-driven MI's; it places the
+    robot's handle within :data:`ARM_PLACEMENT_TOLERANCE` at every variation and no run fails.
+    A failed run voids the force claims (its force is not a measurement).
+    """
+    free = {name: partner[name]["time_free"] for name in PARTNER_VARIATIONS}
+    failed = [name for name, p in free.items() if p["diverged"]]
+    own = free["pace_1.0"]["carry_peak_force_N"]
+    ratios = {name: p["carry_peak_force_N"] / own for name, p in free.items()}
+    halves = {
+        name: free[name]["carry_peak_force_N"] / partner[name]["mi"]["carry_peak_force_N"]
+        for name in OUTPACED
+    }
+    worst = {name: p["worst"]["placement_error_m"] for name, p in free.items()}
+    note = f"; failed: {', '.join(failed)}" if failed else ""
+    return [
+        Claim(
+            f"{where}: the time-free skill's carry peak force at every partner variation (pace "
+            f"0.7, 1.0, 1.4; a 2 s pause; a 5 cm back-off) is at most {OWN_PACE_RATIO:g}× its "
+            "own at the demonstrated pace",
+            ", ".join(f"{n} {r:.2f}×" for n, r in ratios.items()) + note,
+            not failed and max(ratios.values()) <= OWN_PACE_RATIO,
+        ),
+        Claim(
+            f"{where}: with a partner the clock cannot wait for ({', '.join(OUTPACED)}) the "
+            "time-free skill's carry peak force is at most half the time-driven MI's",
+            ", ".join(
+                f"{n} {free[n]['carry_peak_force_N']:.1f} N vs "
+                f"{partner[n]['mi']['carry_peak_force_N']:.1f} N ({h:.2f})"
+                for n, h in halves.items()
+            )
+            + note
+            + "".join(
+                f"; the time-driven MI failed at {n}"
+                for n in OUTPACED
+                if partner[n]["mi"]["diverged"]
+            ),
+            not failed
+            and bool(np.all(np.isfinite(list(halves.values()))))
+            and max(halves.values()) <= 0.5,
+        ),
+        Claim(
+            f"{where}: with every partner variation the time-free skill places the robot's "
+            f"handle within {ARM_PLACEMENT_TOLERANCE * 1e3:g} mm of its target and no run fails",
+            "worst " + ", ".join(f"{n} {w * 1e3:.1f} mm" for n, w in worst.items()) + note,
+            not failed and max(worst.values()) <= ARM_PLACEMENT_TOLERANCE,
+        ),
+    ]
+
+
 def sweep_stiffnesses(plans: list[MIPlan], n: int) -> np.ndarray:
     """``n`` stiffnesses [1/s²], log-spaced from the smallest to the largest eigenvalue of the
     symmetric part of K^P over all steps of all ``plans``."""
@@ -196,14 +266,39 @@ def sweep_stiffnesses(plans: list[MIPlan], n: int) -> np.ndarray:
 
 def _simulate_task(task) -> TransportLog:
     """One run of the task-space world; ``task`` = (scene, start, goal, controller, ζ̄,
-    partner) with the controller an :class:`MIPlan` or a constant stiffness [1/s²] (module
-    level, so that a process pool can run it)."""
+    partner) with the controller an :class:`MIPlan` (time-driven MI), ``("time_free",
+    plan)`` (the plan indexed by the partner's phase, recorded in ``log.phase``) or a constant
+    stiffness [1/s²] (module level, so that a process pool can run it)."""
     scene, start, goal, spec, zeta_bar, partner = task
     if isinstance(spec, MIPlan):
         control = mi_controller(spec)
+    elif isinstance(spec, tuple):
+        control = partner_controller(spec[1], PartnerPhase(scene.dt))
     else:
         control = impedance_controller(spec, zeta_bar, scene.dt)
-    return simulate(scene, start, goal, control, partner)
+    log = simulate(scene, start, goal, control, partner)
+    if isinstance(spec, tuple):
+        log.phase = np.asarray(control.phases)
+    return log
+
+
+def arm_partners(model: TPGMM, scene: TransportScene, runs: list[dict], r_v: float) -> dict:
+    """Every partner variation on the LWR4+ for both controllers of
+    :data:`PARTNER_CONTROLLERS`: ``{variation: {controller: scores}}`` (aggregates of
+    :func:`run_transport_on_arm` over ``runs``)."""
+    controllers = {
+        "mi": mi_controller,
+        "time_free": lambda plan: partner_controller(plan, PartnerPhase(scene.dt)),
+    }
+    return {
+        name: {
+            who: run_transport_on_arm(
+                model, scene, runs, r_v=r_v, controller=controllers[who], partner_change=change
+            )
+            for who in PARTNER_CONTROLLERS
+        }
+        for name, change in progress(list(PARTNER_VARIATIONS.items()), "arm partners")
+    }
 
 
 def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> ExperimentResult:
@@ -231,8 +326,10 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         (:func:`tradeoff` of MI against the sweep), ``coupled`` (Eq. 5 with the full
         covariance, every reproduction: the same scores, ``failed_reproductions``,
         ``kf_max_eigenvalue``), ``gain_variability_correlation``,
-        ``care_residual_max``, ``plan_us_per_step``, ``arm``, ``partner`` (per variation of
-        :data:`PARTNER_VARIATIONS`, ``{"mi": scores}``: the time-driven MI with that partner).
+        ``care_residual_max``, ``plan_us_per_step``, ``arm`` (its ``partner`` as below, on
+        the arm), ``partner`` (per variation of :data:`PARTNER_VARIATIONS`, ``{"mi":
+        scores, "time_free": scores}``: the time-driven MI and the plan indexed by the
+        partner's phase, with that partner).
     """
     cfg = TransportSettings.quick() if quick else TransportSettings()
     rng = np.random.default_rng(random_state)
@@ -277,21 +374,22 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         for name, spec in specs.items():
             tasks.append((scene, run["start"], run["goal"], spec, run["zeta_bar"], partner))
             keys.append((n, name))
-        # The time-driven MI with partners who do not follow the script (its limit, §1.3).
+        # Partners who do not follow the script: the time-driven MI (its clock is the limit
+        # of §1.3) and the same plan indexed by the partner's phase.
         for name, change in PARTNER_VARIATIONS.items():
-            if change:  # the partner as it is: that is the "mi" run, not run twice
-                varied = replace(partner, **change)
-                tasks.append(
-                    (scene, run["start"], run["goal"], run["plan"], run["zeta_bar"], varied)
-                )
-                keys.append((n, f"partner:{name}"))
+            varied = replace(partner, **change)
+            for who, spec in (("mi", run["plan"]), ("time_free", ("time_free", run["plan"]))):
+                if who == "mi" and not change:
+                    continue  # the partner as it is: that is the "mi" run, not run twice
+                tasks.append((scene, run["start"], run["goal"], spec, run["zeta_bar"], varied))
+                keys.append((n, f"partner:{name}:{who}"))
     logs = list(map_fn(_simulate_task, progress(tasks, "transport runs")))
     for (n, name), log in zip(keys, logs, strict=True):
         runs[n].setdefault("logs", {})[name] = log
     for run in runs:
         for name, change in PARTNER_VARIATIONS.items():
             if not change:
-                run["logs"][f"partner:{name}"] = run["logs"]["mi"]
+                run["logs"][f"partner:{name}:mi"] = run["logs"]["mi"]
         run["scores"] = {
             k: score_transport(v, scene, run["goal"], run["zeta_bar"])
             for k, v in run["logs"].items()
@@ -299,7 +397,10 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
 
     metrics = {"mi": aggregate([r["scores"]["mi"] for r in runs])}
     metrics["partner"] = {
-        name: {"mi": aggregate([r["scores"][f"partner:{name}"] for r in runs])}
+        name: {
+            who: aggregate([r["scores"][f"partner:{name}:{who}"] for r in runs])
+            for who in PARTNER_CONTROLLERS
+        }
         for name in PARTNER_VARIATIONS
     }
     metrics["mi"]["per_reproduction"] = [r["scores"]["mi"] for r in runs]
@@ -350,10 +451,13 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
     # The same reproductions with the simulated LWR4+ as the robot (report §1.3 on an arm).
     metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick, r_v=r_v)
     arm = metrics["arm"]
+    arm["partner"] = arm_partners(model, scene, runs[: ARM_PARTNER_REPRODUCTIONS[quick]], r_v)
     claims = [
         tradeoff_claim(metrics["mi"], metrics["sweep"]),
         failure_claim(metrics["mi"], len(runs)),
         arm_claim(arm),
+        *partner_claims(metrics["partner"], "Task space"),
+        *partner_claims(arm["partner"], "LWR4+"),
     ]
     checks = [
         Claim(
@@ -401,17 +505,26 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         "table and f comes from the wrist F/T sensor."
     )
 
-    def partner_result(name: str) -> str:
-        p = metrics["partner"][name]["mi"]
-        text = f"{p['placement_error_m'] * 1e3:.1f} mm, {p['carry_peak_force_N']:.1f} N"
-        return text + (" (failed: " + "; ".join(p["failure"]) + ")" if p["diverged"] else "")
+    def partner_row(partner: dict, name: str) -> str:
+        def one(p):
+            text = f"{p['placement_error_m'] * 1e3:.1f} mm / {p['carry_peak_force_N']:.1f} N"
+            return text + (" (failed)" if p["diverged"] else "")
+
+        row = partner[name]
+        return f"{name} {one(row['mi'])} vs {one(row['time_free'])}"
 
     summary += (
-        " With partners who do not follow the script the time-driven MI (its clock is the "
-        "report's stated limit) places the handle / peaks in the carry at: "
-        + "; ".join(f"{name} {partner_result(name)}" for name in PARTNER_VARIATIONS)
-        + " (metrics partner.<variation>.mi; no claim yet: the time-free skill that should "
-        "do better is unfinished)."
+        " Partners who do not follow the script (pace = the carry's duration relative to the "
+        "demonstrations, a 2 s pause at mid-carry, a 5 cm back-off along the path): the "
+        "time-driven MI, whose clock is the limit the report names in §1.3, against the same "
+        "plan indexed by the partner's phase (time-free: the phase advances at a rate set by "
+        "the force along the path that the demonstrations did not predict, F₀ = "
+        f"{PartnerPhase(scene.dt).push_scale:g} N stops it). Handle placement error / carry "
+        "peak force, time-driven vs time-free, task space: "
+        + "; ".join(partner_row(metrics["partner"], n) for n in PARTNER_VARIATIONS)
+        + f"; LWR4+ ({len(runs[: ARM_PARTNER_REPRODUCTIONS[quick]])} reproduction(s)): "
+        + "; ".join(partner_row(arm["partner"], n) for n in PARTNER_VARIATIONS)
+        + "."
     )
     return ExperimentResult(
         "transport",
@@ -424,6 +537,7 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
             "runs": runs,
             "scene": scene,
             "model": model,
+            "partner_variations": PARTNER_VARIATIONS,
         },
         summary=summary,
     )

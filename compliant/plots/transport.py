@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import matplotlib.pyplot as plt
 import numpy as np
 
 from compliant.results import ExperimentResult
-from compliant.sim.transport import handle_points
+from compliant.sim.transport import carry_progress, handle_points, min_jerk
 
 _COLORS = {"mi": "C0", "coupled": "C7"}
 
@@ -148,6 +150,56 @@ def figure_tradeoff(result: ExperimentResult):
     return fig
 
 
+def _partner_phase(scene, start, goal, variation) -> np.ndarray:
+    """The partner's own phase during its carry, in seconds of the demonstrations: the
+    demonstrated time at which the nominal carry had the progress the partner's has now
+    (NaN outside the carry)."""
+    s = carry_progress(scene, start, goal, variation)
+    u = np.linspace(0.0, 1.0, 2001)
+    phase = scene.t_lift + (scene.t_place - scene.t_lift) * np.interp(s, min_jerk(u), u)
+    return np.where((s > 0.001) & (s < 0.999), phase, np.nan)
+
+
+def figure_pause(result: ExperimentResult, index: int = 0, variation: str = "pause_2"):
+    """Force at the robot's grasp and the phase over time, both controllers, with a partner
+    who pauses at mid-carry: the clock runs on, the partner's phase waits."""
+    run, scene = result.data["runs"][index], result.data["scene"]
+    change = result.data["partner_variations"][variation]
+    partner = replace(run["partner"], **change)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    shown = (
+        ("mi", "time-driven MI (the clock)", "C3"),
+        ("time_free", "time-free (phase from the partner's force)", "C0"),
+    )
+    for who, label, color in shown:
+        log = run["logs"][f"partner:{variation}:{who}"]
+        n = log.steps
+        label += " (failed)" if log.diverged else ""
+        top.plot(log.t[:n], np.linalg.norm(log.f[:n], axis=1), color=color, lw=1, label=label)
+        phase = np.minimum(log.t[:n], scene.duration) if log.phase is None else log.phase[:n]
+        bottom.plot(log.t[:n], phase, color=color, lw=1.2, label=label)
+    t = log.timing.times
+    bottom.plot(
+        t,
+        _partner_phase(scene, run["start"], run["goal"], partner),
+        "k--",
+        lw=0.9,
+        label="the partner's progress",
+    )
+    mid = scene.t_lift + 0.5 * (scene.t_place - scene.t_lift) * partner.time_scale
+    for ax in (top, bottom):
+        ax.axvspan(mid, mid + partner.pause, color="0.9", lw=0)
+    top.set(
+        ylabel="‖f‖ at the robot's grasp [N]",
+        title=f"A partner who pauses {partner.pause:g} s at mid-carry (shaded)",
+    )
+    bottom.set(xlabel="t [s]", ylabel="phase [s of the demonstrations]")
+    top.legend(fontsize=8)
+    bottom.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def figures(result: ExperimentResult) -> dict:
     """All figures of the transport experiment, keyed by file stem."""
     return {
@@ -155,4 +207,5 @@ def figures(result: ExperimentResult) -> dict:
         "fig2_gains": figure_gains(result),
         "grasp_forces": figure_forces(result),
         "tradeoff": figure_tradeoff(result),
+        "partner_pause": figure_pause(result),
     }

@@ -63,14 +63,18 @@ class PartnerPhase:
     minimal-intervention gains at φ are those the time-driven plan has at t = φ. Each tick φ
     advances by ρ·dt, with the rate
 
-        ρ = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min, else ρ = 1,
+        ρ = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min and
+                                                          ‖f‖ > f_c, else ρ = 1,
 
     τ̂ = x̄̇/‖x̄̇‖ the direction the reference moves in and f − f̄ the force at the grasp that the
     demonstrations did not predict. A partner who lags holds the object back: that force points
     against the motion and the phase slows (it stops at −F₀ along τ̂ and waits for the
     partner); a partner ahead pulls and the phase catches up, up to ρ_max. Where the reference
     does not move (the reach before the grasp, the rest after the placement) nobody but the
-    robot moves the phase, and it runs at the demonstrated pace.
+    robot moves the phase, and it runs at the demonstrated pace. Nor can the partner move it
+    while the robot feels no force at all (‖f‖ ≤ f_c: it holds nothing): a reference that
+    expects a contact that has not happened yet (GMR blending the grasp into the reach, seen
+    for an extrapolated pose) would otherwise stop the phase before the grasp, for ever.
 
     Why the force and not the HSMM's emission on [x, ẋ, f]: the robot tracks its own
     reference, so its position and velocity confirm whatever phase it believes (measured: the
@@ -92,6 +96,9 @@ class PartnerPhase:
         by the impedance at the phase it stopped at, never followed back.
     min_speed : float
         v_min [m/s]: below this reference speed the path has no direction to push along.
+    contact_force : float
+        f_c [N]: below this sensed force the robot holds nothing (10× the force sensor's noise
+        of the simulated world).
 
     References
     ----------
@@ -104,7 +111,12 @@ class PartnerPhase:
     """
 
     def __init__(
-        self, dt: float, push_scale: float = 5.0, rate_bounds=(0.0, 2.0), min_speed: float = 0.02
+        self,
+        dt: float,
+        push_scale: float = 5.0,
+        rate_bounds=(0.0, 2.0),
+        min_speed: float = 0.02,
+        contact_force: float = 2.0,
     ):
         self.dt = check_positive("dt", dt)
         self.push_scale = check_positive("push_scale", push_scale)
@@ -113,6 +125,7 @@ class PartnerPhase:
             raise ValueError(f"rate_bounds: expected 0 ≤ ρ_min < 1 < ρ_max, got {rate_bounds!r}")
         self.rate_bounds = (lo, hi)
         self.min_speed = check_positive("min_speed", min_speed)
+        self.contact_force = check_positive("contact_force", contact_force)
         self.reset()
 
     def reset(self) -> None:
@@ -124,7 +137,7 @@ class PartnerPhase:
         v = zeta_bar[3:6]
         speed = float(np.sqrt(v @ v))
         self.rate = 1.0
-        if speed > self.min_speed:
+        if speed > self.min_speed and float(f @ f) > self.contact_force**2:
             push = float((f - zeta_bar[6:9]) @ v) / speed
             self.rate = min(
                 max(1.0 + push / self.push_scale, self.rate_bounds[0]), self.rate_bounds[1]
@@ -191,17 +204,24 @@ class TransportSkill:
       blended closed loop is checked Hurwitz over activations sampled on the simplex
       (``tests/test_transport_skill.py``).
 
-      **Not working yet** (issue 12): closing the loop on the robot's own ζ does not complete
-      the transport on the task-space world. With the full [x, ẋ, f] emission the phase
-      stalls in the first state (the robot tracks that state's mean, so its own observation
-      keeps confirming it); with the force alone (``emission_dims=[6, 7, 8]``) it skips to the
-      final state (f = 0 fits the reach as well as the retreat). The time-driven path below is
-      the one the experiments use.
-    - :class:`~compliant.models.TPGMM` over [t, x, ẋ, f] (time-driven, the report's method):
-      the plan of :meth:`MinimalIntervention.plan` on the GMR reference for the frames of the
-      start, indexed by the tick (its clock), its last step held past its end. Frames passed to
-      :meth:`step` are followed online (product of Eq. 1, GMR and one Riccati solve at that
-      tick, :func:`~compliant.gains.minimal_intervention.frame_reference`).
+      **Does not follow a partner** (measured, issue 12): closing the loop on the robot's
+      own ζ does not complete the transport on the task-space world. With the full [x, ẋ, f]
+      emission the phase stalls in the first state (the robot tracks that state's mean, so its
+      own observation keeps confirming it); with the force alone (``emission_dims=[6, 7, 8]``)
+      it skips to the final state (f = 0 fits the reach as well as the retreat); with the
+      durations alone (``emission_weight=0``) it is a clock, and the blend of K = 12 state
+      means places the handle 46 mm off. The time-free skill that works is the next one.
+    - :class:`~compliant.models.TPGMM` over [t, x, ẋ, f] with a :class:`PartnerPhase`
+      (time-free: follows the partner). The plan below indexed by the phase the partner's
+      force sets instead of by the tick; no Riccati solve per tick with static frames.
+    - :class:`~compliant.models.TPGMM` over [t, x, ẋ, f] without one (time-driven, the
+      report's method): the plan of :meth:`MinimalIntervention.plan` on the GMR reference for
+      the frames of the start, indexed by the tick (its clock), its last step held past its
+      end.
+
+    With either TP-GMM skill, frames passed to :meth:`step` are followed online (product of
+    Eq. 1, GMR at the tick's time or phase and one Riccati solve at that tick,
+    :func:`~compliant.gains.minimal_intervention.frame_reference`).
 
     Parameters
     ----------
@@ -211,19 +231,34 @@ class TransportSkill:
     dt : float
         Control tick [s] (1 kHz: 0.001).
     horizon : float
-        Time-driven models: length of the plan solved at :meth:`reset` [s].
+        TP-GMM skills: length of the plan solved at :meth:`reset` [s].
     emission_dims : sequence of int, optional
-        Time-free models: the features of ζ the filter's emission uses (all by default).
+        TP-HSMM skills: the features of ζ the filter's emission uses (all by default).
+    phase : PartnerPhase, optional
+        TP-GMM skills: follow the partner with this phase (its ``dt`` must be ``dt``).
     """
 
-    def __init__(self, model, mi, dt: float = 0.001, horizon: float = 10.0, emission_dims=None):
+    def __init__(
+        self,
+        model,
+        mi,
+        dt: float = 0.001,
+        horizon: float = 10.0,
+        emission_dims=None,
+        phase: PartnerPhase | None = None,
+    ):
         self.model, self.mi = model, mi
         self.emission_dims = emission_dims
+        self.phase = phase
         self.dt = check_positive("dt", dt)
         self.horizon = check_positive("horizon", horizon)
         self.time_free = isinstance(model, TPHSMM)
         if not (self.time_free or isinstance(model, TPGMM)):
             raise TypeError(f"model: expected a fitted TPHSMM or TPGMM, got {type(model).__name__}")
+        if phase is not None and (self.time_free or not isinstance(phase, PartnerPhase)):
+            raise TypeError("phase: expected a PartnerPhase, for a TPGMM model only")
+        if phase is not None and abs(phase.dt - self.dt) > 1e-12:
+            raise ValueError(f"phase: its dt {phase.dt} s must be the skill's dt {self.dt} s")
         d = 9 if self.time_free else 10
         if getattr(model, "n_features_in_", d) != d:
             raise ValueError(
@@ -255,6 +290,8 @@ class TransportSkill:
             self.plan = self.mi.plan(zeta_bar, cov, self.dt)
             self._K = self.plan.K  # (T, 3, 9), formed once
             self.moved = False
+            if self.phase is not None:
+                self.phase.reset()
 
     def _state_gains(self) -> None:
         gmm = self.model.product(self.A, self.b)
@@ -285,11 +322,18 @@ class TransportSkill:
             h = self.h
             K = np.tensordot(h, self.gains, axes=1)
             return -(K @ (zeta - h @ self.means)) + h @ self.u_ff
+        last = len(self._K) - 1
+        if self.phase is not None:
+            i = min(round(self.phase.phase / self.dt), last)
         if moved or self.moved:
             self.moved = True
-            ref = frame_reference(
-                self.model, self.A, self.b, min(i, len(self.plan.K) - 1) * self.dt
-            )
-            return self.mi.command(zeta, *ref)
-        i = min(i, len(self._K) - 1)
-        return -(self._K[i] @ (zeta - self.plan.zeta_bar[i])) + self.plan.u_ff[i]
+            ref = frame_reference(self.model, self.A, self.b, min(i, last) * self.dt)
+            u = self.mi.command(zeta, *ref)
+            row = ref[0]
+        else:
+            i = min(i, last)
+            u = -(self._K[i] @ (zeta - self.plan.zeta_bar[i])) + self.plan.u_ff[i]
+            row = self.plan.zeta_bar[i]
+        if self.phase is not None:
+            self.phase.advance(zeta[6:9], row)
+        return u

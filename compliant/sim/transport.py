@@ -269,7 +269,9 @@ class TransportLog:
     not; diverged : ``bool(failure)``; steps : rows recorded. A run that left a 10 m box or
     became non-finite was stopped there: ``steps < T`` and the rows after it stay zero.
     timing : the scene with the times of this run (:func:`timeline`; the partner's pace,
-    pause or back-off move the placement and the release).
+    pause or back-off move the placement and the release). phase : (steps,) [s], the
+    controller's phase at each step when it has one (a skill that follows its partner), else
+    None.
     """
 
     t: np.ndarray
@@ -286,6 +288,7 @@ class TransportLog:
     failure: list[str] = field(default_factory=list)
     steps: int = 0
     timing: TransportScene | None = None
+    phase: np.ndarray | None = None
 
     @classmethod
     def zeros(cls, t: np.ndarray, **extra):
