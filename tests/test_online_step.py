@@ -208,5 +208,5 @@ def test_bad_arguments_name_what_was_expected(model):
         online.command(zeta, A, b, "now")
     singular = A.copy()
     singular[0] = 0.0
-    with pytest.raises(ValueError, match="A: a frame matrix is singular"):
+    with pytest.raises(ValueError, match="A: frame matrix 0 is singular"):
         online.command(zeta, singular, b, 1.0)

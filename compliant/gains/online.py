@@ -15,29 +15,32 @@ precision and information vector (Calinon 2016, Eq. 5)
     Λ_k = Σ_j A_j⁻ᵀ Λ_k^(j) A_j⁻¹,     η_k = Σ_j A_j⁻ᵀ (η_k^(j) + Λ_k^(j) A_j⁻¹ b_j),
 
 with Λ_k^(j) = (Σ_k^(j))⁻¹ and η_k^(j) = Λ_k^(j) μ_k^(j) independent of the frames: they are
-formed once. Per tick that leaves P small inverses, a few batched products and one batched
-solve Λ_k [Σ_k | μ_k] = [I | η_k] for the K components (the same algebra as
-:func:`compliant.gaussian.product`, rearranged).
+formed once. Σ_k = Λ_k⁻¹ comes from one batched Cholesky factorisation (as in
+:func:`compliant.gaussian.product`, Σ_k = L_k⁻ᵀL_k⁻¹). Everything that depends on the frame
+matrices A alone is kept until A changes; the means μ_k = Σ_k η_k are affine in the origins b,
+so while only b moves (frames that translate) a tick costs one (K(1 + 2·3d) × P·D) product.
 
 *GMR on one scalar t* (Ghahramani & Jordan 1994; Calinon 2016, Eq. 10–12): the gate is K
 univariate Gaussians and the conditionals are rank-one updates, evaluated at t and t ± h for
 the central difference of ``frame_reference``.
 
 *Eq. 8.* The Riccati solution is a smooth function of Q. Between ticks the frames and the
-phase move little, so the previous tick's S is an excellent start for Newton's method on the
-Riccati map (Kleinman 1968): the correction Δ solves the Lyapunov equation
-(A − GS)ᵀΔ + Δ(A − GS) = −Res(S). Written on the 45 unknowns of a symmetric 9×9 matrix, that
-equation is a 45×45 linear system; its inverse is kept and reused for later ticks (a chord,
-or simplified Newton, iteration: Kantorovich's theorem gives linear convergence at a rate
-‖L₀⁻¹(L(S) − L₀)‖, the relative change of the closed loop since the inverse was formed), and it
-is formed again at the current S whenever an iteration contracts by less than
-``refresh_rate`` (then the step is a true Newton step). Iterations stop when the correction is
-below ``rtol`` ‖S‖ (default 1e-13), far below the 1e-8 the law needs, so the answer is the
-Riccati solution to rounding, not an approximation of it. The answer is certified stabilizing
-by Lyapunov's theorem (S ≻ 0 and (A − GS)ᵀS + S(A − GS) = Res − Q − SGS ≺ 0, two Cholesky
-factorisations); if the iteration does not converge or the certificate fails, the tick falls
-back to :func:`compliant.linalg.solve_care`. The first tick (no previous S) uses
-:func:`~compliant.linalg.solve_care` too.
+phase move little, so S extrapolated from the last three ticks is an excellent start for
+Newton's method on the Riccati map (Kleinman 1968): the correction Δ solves the Lyapunov
+equation (A − GS)ᵀΔ + Δ(A − GS) = −Res(S), G = BR⁻¹Bᵀ. On the 45 unknowns of a symmetric
+9×9 matrix that equation is a 45×45 linear system; its LU factors are kept and reused by later
+ticks (the chord, or simplified Newton, iteration: it converges linearly, at the rate
+θ = |Δ_j| / |Δ_{j−1}|, which is the relative change of the closed loop since the factors were
+formed), and formed again at the current S whenever θ exceeds ``refresh_rate`` (that step is
+a true Newton step). The iteration stops when |Δ_j| ≤ rtol‖S‖ or when the error it leaves,
+about θ|Δ_j| / (1 − θ), is; with the default 1e-11 that is far below the 1e-8 the law is
+checked to, so the answer is the Riccati solution to rounding, not an approximation of it
+(``tests/test_online_step.py`` checks S against SciPy's ``solve_continuous_are`` and u against
+the reference path). The answer is certified stabilizing by Lyapunov's theorem: S ≻ 0 (one
+Cholesky factorisation) and (A − GS)ᵀS + S(A − GS) = Res − Q − SGS ≺ 0, which holds when
+‖Res‖_F < 1/trace(Σ̂ + reg) ≤ λ_min(Q). If the iteration does not converge in ``max_iter``
+steps or the certificate fails, the tick is solved by :func:`compliant.linalg.solve_care`;
+so is the first tick (no previous S).
 
 This is a Riccati solve at every tick, warm-started — not a gain computed ahead. Gains can be
 computed ahead exactly only where Q does not change (static frames: the plan of
@@ -76,11 +79,12 @@ class OnlineReference:
     h : float
         Half-width of the central difference for ζ̄̇ [s], as in ``frame_reference``.
     rtol : float
-        The Riccati iteration stops when ‖Δ‖_F ≤ rtol ‖S‖_F.
+        The Riccati iteration stops when the correction, or the error it leaves, is below
+        rtol ‖S‖_F.
     max_iter : int
         Largest number of warm iterations per tick before falling back to ``solve_care``.
     refresh_rate : float
-        Form the Lyapunov inverse again at the current S when an iteration shrinks the
+        Factorise the Lyapunov operator again at the current S when an iteration shrinks the
         correction by less than this factor (0 < refresh_rate < 1).
 
     Attributes
@@ -96,7 +100,7 @@ class OnlineReference:
         model: TPGMM,
         mi: MinimalIntervention,
         h: float = 1e-3,
-        rtol: float = 1e-10,
+        rtol: float = 1e-11,
         max_iter: int = 8,
         refresh_rate: float = 0.01,
     ):
@@ -153,6 +157,9 @@ class OnlineReference:
         with np.errstate(divide="ignore"):
             self._log_prior = np.log(m.priors_)
         self._p, self._k, self._D = p, k, D
+        self._aug = np.zeros((k, 2 * D, 2 * D))
+        self._aug[:, D:, :D] = np.eye(D)
+        self._aug[:, D:, D:] = 1e100 * np.eye(D)
         self._eye_D = np.eye(D)
 
     def _precompute_gains(self) -> None:
@@ -225,26 +232,35 @@ class OnlineReference:
         if self._frames is not None and key == self._frames[0]:
             return self._frames
         p, k, D = self._p, self._k, self._D
-        try:
-            Ainv = np.linalg.inv(A)  # (P, D, D)
-        except np.linalg.LinAlgError:
-            raise ValueError("A: a frame matrix is singular") from None
+        Ainv = np.empty_like(A)
+        for j in range(p):
+            _, _, Ainv[j], info = lapack.dgesv(A[j], self._eye_D)
+            if info:
+                raise ValueError(f"A: frame matrix {j} is singular")
         M = np.swapaxes(Ainv, 1, 2)[:, None]  # A_j⁻ᵀ, (P, 1, D, D)
         X = M @ self._lam  # A_j⁻ᵀ Λ_k^(j), (P, K, D, D)
-        lam = (X @ Ainv[:, None]).sum(axis=0)  # Λ_k, (K, D, D)
+        Y = X @ Ainv[:, None]  # A_j⁻ᵀ Λ_k^(j) A_j⁻¹
+        # Σ_k = Λ_k⁻¹ from one batched Cholesky factorisation of [[Λ_k, ·], [I, cI]]: its
+        # lower-left block is I·L_k⁻ᵀ (the triangular solve of the factorisation, computed
+        # before and independently of the lower-right block, which c = 1e100 keeps positive),
+        # so Σ_k = L_k⁻ᵀL_k⁻¹ as gaussian.product forms it, without a general inverse.
+        aug = self._aug
+        aug[:, :D, :D] = Y.sum(axis=0)
         try:
-            cov = np.linalg.inv(0.5 * (lam + np.swapaxes(lam, 1, 2)))  # Σ_k
+            chol = np.linalg.cholesky(aug)
         except np.linalg.LinAlgError:
             raise ValueError("A: the product of Eq. 1 is singular for these frames") from None
-        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+        inv_t = chol[:, D:, :D]  # L_k⁻ᵀ
+        cov = inv_t @ np.swapaxes(inv_t, 1, 2)
         s_tt = cov[:, 0, 0]
         s_ot = cov[:, 1:, 0]  # (K, 3d)
         W = s_ot / s_tt[:, None]
-        cond = cov[:, 1:, 1:] - W[:, :, None] * s_ot[:, None, :]  # Σ_k^{o|t}
-        cond = 0.5 * (cond + np.swapaxes(cond, 1, 2))
+        # Σ_k^{o|t}; only its lower triangle is read downstream (dposv), and it is symmetric
+        # to rounding.
+        cond = cov[:, 1:, 1:] - W[:, :, None] * s_ot[:, None, :]
         # μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j): affine in b.
         mu0 = (cov @ (M @ self._eta).sum(axis=0))[:, :, 0]  # (K, D)
-        Z = cov @ (X @ Ainv[:, None])  # ∂μ_k/∂b_j, (P, K, D, D)
+        Z = cov @ Y  # ∂μ_k/∂b_j, (P, K, D, D)
         Z = Z.transpose(1, 2, 0, 3).reshape(k, D, p * D)
         n = D - 1
         lin = np.zeros((k, 1 + 2 * n, p * D))
@@ -348,7 +364,11 @@ class OnlineReference:
             S = S - x[sym]
             self.stats["iterations"] += 1
             res = self._residual(S, Q)
-            if step2 <= tol2:
+            # The chord iteration contracts by θ = |Δ_j| / |Δ_{j−1}| per step, so the error
+            # left after Δ_j is about θ|Δ_j| / (1 − θ): stop when |Δ_j| or that is below tol.
+            if step2 <= tol2 or (
+                last < np.inf and step2 * step2 <= tol2 * last * (1.0 - self.refresh_rate) ** 2
+            ):
                 return S if self._certified(S, res, q_min) else None
             last = step2
         return None
@@ -388,16 +408,15 @@ class OnlineReference:
         zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
         _, S = self._gains(cov)
         self.stats["ticks"] += 1
-        K = S[d : 2 * d] / self._r_u[:, None]  # (Rᵘ)⁻¹ B₁ᵀ S
-        u = K @ (zeta_bar - zeta)
+        # Eq. 7 and 9: u = (Rᵘ)⁻¹B₁ᵀ(S(ζ̄ − ζ) + d) with (SG − Aᵀ) d = S(ζ̄̇ − Aζ̄).
+        v = S @ (zeta_bar - zeta)
         if self.mi.feedforward:
-            # Eq. 9: (S G − Aᵀ) d = S (ζ̄̇ − A ζ̄).
             rhs = S @ (dzeta_bar - self._A @ zeta_bar)
             _, _, dvec, info = lapack.dgesv(S * self._g - self._A.T, rhs)
             if info:
                 raise ValueError("the feed-forward system of Eq. 9 is singular")
-            u += dvec[d : 2 * d] / self._r_u
-        return u
+            v += dvec
+        return v[d : 2 * d] / self._r_u
 
     def reset(self) -> None:
         """Forget the warm start (the next tick solves Eq. 8 cold)."""
