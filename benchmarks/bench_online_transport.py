@@ -150,9 +150,9 @@ def riccati_lines(tp, mi, online, frames, phase) -> None:
     Q = Q[0]
     S_scipy = scipy.linalg.solve_continuous_are(mi.A, mi.B, Q, mi.R)
     S_cold = solve_care(mi.A, mi.B, Q, mi.R)
-    # The warm solve of a tick: from the history of the ticks before it.
+    # The warm solve of a tick: from the state the 50 ticks before it left.
     warm = OnlineReference(tp, mi)
-    for j in range(i - 3, i):
+    for j in range(i - 50, i):
         warm.command(np.zeros(9), *frames[j], phase[j])
     history, lu = list(warm._history), warm._lu
     q_min = 1.0 / np.trace(np.linalg.inv(Q))
@@ -173,7 +173,7 @@ def riccati_lines(tp, mi, online, frames, phase) -> None:
     print("-- one Riccati solve (Eq. 8, n = 9), the last tick's Q")
     line("scipy solve_continuous_are", t_scipy, None, acc(S_scipy))
     line("solve_care, cold", t_cold, t_scipy, acc(S_cold))
-    line("OnlineReference warm solve (3 ticks of history)", t_warm, t_scipy, acc(S_warm))
+    line("OnlineReference warm solve (after 50 ticks)", t_warm, t_scipy, acc(S_warm))
 
 
 def skill_lines(scene, demos, tp, mi, poses, zeta, t_ref) -> None:

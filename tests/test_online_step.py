@@ -210,3 +210,19 @@ def test_bad_arguments_name_what_was_expected(model):
     singular[0] = 0.0
     with pytest.raises(ValueError, match="A: frame matrix 0 is singular"):
         online.command(zeta, singular, b, 1.0)
+
+
+def test_seeding_with_the_plan_makes_the_first_moved_tick_warm_and_still_exact(model):
+    rng = np.random.default_rng(9)
+    start, goal = _poses(rng)
+    zeta, phase = _zeta(rng), 2.2
+    zeta_bar, cov, dzeta_bar = frame_reference(model, *frames_for(start, goal), phase)
+    plan_S = MI.plan(zeta_bar[None], cov[None], SCENE.dt, dzeta_bar=dzeta_bar[None]).S[0]
+    online = OnlineReference(model, MI)
+    online.seed(plan_S)
+    A, b = frames_for(start, Pose(goal.position + [0.0, 0.002, 0.0], goal.yaw + 0.004))
+    u = online.command(zeta, A, b, phase)
+    assert online.stats["solves"] == 0
+    assert _relative(u, _reference_u(model, MI, zeta, A, b, phase)) < 1e-8
+    with pytest.raises(ValueError, match="S: expected shape"):
+        online.seed(np.eye(3))

@@ -53,6 +53,7 @@ change Σ̂ in no such way, and need a solve.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
@@ -64,6 +65,25 @@ from compliant.linalg import solve_care
 from compliant.models.tpgmm import TPGMM
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass
+class _Frames:
+    """What one set of frame matrices A gives (see :meth:`OnlineReference._product`)."""
+
+    key: bytes
+    Ainv: np.ndarray  # (P, D, D)
+    X: np.ndarray  # A_j⁻ᵀ Λ_k^(j), (P, K, D, D)
+    Y: np.ndarray  # A_j⁻ᵀ Λ_k^(j) A_j⁻¹, (P, K, D, D)
+    cov: np.ndarray  # Σ_k, (K, D, D)
+    W: np.ndarray  # Σ_k^{ot} / Σ_k^{tt}, (K, D − 1)
+    eta0: np.ndarray  # (K, D, 1)
+    cond: np.ndarray  # Σ_k^{o|t} flattened, (K, (D − 1)²)
+    gate: np.ndarray  # log π_k − log(2π Σ_k^{tt}) / 2, (K,)
+    neg_half_prec: np.ndarray  # −1 / (2 Σ_k^{tt}), (K,)
+    uses: int = 0
+    lin: np.ndarray | None = None
+    off: np.ndarray | None = None
 
 
 class OnlineReference:
@@ -223,15 +243,14 @@ class OnlineReference:
         zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
         return zeta_bar, 0.5 * (cov + cov.T), dzeta_bar
 
-    def _product(self, A):
+    def _product(self, A) -> _Frames:
         """What Eq. 1 and GMR need of the frame matrices alone, formed again only when A
-        changes: the covariances Σ_k of the product, the conditionals' covariances Σ_k^{o|t},
-        the gate's constants, and the affine map from the frame origins b to the time means
-        μ_k^t, the conditionals' offsets μ_k^o − W_k μ_k^t and slopes W_k."""
+        changes: the covariances Σ_k of the product, the conditionals' covariances Σ_k^{o|t}
+        and slopes W_k, the gate's constants."""
         key = A.tobytes()
-        if self._frames is not None and key == self._frames[0]:
+        if self._frames is not None and key == self._frames.key:
             return self._frames
-        p, k, D = self._p, self._k, self._D
+        p, D = self._p, self._D
         Ainv = np.empty_like(A)
         for j in range(p):
             _, _, Ainv[j], info = lapack.dgesv(A[j], self._eye_D)
@@ -258,35 +277,53 @@ class OnlineReference:
         # Σ_k^{o|t}; only its lower triangle is read downstream (dposv), and it is symmetric
         # to rounding.
         cond = cov[:, 1:, 1:] - W[:, :, None] * s_ot[:, None, :]
-        # μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j): affine in b.
-        mu0 = (cov @ (M @ self._eta).sum(axis=0))[:, :, 0]  # (K, D)
-        Z = cov @ Y  # ∂μ_k/∂b_j, (P, K, D, D)
-        Z = Z.transpose(1, 2, 0, 3).reshape(k, D, p * D)
-        n = D - 1
-        lin = np.zeros((k, 1 + 2 * n, p * D))
-        lin[:, 0] = Z[:, 0]
-        lin[:, 1 : 1 + n] = Z[:, 1:] - W[:, :, None] * Z[:, :1]
-        off = np.concatenate([mu0[:, :1], mu0[:, 1:] - W * mu0[:, :1], W], axis=1)
-        gate = self._log_prior - 0.5 * (np.log(s_tt) + _LOG_2PI)
-        self._frames = (
-            key,
-            lin.reshape(-1, p * D),
-            off.reshape(-1),
-            cond.reshape(k, -1),
-            gate,
-            -0.5 / s_tt,
+        self._frames = _Frames(
+            key=key,
+            Ainv=Ainv,
+            X=X,
+            Y=Y,
+            cov=cov,
+            W=W,
+            eta0=(M @ self._eta).sum(axis=0),  # Σ_j A_j⁻ᵀ η_k^(j), (K, D, 1)
+            cond=cond.reshape(len(cov), -1),
+            gate=self._log_prior - 0.5 * (np.log(s_tt) + _LOG_2PI),
+            neg_half_prec=-0.5 / s_tt,
         )
         return self._frames
 
+    def _means(self, fr: _Frames, b) -> np.ndarray:
+        """[μ_k^t, μ_k^o − W_k μ_k^t, W_k] for each component, (K, 1 + 2·3d).
+
+        μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j) is affine in b: the
+        second tick with the same A forms that map, and every later one applies it."""
+        k, D = self._k, self._D
+        if fr.lin is not None:
+            return (fr.lin @ b.reshape(-1) + fr.off).reshape(k, 2 * D - 1)
+        if fr.uses:
+            p = self._p
+            mu0 = (fr.cov @ fr.eta0)[:, :, 0]
+            Z = (fr.cov @ fr.Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)  # ∂μ_k/∂b
+            lin = np.zeros((k, 2 * D - 1, p * D))
+            lin[:, 0] = Z[:, 0]
+            lin[:, 1:D] = Z[:, 1:] - fr.W[:, :, None] * Z[:, :1]
+            off = np.concatenate([mu0[:, :1], mu0[:, 1:] - fr.W * mu0[:, :1], fr.W], axis=1)
+            fr.lin, fr.off = lin.reshape(-1, p * D), off.reshape(-1)
+            return self._means(fr, b)
+        fr.uses += 1
+        c = fr.Ainv[:, None] @ b[:, None, :, None]  # A_j⁻¹ b_j, (P, 1, D, 1)
+        mu = (fr.cov @ (fr.eta0 + (fr.X @ c).sum(axis=0)))[:, :, 0]  # (K, D)
+        W = fr.W
+        return np.concatenate([mu[:, :1], mu[:, 1:] - W * mu[:, :1], W], axis=1)
+
     def _reference(self, A, b, phase):
         d, n = self.d, 3 * self.d
-        _, lin, off, cond, gate, neg_half_prec = self._product(A)
-        v = (lin @ b.reshape(-1) + off).reshape(self._k, 1 + 2 * n)
+        fr = self._product(A)
+        v = self._means(fr, b)
         # GMR on t (dimension 0): a scalar gate per component, rank-one conditionals
         # μ_k^{o|t} = base_k + W_k t.
         times = phase + self._offsets  # [φ, φ − h, φ + h], (3, 1)
         z = times - v[:, 0]  # (3, K)
-        log_w = neg_half_prec * (z * z) + gate
+        log_w = fr.neg_half_prec * (z * z) + fr.gate
         log_w -= log_w.max(axis=1, keepdims=True)
         hw = np.exp(log_w)
         hw /= hw.sum(axis=1, keepdims=True)
@@ -294,7 +331,7 @@ class OnlineReference:
         mean = r[:, :n] + r[:, n:] * times  # (3, 3d)
         h0 = hw[0]
         dev = (v[:, 1 : 1 + n] + v[:, 1 + n :] * phase - mean[0]) * np.sqrt(h0)[:, None]
-        sigma = (h0 @ cond).reshape(n, n) + dev.T @ dev
+        sigma = (h0 @ fr.cond).reshape(n, n) + dev.T @ dev
         rates = (mean[2, d:] - mean[1, d:]) * self._inv_2h
         return mean[0], sigma, np.concatenate([mean[0, d : 2 * d], rates])
 
@@ -417,6 +454,14 @@ class OnlineReference:
                 raise ValueError("the feed-forward system of Eq. 9 is singular")
             v += dvec
         return v[d : 2 * d] / self._r_u
+
+    def seed(self, S) -> None:
+        """Warm-start the next tick from a known Riccati solution ``S`` (3d, 3d), e.g. the
+        plan's S at this phase for the frames before they moved; the next tick's answer is
+        still the Riccati solution for its own Q (or, failing that, a cold solve)."""
+        n = 3 * self.d
+        S = as_float_array("S", S, shape=(n, n))
+        self.S, self._history, self._lu = S.copy(), [S.copy()], None
 
     def reset(self) -> None:
         """Forget the warm start (the next tick solves Eq. 8 cold)."""
