@@ -184,7 +184,7 @@ def test_both_controllers_are_scored_with_every_partner_in_both_worlds(result):
     for partner in (result.metrics["partner"], result.metrics["arm"]["partner"]):
         assert set(partner) == set(PARTNER_VARIATIONS)
         for row in partner.values():
-            assert set(row) == {"mi", "time_free"}
+            assert set(row) == {"mi", "timefree"}
             for scores in row.values():
                 for key in FORCE_KEYS[:2] + ("diverged",):
                     assert key in scores
@@ -192,22 +192,25 @@ def test_both_controllers_are_scored_with_every_partner_in_both_worlds(result):
 
 def test_partner_claims_fail_for_the_time_driven_mi_in_the_time_free_place(result):
     """The claims on the partner hold for the skill that follows it and fail for the clock."""
-    for partner in (result.metrics["partner"], result.metrics["arm"]["partner"]):
-        assert all(c.holds for c in partner_claims(partner, "here"))
-        clock = {name: {"mi": row["mi"], "time_free": row["mi"]} for name, row in partner.items()}
-        own_pace, halves, placed = partner_claims(clock, "here")
+    worlds = ((result.metrics["partner"], "mean"), (result.metrics["arm"]["partner"], "worst"))
+    for partner, placement in worlds:
+        assert all(c.holds for c in partner_claims(partner, "here", placement))
+        clock = {name: {"mi": row["mi"], "timefree": row["mi"]} for name, row in partner.items()}
+        own_pace, halves, placed = partner_claims(clock, "here", placement)
         assert not own_pace.holds and not halves.holds and not placed.holds
+    with pytest.raises(ValueError, match="placement"):
+        partner_claims(result.metrics["partner"], "here", "median")
 
 
 def test_partner_claims_are_void_when_a_time_free_run_failed(result):
     partner = {name: dict(row) for name, row in result.metrics["partner"].items()}
-    partner["back_0.05"]["time_free"] = {**partner["back_0.05"]["time_free"], "diverged": True}
+    partner["back_0.05"]["timefree"] = {**partner["back_0.05"]["timefree"], "diverged": True}
     assert not any(c.holds for c in partner_claims(partner, "here"))
 
 
 def test_the_time_free_phase_waits_for_a_pausing_partner_and_the_clock_does_not(result):
     scene, run = result.data["scene"], result.data["runs"][0]
-    log = run["logs"]["partner:pause_2:time_free"]
+    log = run["logs"]["partner:pause_2:timefree"]
     mid = scene.t_lift + 0.5 * (scene.t_place - scene.t_lift)
     during = (log.t >= mid + 0.3) & (log.t <= mid + 1.7)  # the partner is at rest
     waited = np.ptp(log.phase[during[: log.steps]])

@@ -169,7 +169,7 @@ def figure_pause(result: ExperimentResult, index: int = 0, variation: str = "pau
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     shown = (
         ("mi", "time-driven MI (the clock)", "C3"),
-        ("time_free", "time-free (phase from the partner's force)", "C0"),
+        ("timefree", "time-free (phase from the partner's force)", "C0"),
     )
     for who, label, color in shown:
         log = run["logs"][f"partner:{variation}:{who}"]

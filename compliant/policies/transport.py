@@ -252,20 +252,20 @@ class TransportSkill:
         self.phase = phase
         self.dt = check_positive("dt", dt)
         self.horizon = check_positive("horizon", horizon)
-        self.time_free = isinstance(model, TPHSMM)
-        if not (self.time_free or isinstance(model, TPGMM)):
+        self.over_hsmm = isinstance(model, TPHSMM)
+        if not (self.over_hsmm or isinstance(model, TPGMM)):
             raise TypeError(f"model: expected a fitted TPHSMM or TPGMM, got {type(model).__name__}")
-        if phase is not None and (self.time_free or not isinstance(phase, PartnerPhase)):
+        if phase is not None and (self.over_hsmm or not isinstance(phase, PartnerPhase)):
             raise TypeError("phase: expected a PartnerPhase, for a TPGMM model only")
         if phase is not None and abs(phase.dt - self.dt) > 1e-12:
             raise ValueError(f"phase: its dt {phase.dt} s must be the skill's dt {self.dt} s")
-        d = 9 if self.time_free else 10
+        d = 9 if self.over_hsmm else 10
         if getattr(model, "n_features_in_", d) != d:
             raise ValueError(
-                f"model: expected {d} features ({'[x, ẋ, f]' if self.time_free else '[t, x, ẋ, f]'}"
+                f"model: expected {d} features ({'[x, ẋ, f]' if self.over_hsmm else '[t, x, ẋ, f]'}"
                 f" in 3-D), got {model.n_features_in_}"
             )
-        if self.time_free:
+        if self.over_hsmm:
             ratio = model.dt / self.dt
             self.every = max(1, round(ratio))
             if abs(ratio - self.every) > 1e-6 * ratio:
@@ -279,7 +279,7 @@ class TransportSkill:
         model's layout."""
         self.tick = 0
         self.A, self.b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
-        if self.time_free:
+        if self.over_hsmm:
             self.filter = self.model.online(self.A, self.b, dims=self.emission_dims)
             self._state_gains()
             self.h = self.filter.h.copy()
@@ -313,7 +313,7 @@ class TransportSkill:
             self.A = self.A if A is None else np.asarray(A, dtype=float)
             self.b = self.b if b is None else np.asarray(b, dtype=float)
         i, self.tick = self.tick, self.tick + 1
-        if self.time_free:
+        if self.over_hsmm:
             if moved:
                 self.filter.update_frames(self.A, self.b)
                 self._state_gains()
