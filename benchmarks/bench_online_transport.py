@@ -154,11 +154,11 @@ def riccati_lines(tp, mi, online, frames, phase) -> None:
     warm = OnlineReference(tp, mi)
     for j in range(i - 50, i):
         warm.command(np.zeros(9), *frames[j], phase[j])
-    history, lu = list(warm._history), warm._lu
+    history, lu = list(warm._history), warm._lyap_inv
     q_min = 1.0 / np.trace(np.linalg.inv(Q))
 
     def warm_solve(_):
-        warm._history, warm._lu = list(history), lu
+        warm._history, warm._lyap_inv = list(history), lu
         warm._riccati(Q, q_min)
 
     t_scipy = ticks(lambda _: scipy.linalg.solve_continuous_are(mi.A, mi.B, Q, mi.R), 200)

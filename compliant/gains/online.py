@@ -149,7 +149,7 @@ class OnlineReference:
         self._precompute_gains()
         self.S = None
         self._history = []
-        self._lu = None
+        self._lyap_inv = None
         self._frames = None
         self.stats = {"ticks": 0, "iterations": 0, "refreshes": 0, "solves": 0}
 
@@ -191,6 +191,7 @@ class OnlineReference:
         if np.count_nonzero(G - np.diag(np.diag(G))):
             raise ValueError("mi: expected B R⁻¹ Bᵀ diagonal (Eq. 3 with a diagonal R)")
         self._g = np.diag(G).copy()  # G = B R⁻¹ Bᵀ is diagonal for Eq. 3
+        self._half_g = 0.5 * self._g[:, None]
         self._reg = np.diag(mi.reg)
         self._block = np.ones((n, n))
         if not mi.couple_force:
@@ -291,61 +292,67 @@ class OnlineReference:
         )
         return self._frames
 
-    def _means(self, fr: _Frames, b) -> np.ndarray:
-        """[μ_k^t, μ_k^o − W_k μ_k^t, W_k] for each component, (K, 1 + 2·3d).
+    def _means(self, fr: _Frames, b):
+        """μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d) for the frame origins b.
 
         μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j) is affine in b: the
         second tick with the same A forms that map, and every later one applies it."""
         k, D = self._k, self._D
         if fr.lin is not None:
-            return (fr.lin @ b.reshape(-1) + fr.off).reshape(k, 2 * D - 1)
+            out = fr.lin @ b.reshape(-1) + fr.off
+            return out[:k], out[k:].reshape(k, 2 * D - 2)
+        W = fr.W
         if fr.uses:
             p = self._p
             mu0 = (fr.cov @ fr.eta0)[:, :, 0]
             Z = (fr.cov @ fr.Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)  # ∂μ_k/∂b
-            lin = np.zeros((k, 2 * D - 1, p * D))
-            lin[:, 0] = Z[:, 0]
-            lin[:, 1:D] = Z[:, 1:] - fr.W[:, :, None] * Z[:, :1]
-            off = np.concatenate([mu0[:, :1], mu0[:, 1:] - fr.W * mu0[:, :1], fr.W], axis=1)
-            fr.lin, fr.off = lin.reshape(-1, p * D), off.reshape(-1)
+            lin = np.zeros((k, 2 * D - 2, p * D))
+            lin[:, : D - 1] = Z[:, 1:] - W[:, :, None] * Z[:, :1]
+            off = np.concatenate([mu0[:, 1:] - W * mu0[:, :1], W], axis=1)
+            fr.lin = np.concatenate([Z[:, 0], lin.reshape(-1, p * D)])
+            fr.off = np.concatenate([mu0[:, 0], off.reshape(-1)])
             return self._means(fr, b)
         fr.uses += 1
         c = fr.Ainv[:, None] @ b[:, None, :, None]  # A_j⁻¹ b_j, (P, 1, D, 1)
         mu = (fr.cov @ (fr.eta0 + (fr.X @ c).sum(axis=0)))[:, :, 0]  # (K, D)
-        W = fr.W
-        return np.concatenate([mu[:, :1], mu[:, 1:] - W * mu[:, :1], W], axis=1)
+        return mu[:, 0], np.concatenate([mu[:, 1:] - W * mu[:, :1], W], axis=1)
 
     def _reference(self, A, b, phase):
         d, n = self.d, 3 * self.d
         fr = self._product(A)
-        v = self._means(fr, b)
+        mu_t, bw = self._means(fr, b)
         # GMR on t (dimension 0): a scalar gate per component, rank-one conditionals
-        # μ_k^{o|t} = base_k + W_k t.
+        # μ_k^{o|t} = base_k + W_k t with bw = [base, W].
         times = phase + self._offsets  # [φ, φ − h, φ + h], (3, 1)
-        z = times - v[:, 0]  # (3, K)
+        z = times - mu_t  # (3, K)
         log_w = fr.neg_half_prec * (z * z) + fr.gate
         log_w -= log_w.max(axis=1, keepdims=True)
         hw = np.exp(log_w)
         hw /= hw.sum(axis=1, keepdims=True)
-        r = hw @ v[:, 1:]  # (3, 2·3d): Σ h base, Σ h W
+        r = hw @ bw  # (3, 2·3d): Σ h base, Σ h W
         mean = r[:, :n] + r[:, n:] * times  # (3, 3d)
         h0 = hw[0]
-        dev = (v[:, 1 : 1 + n] + v[:, 1 + n :] * phase - mean[0]) * np.sqrt(h0)[:, None]
+        dev = (bw[:, :n] + bw[:, n:] * phase - mean[0]) * np.sqrt(h0)[:, None]
         sigma = (h0 @ fr.cond).reshape(n, n) + dev.T @ dev
         rates = (mean[2, d:] - mean[1, d:]) * self._inv_2h
         return mean[0], sigma, np.concatenate([mean[0, d : 2 * d], rates])
 
     # ---------------------------------------------------------------------- gains
     def _residual(self, S, Q):
-        AtS = self._A.T @ S
-        return AtS + AtS.T - (S * self._g) @ S + Q
+        # AᵀS + SA − SGS + Q = SN + (SN)ᵀ + Q with N = A − GS/2 (G and S symmetric).
+        SN = S @ (self._A - self._half_g * S)
+        return SN + SN.T + Q
 
     def _refresh(self, S) -> None:
-        """LU factors of the symmetric Lyapunov operator at the closed loop A − GS."""
+        """Inverse of the symmetric Lyapunov operator at the closed loop A − GS (LU, then the
+        inverse from its factors: a 45×45 product per iteration is cheaper than two
+        triangular solves in separate calls)."""
         Ac = np.append((self._A - self._g[:, None] * S).ravel(), 0.0)
         L = Ac[self._lyap_index].sum(axis=0)
         lu, piv, info = lapack.dgetrf(L)
-        self._lu = None if info else (lu, piv)
+        if not info:
+            inv, info = lapack.dgetri(lu, piv)
+        self._lyap_inv = None if info else inv
         self.stats["refreshes"] += 1
 
     def riccati(self, Q) -> np.ndarray:
@@ -361,7 +368,7 @@ class OnlineReference:
         if S is None:
             S = solve_care(self._A, self._B, Q, self._R)
             self.stats["solves"] += 1
-            self._lu = None
+            self._lyap_inv = None
             self._history = []
         self._history = [S, *self._history[:2]]
         self.S = S
@@ -379,24 +386,24 @@ class OnlineReference:
     def _warm(self, Q, q_min):
         S = self._predict()
         iu, sym = self._iu, self._sym
-        if self._lu is None:
+        if self._lyap_inv is None:
             self._refresh(S)
-            if self._lu is None:
+            if self._lyap_inv is None:
                 return None
         tol2 = 0.5 * self.rtol**2 * np.einsum("ij,ij->", S, S)
         last = np.inf
         res = self._residual(S, Q)
         for _ in range(self.max_iter):
-            x = lapack.dgetrs(*self._lu, res[iu])[0]  # −Δ on the upper triangle
+            x = self._lyap_inv @ res[iu]  # −Δ on the upper triangle
             step2 = x @ x  # ≥ ‖Δ‖_F² / 2
             if not math.isfinite(step2):
                 return None
             if step2 > self._refresh2 * last:
                 # Contracting too slowly: take a true Newton step from here instead.
                 self._refresh(S)
-                if self._lu is None:
+                if self._lyap_inv is None:
                     return None
-                x = lapack.dgetrs(*self._lu, res[iu])[0]
+                x = self._lyap_inv @ res[iu]
                 step2 = x @ x
             S = S - x[sym]
             self.stats["iterations"] += 1
@@ -461,13 +468,13 @@ class OnlineReference:
         still the Riccati solution for its own Q (or, failing that, a cold solve)."""
         n = 3 * self.d
         S = as_float_array("S", S, shape=(n, n))
-        self.S, self._history, self._lu = S.copy(), [S.copy()], None
+        self.S, self._history, self._lyap_inv = S.copy(), [S.copy()], None
 
     def reset(self) -> None:
         """Forget the warm start (the next tick solves Eq. 8 cold)."""
         self.S = None
         self._history = []
-        self._lu = None
+        self._lyap_inv = None
 
 
 def _check_phase(phase) -> float:
