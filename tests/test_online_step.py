@@ -226,3 +226,23 @@ def test_seeding_with_the_plan_makes_the_first_moved_tick_warm_and_still_exact(m
     assert _relative(u, _reference_u(model, MI, zeta, A, b, phase)) < 1e-8
     with pytest.raises(ValueError, match="S: expected shape"):
         online.seed(np.eye(3))
+
+
+@pytest.mark.parametrize(
+    "mi",
+    [
+        MinimalIntervention(dim=3, r=0.01, reg=1e-6),  # Eq. 5 coupled, R = r I
+        MinimalIntervention(dim=3, r_u=[0.01, 0.02, 0.03], r_v=1e-5, feedforward=False),
+    ],
+)
+def test_command_follows_the_gain_law_it_is_given(model, mi):
+    online = OnlineReference(model, mi)
+    rng = np.random.default_rng(10)
+    start, goal = _poses(rng)
+    zeta = _zeta(rng)
+    for i in range(30):  # warm ticks along a goal that slides
+        A, b = frames_for(start, Pose(goal.position + [0.0, 1e-3 * i, 0.0], goal.yaw))
+        phase = 1.2 + 1e-3 * i
+        u = online.command(zeta, A, b, phase)
+        assert _relative(u, _reference_u(model, mi, zeta, A, b, phase)) < 1e-8
+    assert online.stats["solves"] == 1
