@@ -202,7 +202,8 @@ def main() -> None:
     scene, demos, tp, mi, poses, zeta = setup()
     print(
         f"TP-GMM K = {tp.n_components}, P = {tp.n_frames_}, D = {tp.n_features_in_}; "
-        f"{N_TICKS} ticks at 1 kHz (reference: the first {N_REFERENCE})"
+        f"{N_TICKS} ticks at 1 kHz (reference: the first {N_REFERENCE}); load average "
+        f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     )
     online_scenario("goal slides 5 cm (A fixed, b moves)", tp, mi, scene, poses, zeta, 0.0)
     online, frames, phase = online_scenario(

@@ -59,7 +59,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from compliant import gaussian
-from compliant.checks import as_float_array, check_positive
+from compliant.checks import as_float_array, check_int, check_positive
 from compliant.gains.minimal_intervention import MinimalIntervention
 from compliant.linalg import solve_care
 from compliant.models.tpgmm import TPGMM
@@ -95,7 +95,8 @@ class OnlineReference:
     model : TPGMM
         Fitted on the layout [t, x (d), ẋ (d), f (d)], D = 1 + 3d, P frames.
     mi : MinimalIntervention
-        The gain law (its R, reg, ``feedforward`` and ``couple_force`` are used as they are).
+        The gain law (its R, reg, ``feedforward`` and ``couple_force`` as they are when this
+        object is made).
     h : float
         Half-width of the central difference for ζ̄̇ [s], as in ``frame_reference``.
     rtol : float
@@ -113,6 +114,16 @@ class OnlineReference:
         Riccati solution of the last tick (the warm start of the next).
     stats : dict
         Counts of ``ticks``, warm ``iterations``, Lyapunov ``refreshes`` and cold ``solves``.
+
+    Notes
+    -----
+    The object carries state from tick to tick: the last Riccati solutions (the warm start)
+    and what the last frame matrices gave. Call :meth:`reset` (or make a new one) when a new
+    reproduction starts, and :meth:`seed` with a known S (the plan's at this phase) to make
+    even the first moved tick warm. A tick costs about 80 µs while only the frame origins move
+    and 150–190 µs when the frame matrices change too, against 1.1–1.2 ms for
+    ``frame_reference`` + ``command`` (``benchmarks/bench_online_transport.py``, a 2-core
+    machine with a load average of 2).
     """
 
     def __init__(
@@ -140,7 +151,7 @@ class OnlineReference:
         self._offsets = np.array([[0.0], [-self.h], [self.h]])
         self._inv_2h = 1.0 / (2.0 * self.h)
         self.rtol = check_positive("rtol", rtol)
-        self.max_iter = int(max_iter)
+        self.max_iter = check_int("max_iter", max_iter)
         if not 0.0 < refresh_rate < 1.0:
             raise ValueError(f"refresh_rate: expected a number in (0, 1), got {refresh_rate!r}")
         self.refresh_rate = float(refresh_rate)
