@@ -53,6 +53,7 @@ from compliant.policies.transport import (  # noqa: E402
     FIELDS,
     MI_FLOORS,
     STATE_FIELDS,
+    PartnerPhase,
     TransportSkill,
     frames_for,
 )
@@ -176,7 +177,7 @@ def riccati_lines(tp, mi, online, frames, phase) -> None:
     line("OnlineReference warm solve (after 50 ticks)", t_warm, t_scipy, acc(S_warm))
 
 
-def skill_lines(scene, demos, tp, mi, poses, zeta, t_ref) -> None:
+def skill_lines(scene, demos, tp, mi, poses, zeta, t_ref, frames) -> None:
     lengths = demos.stack(FIELDS)[1]
     hsmm = TPHSMM(n_components=12, dt=0.02, random_state=0).fit(
         demos.stack(STATE_FIELDS)[0], *demos.stack_frames(STATE_FIELDS), lengths
@@ -192,7 +193,28 @@ def skill_lines(scene, demos, tp, mi, poses, zeta, t_ref) -> None:
     moving = TransportSkill(hsmm, mi, dt=scene.dt)
     moving.reset(A9, b9)
     t_moving = ticks(lambda i: moving.step(zeta, A9, b9 + 1e-6 * (i % 7)), 300)
-    print("-- TransportSkill (ratios against the reference of the first scenario)")
+    # The skill that follows its partner, the frames read at every tick: the phase's update,
+    # the product for the frames of now, GMR at the phase, the warm Riccati solve, the law.
+    follow = TransportSkill(
+        tp, mi, dt=scene.dt, horizon=scene.duration, phase=PartnerPhase(scene.dt)
+    )
+    follow.reset(A10, b10)
+    slide = np.zeros((N_TICKS, *b10.shape))
+    slide[:, 1, 2] = np.linspace(0.0, 0.05, N_TICKS)  # the goal's y [m]
+    zeta_f = zeta + np.r_[np.zeros(6), -3.0, 0.0, 0.0]  # a partner holding back: ρ ≠ 1
+    t_follow = ticks(lambda i: follow.step(zeta_f, A10, b10 + slide[i]), N_TICKS)
+    follow_turn = TransportSkill(
+        tp, mi, dt=scene.dt, horizon=scene.duration, phase=PartnerPhase(scene.dt)
+    )
+    follow_turn.reset(*frames[0])
+    t_follow_turn = ticks(lambda i: follow_turn.step(zeta_f, *frames[i]), len(frames))
+    print("-- TransportSkill (ratios against the reference of the second scenario)")
+    line("TransportSkill(TPGMM, PartnerPhase), goal slides, frames every tick", t_follow, t_ref)
+    line(
+        "TransportSkill(TPGMM, PartnerPhase), goal slides and turns, frames every tick",
+        t_follow_turn,
+        t_ref,
+    )
     line("TransportSkill(TPGMM), static frames (plan indexed)", t_driven, t_ref)
     line("TransportSkill(TPHSMM), static frames", t_free, t_ref)
     line("TransportSkill(TPHSMM), frames passed every tick", t_moving, t_ref)
@@ -217,7 +239,7 @@ def main() -> None:
     )
     riccati_lines(tp, mi, online, frames, phase)
     t_ref = ticks(lambda i: mi.command(zeta, *frame_reference(tp, *frames[i], phase[i])), 100)
-    skill_lines(scene, demos, tp, mi, poses, zeta, t_ref)
+    skill_lines(scene, demos, tp, mi, poses, zeta, t_ref, frames)
     print("goal: ≤ 100 µs median for a tick with the frames read at that tick")
 
 

@@ -81,6 +81,28 @@ def test_partner_skill_commands_what_the_phase_indexed_plan_commands(demos, pose
     assert min(control.rates) == 0.0 and max(control.rates) == 2.0  # stopped and caught up
 
 
+def test_skill_with_moving_frames_commands_what_the_frames_of_now_give(demos, poses):
+    """Frames passed at every tick: the online step equals frame_reference + command."""
+    from compliant.gains.minimal_intervention import frame_reference
+    from compliant.sim.transport import Pose
+
+    X, lengths = demos.stack(FIELDS)
+    A, b = demos.stack_frames(FIELDS)
+    model = TPGMM(n_components=5, reg=1e-5, random_state=0).fit(X, A, b, lengths)
+    start, goal = poses
+    skill = TransportSkill(model, MI, dt=SCENE.dt, horizon=SCENE.duration)
+    skill.reset(*frames_for(start, goal))
+    rng = np.random.default_rng(2)
+    for i in range(1500, 1560):  # the goal slides and turns during the carry
+        skill.tick = i
+        s = (i - 1500) / 60
+        moved = Pose(goal.position + np.array([0.0, 0.05 * s, 0.0]), goal.yaw + 0.17 * s)
+        Ai, bi = frames_for(start, moved)
+        zeta = skill.plan.zeta_bar[i] + 0.01 * rng.standard_normal(9)
+        expected = MI.command(zeta, *frame_reference(model, Ai, bi, i * SCENE.dt))
+        np.testing.assert_allclose(skill.step(zeta, Ai, bi), expected, rtol=1e-8, atol=1e-9)
+
+
 @pytest.fixture(scope="module")
 def hsmm(demos):
     X, lengths = demos.stack(STATE_FIELDS)

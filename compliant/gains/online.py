@@ -451,16 +451,25 @@ class OnlineReference:
         return Q, self._riccati(Q, 1.0 / np.trace(c))
 
     # -------------------------------------------------------------------- command
-    def command(self, zeta, A, b, phase: float) -> np.ndarray:
+    def command(self, zeta, A, b, phase: float, rate: float = 1.0) -> np.ndarray:
         """One tick: u of Eq. 7 [m/s²], (d,), for the measured ζ = [x, ẋ, f] (3d,), the frames
         ``A`` (P, D, D), ``b`` (P, D) read now and the phase [s].
 
         Equal to ``mi.command(zeta, *frame_reference(model, A, b, phase, h))`` to rounding.
+        ``rate`` ρ is how fast the phase moves (1: with the clock): the reference velocity
+        becomes ρ x̄̇ and ζ̄̇ = [ρ x̄̇, ρ² x̄̈, ρ f̄̇] (a phase that a partner slows or stops,
+        :class:`~compliant.policies.transport.PartnerPhase`). The reference at the phase, before
+        that scaling, is kept in ``last_reference`` (3d,).
         """
         d = self.d
         zeta = as_float_array("zeta", zeta, shape=(3 * d,))
         A, b = self._check_frames(A, b)
         zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
+        self.last_reference = zeta_bar
+        if rate != 1.0:
+            zeta_bar = zeta_bar.copy()
+            zeta_bar[d : 2 * d] *= rate
+            dzeta_bar = dzeta_bar * np.repeat([rate, rate * rate, rate], d)
         _, S = self._gains(cov)
         self.stats["ticks"] += 1
         # Eq. 7 and 9: u = (Rᵘ)⁻¹B₁ᵀ(S(ζ̄ − ζ) + d) with (SG − Aᵀ) d = S(ζ̄̇ − Aζ̄).

@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from compliant.checks import check_positive
-from compliant.gains.minimal_intervention import MIPlan, frame_reference
+from compliant.gains.minimal_intervention import MIPlan
+from compliant.gains.online import OnlineReference
 from compliant.models import TPGMM, TPHSMM
 
 if TYPE_CHECKING:  # the simulation layer is below this one: its types only, duck-typed
@@ -146,14 +147,29 @@ class PartnerPhase:
         return self.phase
 
 
+def at_rate(zeta_bar: np.ndarray, u_ff: np.ndarray, rate: float):
+    """A reference row [x̄, x̄̇, f̄] (9,) and its feed-forward u_ff (3,) [m/s²] for a phase
+    moving at ``rate`` ρ: velocity ρ x̄̇; u_ff = x̄̈ − f̄ (Eq. 9's term for these references,
+    see :func:`impedance_controller`) becomes ρ² x̄̈ − f̄, the expected force unchanged."""
+    if rate == 1.0:
+        return zeta_bar, u_ff
+    row = zeta_bar.copy()
+    row[3:6] *= rate
+    f_bar = zeta_bar[6:9]
+    return row, rate * rate * (u_ff + f_bar) - f_bar
+
+
 def partner_controller(plan: MIPlan, phase: PartnerPhase):
     """Eq. 7 along a time-driven plan indexed by the partner's phase φ instead of the clock.
 
     The plan's step at φ (its grid is ``phase.dt``) gives ζ̄, K and u_ff: no Riccati solve
-    per tick, and the gains are exactly the plan's at that point of the demonstrated timeline.
-    The reference velocity and feed-forward are the plan's as they are: the phase slows or
-    stops the reference's progress, not the covariance that set the gains. Records φ and ρ at
-    every tick in ``control.phases`` and ``control.rates`` (lists) for the figures.
+    per tick, and the gains are exactly the plan's at that point of the demonstrated timeline
+    (the phase changes where along it the robot is, not the covariance that set the gains).
+    The reference moves at the phase's rate ρ, so its velocity is ρ x̄̇ and the acceleration in
+    the feed-forward ρ² x̄̈ (:func:`at_rate`): a reference that stops while its velocity still
+    says 0.2 m/s would have the damping K^V (≈ 330 1/s) push the object on into a partner who
+    has stopped. Records φ and ρ at every tick in ``control.phases`` and ``control.rates``
+    (lists) for the figures.
     """
     K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
     last = len(zeta_bar) - 1
@@ -161,7 +177,8 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
 
     def control(i, x, dx, f):
         j = min(round(phase.phase / phase.dt), last)
-        u = -(K[j] @ (np.concatenate([x, dx, f]) - zeta_bar[j])) + u_ff[j]
+        row, ff = at_rate(zeta_bar[j], u_ff[j], phase.rate)
+        u = -(K[j] @ (np.concatenate([x, dx, f]) - row)) + ff
         phase.advance(f, zeta_bar[j])
         control.phases.append(phase.phase)
         control.rates.append(phase.rate)
@@ -220,8 +237,10 @@ class TransportSkill:
       end.
 
     With either TP-GMM skill, frames passed to :meth:`step` are followed online (product of
-    Eq. 1, GMR at the tick's time or phase and one Riccati solve at that tick,
-    :func:`~compliant.gains.minimal_intervention.frame_reference`).
+    Eq. 1, GMR at the tick's time or phase and a warm-started Riccati solve at that tick,
+    :class:`~compliant.gains.online.OnlineReference`, equal to
+    :func:`~compliant.gains.minimal_intervention.frame_reference` +
+    :meth:`MinimalIntervention.command` to rounding).
 
     Parameters
     ----------
@@ -290,6 +309,7 @@ class TransportSkill:
             self.plan = self.mi.plan(zeta_bar, cov, self.dt)
             self._K = self.plan.K  # (T, 3, 9), formed once
             self.moved = False
+            self.online = OnlineReference(self.model, self.mi)
             if self.phase is not None:
                 self.phase.reset()
 
@@ -323,17 +343,21 @@ class TransportSkill:
             K = np.tensordot(h, self.gains, axes=1)
             return -(K @ (zeta - h @ self.means)) + h @ self.u_ff
         last = len(self._K) - 1
+        rate = 1.0
         if self.phase is not None:
-            i = min(round(self.phase.phase / self.dt), last)
+            i, rate = min(round(self.phase.phase / self.dt), last), self.phase.rate
         if moved or self.moved:
+            i = min(i, last)
+            if not self.moved:  # warm-start the online Riccati solve from the plan's S
+                self.online.seed(self.plan.S[i])
             self.moved = True
-            ref = frame_reference(self.model, self.A, self.b, min(i, last) * self.dt)
-            u = self.mi.command(zeta, *ref)
-            row = ref[0]
+            u = self.online.command(zeta, self.A, self.b, i * self.dt, rate)
+            row = self.online.last_reference
         else:
             i = min(i, last)
-            u = -(self._K[i] @ (zeta - self.plan.zeta_bar[i])) + self.plan.u_ff[i]
             row = self.plan.zeta_bar[i]
+            timed, ff = at_rate(row, self.plan.u_ff[i], rate)
+            u = -(self._K[i] @ (zeta - timed)) + ff
         if self.phase is not None:
             self.phase.advance(zeta[6:9], row)
         return u
