@@ -21,7 +21,7 @@ def test_phase_runs_at_the_demonstrated_pace_when_the_force_is_as_predicted():
 
 
 def test_phase_stops_when_the_partner_holds_back_by_the_push_scale():
-    phase = PartnerPhase(DT, push_scale=5.0)
+    phase = PartnerPhase(DT, push_scale=5.0, rate_time_constant=0.0)
     phase.advance(np.array([-5.0, 3.0, -19.6]), _row())  # 5 N against the motion, 3 N across
     assert phase.rate == 0.0 and phase.phase == 0.0
     phase.advance(np.array([-50.0, 0.0, -19.6]), _row())  # never runs back (ρ_min = 0)
@@ -29,11 +29,23 @@ def test_phase_stops_when_the_partner_holds_back_by_the_push_scale():
 
 
 def test_phase_catches_up_with_a_partner_ahead_up_to_its_bound():
-    phase = PartnerPhase(DT, push_scale=5.0, rate_bounds=(0.0, 2.0))
+    phase = PartnerPhase(DT, push_scale=5.0, rate_bounds=(0.0, 2.0), rate_time_constant=0.0)
     phase.advance(np.array([2.5, 0.0, -19.6]), _row())
     assert phase.rate == pytest.approx(1.5)
     phase.advance(np.array([100.0, 0.0, -19.6]), _row())
     assert phase.rate == 2.0
+
+
+def test_rate_follows_a_step_of_force_with_its_time_constant():
+    """First-order filter: after one time constant the rate has gone 1 − 1/e of the way."""
+    tau = 0.05
+    phase = PartnerPhase(DT, push_scale=5.0, rate_time_constant=tau)
+    for _ in range(round(tau / DT)):
+        phase.advance(np.array([-5.0, 0.0, -19.6]), _row())  # ρ* = 0
+    assert phase.rate == pytest.approx(np.exp(-1.0), abs=0.01)
+    for _ in range(round(10 * tau / DT)):
+        phase.advance(np.array([-5.0, 0.0, -19.6]), _row())
+    assert phase.rate == pytest.approx(0.0, abs=1e-4)
 
 
 def test_phase_ignores_forces_where_the_reference_does_not_move():
@@ -51,6 +63,8 @@ def test_phase_ignores_forces_where_the_reference_does_not_move():
         ({"rate_bounds": (1.0, 2.0)}, "rate_bounds"),
         ({"rate_bounds": (0.0, 0.9)}, "rate_bounds"),
         ({"min_speed": 0.0}, "min_speed"),
+        ({"contact_force": 0.0}, "contact_force"),
+        ({"rate_time_constant": -0.1}, "rate_time_constant"),
     ],
 )
 def test_bad_settings_name_the_argument(kwargs, name):
@@ -79,7 +93,7 @@ def test_controller_indexes_the_plan_by_the_phase_not_the_tick():
         zeta_bar,
         np.zeros(1),
     )
-    control = partner_controller(plan, PartnerPhase(DT, push_scale=5.0))
+    control = partner_controller(plan, PartnerPhase(DT, push_scale=5.0, rate_time_constant=0.0))
     x, dx = np.zeros(3), np.zeros(3)
     u = [control(i, x, dx, np.array([-10.0, 0.0, 0.0]))[0] for i in range(20)]  # held back
     assert control.phases[-1] == 0.0 and np.allclose(u, 0.0)  # −K (x − x̄_0) = 0

@@ -65,9 +65,15 @@ def test_partner_skill_commands_what_the_phase_indexed_plan_commands(demos, pose
     model = TPGMM(n_components=5, reg=1e-5, random_state=0).fit(X, A, b, lengths)
     start, goal = poses
     zeta_bar, cov = reference(model, SCENE, start, goal)
-    control = partner_controller(MI.plan(zeta_bar, cov, SCENE.dt), PartnerPhase(SCENE.dt))
+    control = partner_controller(
+        MI.plan(zeta_bar, cov, SCENE.dt), PartnerPhase(SCENE.dt, rate_time_constant=0.0)
+    )
     skill = TransportSkill(
-        model, MI, dt=SCENE.dt, horizon=SCENE.duration, phase=PartnerPhase(SCENE.dt)
+        model,
+        MI,
+        dt=SCENE.dt,
+        horizon=SCENE.duration,
+        phase=PartnerPhase(SCENE.dt, rate_time_constant=0.0),
     )
     skill.reset(*frames_for(start, goal))
     rng = np.random.default_rng(1)

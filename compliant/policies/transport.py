@@ -64,8 +64,10 @@ class PartnerPhase:
     minimal-intervention gains at φ are those the time-driven plan has at t = φ. Each tick φ
     advances by ρ·dt, with the rate
 
-        ρ = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min and
-                                                          ‖f‖ > f_c, else ρ = 1,
+        ρ* = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min and
+                                                           ‖f‖ > f_c, else ρ* = 1,
+
+    and ρ follows ρ* through a first-order filter of time constant τ_ρ,
 
     τ̂ = x̄̇/‖x̄̇‖ the direction the reference moves in and f − f̄ the force at the grasp that the
     demonstrations did not predict. A partner who lags holds the object back: that force points
@@ -85,6 +87,13 @@ class PartnerPhase:
     and of phase estimation for human–robot interaction (Maeda et al. 2017), with the input
     being the unpredicted force.
 
+    Known limit (measured, not solved): GMR regresses x̄ and x̄̇ separately, and where its
+    components switch for a pose outside the demonstrations the velocity can point elsewhere
+    than the positions go. There a partner who is ahead can pull along a direction the
+    projection reads as holding back, and the phase stops while the partner carries on (seed 4
+    of the quick experiment, the extrapolated pose with a partner at 0.7× the demonstrated
+    duration: the object 0.29 m off its plan, the run failed).
+
     Parameters
     ----------
     dt : float
@@ -100,6 +109,11 @@ class PartnerPhase:
     contact_force : float
         f_c [N]: below this sensed force the robot holds nothing (10× the force sensor's noise
         of the simulated world).
+    rate_time_constant : float
+        τ_ρ [s] of a first-order filter on ρ (0: none). A force sensor's noise and steps would
+        otherwise step the reference velocity ρ x̄̇, which the damping K^V (≈ 330 1/s) turns
+        into force: measured on the LWR4+ (seed 3), the carry peak force at the demonstrated
+        pace was 27.4 N unfiltered and 21.9 N with τ_ρ = 0.05 s (the time-driven MI: 21.6 N).
 
     References
     ----------
@@ -118,6 +132,7 @@ class PartnerPhase:
         rate_bounds=(0.0, 2.0),
         min_speed: float = 0.02,
         contact_force: float = 2.0,
+        rate_time_constant: float = 0.05,
     ):
         self.dt = check_positive("dt", dt)
         self.push_scale = check_positive("push_scale", push_scale)
@@ -127,6 +142,10 @@ class PartnerPhase:
         self.rate_bounds = (lo, hi)
         self.min_speed = check_positive("min_speed", min_speed)
         self.contact_force = check_positive("contact_force", contact_force)
+        if not rate_time_constant >= 0:
+            raise ValueError(f"rate_time_constant: expected ≥ 0 s, got {rate_time_constant!r}")
+        self.rate_time_constant = float(rate_time_constant)
+        self._gain = self.dt / (self.rate_time_constant + self.dt)  # backward Euler
         self.reset()
 
     def reset(self) -> None:
@@ -137,12 +156,13 @@ class PartnerPhase:
         ``zeta_bar`` (9,) at the current φ; returns the new φ [s]."""
         v = zeta_bar[3:6]
         speed = float(np.sqrt(v @ v))
-        self.rate = 1.0
+        target = 1.0
         if speed > self.min_speed and float(f @ f) > self.contact_force**2:
             push = float((f - zeta_bar[6:9]) @ v) / speed
-            self.rate = min(
+            target = min(
                 max(1.0 + push / self.push_scale, self.rate_bounds[0]), self.rate_bounds[1]
             )
+        self.rate += self._gain * (target - self.rate)
         self.phase += self.rate * self.dt
         return self.phase
 
