@@ -28,6 +28,15 @@ def test_phase_stops_when_the_partner_holds_back_by_the_push_scale():
     assert phase.phase == 0.0
 
 
+def test_a_force_beyond_the_stall_force_does_not_stop_the_phase():
+    """A partner who waits leaves a bounded force; one that keeps growing is a misreading."""
+    phase = PartnerPhase(DT, push_scale=5.0, stall_force=30.0, rate_time_constant=0.0)
+    phase.advance(np.array([-29.0, 0.0, -19.6]), _row())
+    assert phase.rate == 0.0
+    phase.advance(np.array([-31.0, 0.0, -19.6]), _row())
+    assert phase.rate == 1.0
+
+
 def test_phase_catches_up_with_a_partner_ahead_up_to_its_bound():
     phase = PartnerPhase(DT, push_scale=5.0, rate_bounds=(0.0, 2.0), rate_time_constant=0.0)
     phase.advance(np.array([2.5, 0.0, -19.6]), _row())
@@ -64,6 +73,7 @@ def test_phase_ignores_forces_where_the_reference_does_not_move():
         ({"rate_bounds": (0.0, 0.9)}, "rate_bounds"),
         ({"min_speed": 0.0}, "min_speed"),
         ({"contact_force": 0.0}, "contact_force"),
+        ({"stall_force": 4.0}, "stall_force"),
         ({"rate_time_constant": -0.1}, "rate_time_constant"),
     ],
 )

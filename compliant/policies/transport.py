@@ -64,9 +64,10 @@ class PartnerPhase:
     minimal-intervention gains at φ are those the time-driven plan has at t = φ. Each tick φ
     advances by ρ·dt, with the rate
 
-        ρ* = clip(1 + (f − f̄(φ))·τ̂(φ) / F₀, ρ_min, ρ_max)   while ‖x̄̇(φ)‖ > v_min and
-                                                           ‖f‖ > f_c, else ρ* = 1,
+        ρ* = clip(1 + p / F₀, ρ_min, ρ_max),   p = (f − f̄(φ))·τ̂(φ)   while ‖x̄̇(φ)‖ > v_min
+                                                       and ‖f‖ > f_c, else ρ* = 1,
 
+    p floored at 0 when ‖f − f̄‖ exceeds a stall force (below),
     and ρ follows ρ* through a first-order filter of time constant τ_ρ,
 
     τ̂ = x̄̇/‖x̄̇‖ the direction the reference moves in and f − f̄ the force at the grasp that the
@@ -87,12 +88,16 @@ class PartnerPhase:
     and of phase estimation for human–robot interaction (Maeda et al. 2017), with the input
     being the unpredicted force.
 
-    Known limit (measured, not solved): GMR regresses x̄ and x̄̇ separately, and where its
-    components switch for a pose outside the demonstrations the velocity can point elsewhere
-    than the positions go. There a partner who is ahead can pull along a direction the
-    projection reads as holding back, and the phase stops while the partner carries on (seed 4
-    of the quick experiment, the extrapolated pose with a partner at 0.7× the demonstrated
-    duration: the object 0.29 m off its plan, the run failed).
+    A misreading, and the guard against it: the projection on the local tangent reads a partner
+    who is ahead as holding back where the path bends — past the apex of the lift the partner's
+    end is lower, the object pulls the robot down while its tangent still points up — and
+    where GMR's x̄̇ points elsewhere than its x̄ goes (components switching for a pose outside
+    the demonstrations). The phase then stops while the partner carries on, and the force
+    grows without bound (measured: 60–90 N, the object 0.17–0.29 m off its plan, in the full
+    run at the demonstrated pace and in seed 4). A partner who waits leaves a bounded force
+    (up to ≈ 25 N unpredicted in the runs measured), so above ``stall_force`` the phase is not
+    slowed. The bound sits between the two and was chosen on those runs: at 25 N a pausing
+    partner of seed 0 was overrun.
 
     Parameters
     ----------
@@ -109,6 +114,8 @@ class PartnerPhase:
     contact_force : float
         f_c [N]: below this sensed force the robot holds nothing (10× the force sensor's noise
         of the simulated world).
+    stall_force : float
+        [N] above this unpredicted force ‖f − f̄‖ the phase is not slowed (see the notes).
     rate_time_constant : float
         τ_ρ [s] of a first-order filter on ρ (0: none). A force sensor's noise and steps would
         otherwise step the reference velocity ρ x̄̇, which the damping K^V (≈ 330 1/s) turns
@@ -132,6 +139,7 @@ class PartnerPhase:
         rate_bounds=(0.0, 2.0),
         min_speed: float = 0.02,
         contact_force: float = 2.0,
+        stall_force: float = 30.0,
         rate_time_constant: float = 0.05,
     ):
         self.dt = check_positive("dt", dt)
@@ -142,6 +150,11 @@ class PartnerPhase:
         self.rate_bounds = (lo, hi)
         self.min_speed = check_positive("min_speed", min_speed)
         self.contact_force = check_positive("contact_force", contact_force)
+        self.stall_force = check_positive("stall_force", stall_force)
+        if not self.stall_force > push_scale:
+            raise ValueError(
+                f"stall_force: expected more than push_scale ({push_scale} N), got {stall_force}"
+            )
         if not rate_time_constant >= 0:
             raise ValueError(f"rate_time_constant: expected ≥ 0 s, got {rate_time_constant!r}")
         self.rate_time_constant = float(rate_time_constant)
@@ -158,7 +171,10 @@ class PartnerPhase:
         speed = float(np.sqrt(v @ v))
         target = 1.0
         if speed > self.min_speed and float(f @ f) > self.contact_force**2:
-            push = float((f - zeta_bar[6:9]) @ v) / speed
+            unpredicted = f - zeta_bar[6:9]
+            push = float(unpredicted @ v) / speed
+            if float(unpredicted @ unpredicted) > self.stall_force**2:
+                push = max(push, 0.0)  # misread, not waiting (see the class notes)
             target = min(
                 max(1.0 + push / self.push_scale, self.rate_bounds[0]), self.rate_bounds[1]
             )
