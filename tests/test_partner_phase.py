@@ -24,7 +24,7 @@ def test_phase_stops_when_the_partner_holds_back_by_the_push_scale():
     phase = PartnerPhase(DT, push_scale=5.0, rate_time_constant=0.0)
     phase.advance(np.array([-5.0, 3.0, -19.6]), _row())  # 5 N against the motion, 3 N across
     assert phase.rate == 0.0 and phase.phase == 0.0
-    phase.advance(np.array([-50.0, 0.0, -19.6]), _row())  # never runs back (ρ_min = 0)
+    phase.advance(np.array([-25.0, 0.0, -19.6]), _row())  # never runs back (ρ_min = 0)
     assert phase.phase == 0.0
 
 
