@@ -832,10 +832,11 @@ def _simulation(args: argparse.Namespace, model):
 
     names = _SIMULATE_OPTIONS
     if isinstance(model, TPHSMM):
-        # TransportSkill's time-free closed loop does not complete the task yet.
+        # The HSMM's activation does not follow a partner in closed loop (TransportSkill).
         raise ValueError(
-            f"MODEL: {args.path!r} holds a TPHSMM; time-free transport skills are not runnable "
-            "on the simulator yet (fit tpgmm for a time-driven skill that is)"
+            f"MODEL: {args.path!r} holds a TPHSMM, whose activation does not follow a partner "
+            "in closed loop, so it is not runnable on the simulator; fit tpgmm instead: its "
+            "simulate runs the time-driven MI and the skill that follows its partner"
         )
     if isinstance(model, SEDS):
         for option in ("start_pose", "goal_pose", "partner"):

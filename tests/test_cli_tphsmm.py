@@ -104,7 +104,7 @@ def test_simulate_refuses_a_tphsmm_naming_model(fitted, tmp_path, capsys):
     folder = tmp_path / "out"
     assert main(["simulate", str(fitted), "--out", str(folder)]) == 2
     err = capsys.readouterr().err
-    assert "MODEL" in err and "not runnable on the simulator yet" in err
+    assert "MODEL" in err and "not runnable on the simulator" in err and "fit tpgmm" in err
     assert not folder.exists()
 
 
