@@ -224,7 +224,7 @@ def partner_claims(partner: dict, where: str, placement: str = "worst") -> list[
     }
     if placement not in ("worst", "mean"):
         raise ValueError(f"placement: expected 'worst' or 'mean', got {placement!r}")
-    worst = {
+    placed = {
         name: (p["worst"] if placement == "worst" else p)["placement_error_m"]
         for name, p in free.items()
     }
@@ -259,8 +259,8 @@ def partner_claims(partner: dict, where: str, placement: str = "worst") -> list[
             f"{where}: with every partner variation the time-free skill places the robot's "
             f"handle within {ARM_PLACEMENT_TOLERANCE * 1e3:g} mm of its target ({placement} over "
             "the reproductions) and no run fails",
-            f"{placement} " + ", ".join(f"{n} {w * 1e3:.1f} mm" for n, w in worst.items()) + note,
-            not failed and max(worst.values()) <= ARM_PLACEMENT_TOLERANCE,
+            f"{placement} " + ", ".join(f"{n} {w * 1e3:.1f} mm" for n, w in placed.items()) + note,
+            not failed and max(placed.values()) <= ARM_PLACEMENT_TOLERANCE,
         ),
     ]
 
