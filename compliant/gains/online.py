@@ -64,7 +64,10 @@ from compliant.gains.minimal_intervention import MinimalIntervention
 from compliant.linalg import solve_care
 from compliant.models.tpgmm import TPGMM
 
-_LOG_2PI = float(np.log(2.0 * np.pi))
+_TWO_PI = 2.0 * np.pi
+#: A frame matrix whose Gram matrix is the identity to this (max-abs) is inverted by its
+#: transpose; rotations built from cos/sin are orthogonal to ~1e-16.
+_ORTHO_TOL = 1e-12
 
 
 @dataclass
@@ -73,15 +76,12 @@ class _Frames:
 
     key: bytes
     Ainv: np.ndarray  # (P, D, D)
-    X: np.ndarray  # A_j⁻ᵀ Λ_k^(j), (P, K, D, D)
-    Y: np.ndarray  # A_j⁻ᵀ Λ_k^(j) A_j⁻¹, (P, K, D, D)
+    J: np.ndarray  # A_j⁻ᵀ[Λ_k^(j) | η_k^(j)][[A_j⁻¹, A_j⁻¹b_j], [0, 1]] as (P, D, K, D + 1)
     cov: np.ndarray  # Σ_k, (K, D, D)
     W: np.ndarray  # Σ_k^{ot} / Σ_k^{tt}, (K, D − 1)
-    eta0: np.ndarray  # (K, D, 1)
     cond: np.ndarray  # Σ_k^{o|t} flattened, (K, (D − 1)²)
     gate: np.ndarray  # log π_k − log(2π Σ_k^{tt}) / 2, (K,)
     neg_half_prec: np.ndarray  # −1 / (2 Σ_k^{tt}), (K,)
-    uses: int = 0
     lin: np.ndarray | None = None
     off: np.ndarray | None = None
 
@@ -173,24 +173,21 @@ class OnlineReference:
         lam = gaussian.symmetrize(np.swapaxes(inv_chol, -1, -2) @ inv_chol)  # (P, K, D, D)
         self._lam = lam
         self._eta = lam @ m.means_[..., None]  # (P, K, D, 1)
-        # The K products are solved as one block-diagonal (K·D) system in LAPACK's banded
-        # storage (bandwidth D − 1, no fill-in across blocks): one Cholesky call for all K.
-        n = k * D
-        r, c = np.tril_indices(D)
-        ab_row = np.tile(r - c, k)
-        ab_col = (np.arange(k)[:, None] * D + c[None]).ravel()
-        self._ab_shape = (D, n)
-        self._ab_index = (ab_row, ab_col)
-        self._lam_index = (np.repeat(np.arange(k), len(r)), np.tile(r, k), np.tile(c, k))
-        rhs = np.zeros((k, D, D + 1))
-        rhs[:, :, :D] = np.eye(D)
-        self._rhs = rhs.reshape(n, D + 1)
+        # Frame-free halves of Eq. 1 side by side, [Λ_k^(j) | η_k^(j)] for k = 1..K: (P, D, K(D+1)),
+        # so that A_j⁻ᵀ[·] and then [·][[A_j⁻¹, A_j⁻¹b_j], [0, 1]] are one product each for all K
+        # (see _product).
+        info = np.concatenate([lam, self._eta], axis=-1)  # (P, K, D, D + 1)
+        self._info = np.ascontiguousarray(info.transpose(0, 2, 1, 3)).reshape(p, D, k * (D + 1))
+        self._frame_aug = np.zeros((p, D + 1, D + 1))
+        self._frame_aug[:, D, D] = 1.0
         with np.errstate(divide="ignore"):
             self._log_prior = np.log(m.priors_)
         self._p, self._k, self._D = p, k, D
-        self._aug = np.zeros((k, 2 * D, 2 * D))
-        self._aug[:, D:, :D] = np.eye(D)
-        self._aug[:, D:, D:] = 1e100 * np.eye(D)
+        # [[Λ_k, ·], [X, cI]] with X = [η_kᵀ; I]: its Cholesky factor's lower-left block is
+        # X L_k⁻ᵀ (see _product); c = 1e100 keeps the lower-right block positive.
+        self._aug = np.zeros((k, 2 * D + 1, 2 * D + 1))
+        self._aug[:, D + 1 :, :D] = np.eye(D)
+        self._aug[:, D:, D:] = 1e100 * np.eye(D + 1)
         self._eye_D = np.eye(D)
 
     def _precompute_gains(self) -> None:
@@ -220,6 +217,8 @@ class OnlineReference:
         pos[iu] = np.arange(len(iu[0]))
         pos[iu[1], iu[0]] = np.arange(len(iu[0]))
         self._sym = pos  # X = x[pos]
+        self._sym_flat = pos.ravel()
+        self._iu_flat = iu[0] * n + iu[1]
         i, j = iu[0][:, None], iu[1][:, None]
         k, m = iu[0][None, :], iu[1][None, :]
         off = k < m
@@ -236,7 +235,7 @@ class OnlineReference:
     # ------------------------------------------------------------------- reference
     def _check_frames(self, A, b):
         p, D = self._p, self._D
-        return as_float_array("A", A, shape=(p, D, D)), as_float_array("b", b, shape=(p, D))
+        return _checked("A", A, (p, D, D)), _checked("b", b, (p, D))
 
     def reference(self, A, b, phase: float):
         """ζ̄, Σ̂ and ζ̄̇ at ``phase`` [s] for the frames ``A`` (P, D, D), ``b`` (P, D).
@@ -255,34 +254,54 @@ class OnlineReference:
         zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
         return zeta_bar, 0.5 * (cov + cov.T), dzeta_bar
 
-    def _product(self, A) -> _Frames:
-        """What Eq. 1 and GMR need of the frame matrices alone, formed again only when A
-        changes: the covariances Σ_k of the product, the conditionals' covariances Σ_k^{o|t}
-        and slopes W_k, the gate's constants."""
-        key = A.tobytes()
-        if self._frames is not None and key == self._frames.key:
-            return self._frames
-        p, D = self._p, self._D
+    def _inverse(self, A) -> np.ndarray:
+        """A_j⁻¹ (P, D, D): A_jᵀ when every A_j is orthogonal to ``_ORTHO_TOL`` (the transport's
+        blkdiag(1, R, R, R), :meth:`~compliant.data.frame.Frame.expand`), else by LU."""
+        At = np.swapaxes(A, 1, 2)
+        gram = At @ A
+        gram -= self._eye_D
+        if np.abs(gram).max() <= _ORTHO_TOL:
+            return At
         Ainv = np.empty_like(A)
-        for j in range(p):
+        for j in range(self._p):
             _, _, Ainv[j], info = lapack.dgesv(A[j], self._eye_D)
             if info:
                 raise ValueError(f"A: frame matrix {j} is singular")
-        M = np.swapaxes(Ainv, 1, 2)[:, None]  # A_j⁻ᵀ, (P, 1, D, D)
-        X = M @ self._lam  # A_j⁻ᵀ Λ_k^(j), (P, K, D, D)
-        Y = X @ Ainv[:, None]  # A_j⁻ᵀ Λ_k^(j) A_j⁻¹
-        # Σ_k = Λ_k⁻¹ from one batched Cholesky factorisation of [[Λ_k, ·], [I, cI]]: its
-        # lower-left block is I·L_k⁻ᵀ (the triangular solve of the factorisation, computed
-        # before and independently of the lower-right block, which c = 1e100 keeps positive),
-        # so Σ_k = L_k⁻ᵀL_k⁻¹ as gaussian.product forms it, without a general inverse.
+        return Ainv
+
+    def _product(self, A, b):
+        """Eq. 1 and what GMR needs of it for the frames ``A``, ``b``: the frames' record
+        (formed again only when A changes), μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d).
+
+        In information form, with J_k^(j) = A_j⁻ᵀ[Λ_k^(j) | η_k^(j)][[A_j⁻¹, A_j⁻¹b_j], [0, 1]]
+        = [Y_k^(j) | A_j⁻ᵀη_k^(j) + Y_k^(j) b_j], Y_k^(j) = A_j⁻ᵀΛ_k^(j)A_j⁻¹, the sum over j
+        is [Λ_k | η_k] of Eq. 1 (Calinon 2016, Eq. 5): two matrix products for all K at once.
+        Σ_k and μ_k then come from one batched Cholesky factorisation of
+        [[Λ_k, ·], [X, cI]] with X = [η_kᵀ; I]: its lower-left block is X L_k⁻ᵀ (the triangular
+        solve of the factorisation, computed before and independently of the lower-right
+        block, which c = 1e100 keeps positive), so that (X L_k⁻ᵀ)(X L_k⁻ᵀ)ᵀ =
+        [[·, μ_kᵀ], [μ_k, Σ_k]] with Σ_k = L_k⁻ᵀL_k⁻¹ as :func:`compliant.gaussian.product`
+        forms it, without a general inverse."""
+        key = A.tobytes()
+        fr = self._frames
+        if fr is not None and key == fr.key:
+            return (fr, *self._means(fr, b))
+        p, k, D = self._p, self._k, self._D
+        Ainv = self._inverse(A)
+        right = self._frame_aug
+        right[:, :D, :D] = Ainv
+        np.matmul(Ainv, b[:, :, None], out=right[:, :D, D:])
+        left = np.matmul(np.swapaxes(Ainv, 1, 2), self._info).reshape(p, D * k, D + 1)
+        J = np.matmul(left, right).reshape(p, D, k, D + 1)
         aug = self._aug
-        aug[:, :D, :D] = Y.sum(axis=0)
+        np.sum(J, axis=0, out=aug[:, : D + 1, :D].transpose(2, 0, 1))  # [Λ_k; η_kᵀ]
         try:
             chol = np.linalg.cholesky(aug)
         except np.linalg.LinAlgError:
             raise ValueError("A: the product of Eq. 1 is singular for these frames") from None
-        inv_t = chol[:, D:, :D]  # L_k⁻ᵀ
-        cov = inv_t @ np.swapaxes(inv_t, 1, 2)
+        lower = chol[:, D:, :D]  # X L_k⁻ᵀ
+        G = lower @ np.swapaxes(lower, 1, 2)
+        cov, mu = G[:, 1:, 1:], G[:, 0, 1:]
         s_tt = cov[:, 0, 0]
         s_ot = cov[:, 1:, 0]  # (K, 3d)
         W = s_ot / s_tt[:, None]
@@ -292,59 +311,57 @@ class OnlineReference:
         self._frames = _Frames(
             key=key,
             Ainv=Ainv,
-            X=X,
-            Y=Y,
+            J=J,
             cov=cov,
             W=W,
-            eta0=(M @ self._eta).sum(axis=0),  # Σ_j A_j⁻ᵀ η_k^(j), (K, D, 1)
-            cond=cond.reshape(len(cov), -1),
-            gate=self._log_prior - 0.5 * (np.log(s_tt) + _LOG_2PI),
+            cond=cond.reshape(k, -1),
+            gate=self._log_prior - 0.5 * np.log(_TWO_PI * s_tt),
             neg_half_prec=-0.5 / s_tt,
         )
-        return self._frames
+        return self._frames, mu[:, 0], np.concatenate([mu[:, 1:] - W * mu[:, :1], W], axis=1)
 
     def _means(self, fr: _Frames, b):
-        """μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d) for the frame origins b.
-
-        μ_k = Σ_k η_k with η_k = Σ_j A_j⁻ᵀ(η_k^(j) + Λ_k^(j) A_j⁻¹ b_j) is affine in b: the
-        second tick with the same A forms that map, and every later one applies it."""
+        """μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d) for the frame origins b while A
+        stays: μ_k = Σ_k η_k with η_k = Σ_j (A_j⁻ᵀη_k^(j) + Y_k^(j) b_j) is affine in b, so the
+        second tick with the same A forms that map and every later one applies it."""
         k, D = self._k, self._D
-        if fr.lin is not None:
-            out = fr.lin @ b.reshape(-1) + fr.off
-            return out[:k], out[k:].reshape(k, 2 * D - 2)
-        W = fr.W
-        if fr.uses:
-            p = self._p
-            mu0 = (fr.cov @ fr.eta0)[:, :, 0]
-            Z = (fr.cov @ fr.Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)  # ∂μ_k/∂b
+        if fr.lin is None:
+            p, W = self._p, fr.W
+            eta0 = (np.swapaxes(fr.Ainv, 1, 2)[:, None] @ self._eta).sum(axis=0)  # (K, D, 1)
+            mu0 = (fr.cov @ eta0)[:, :, 0]
+            Y = fr.J[..., :D].transpose(0, 2, 1, 3)  # Y_k^(j), (P, K, D, D)
+            Z = (fr.cov @ Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)  # ∂μ_k/∂b
             lin = np.zeros((k, 2 * D - 2, p * D))
             lin[:, : D - 1] = Z[:, 1:] - W[:, :, None] * Z[:, :1]
             off = np.concatenate([mu0[:, 1:] - W * mu0[:, :1], W], axis=1)
             fr.lin = np.concatenate([Z[:, 0], lin.reshape(-1, p * D)])
             fr.off = np.concatenate([mu0[:, 0], off.reshape(-1)])
-            return self._means(fr, b)
-        fr.uses += 1
-        c = fr.Ainv[:, None] @ b[:, None, :, None]  # A_j⁻¹ b_j, (P, 1, D, 1)
-        mu = (fr.cov @ (fr.eta0 + (fr.X @ c).sum(axis=0)))[:, :, 0]  # (K, D)
-        return mu[:, 0], np.concatenate([mu[:, 1:] - W * mu[:, :1], W], axis=1)
+        out = fr.lin @ b.reshape(-1) + fr.off
+        return out[:k], out[k:].reshape(k, 2 * D - 2)
 
     def _reference(self, A, b, phase):
         d, n = self.d, 3 * self.d
-        fr = self._product(A)
-        mu_t, bw = self._means(fr, b)
+        fr, mu_t, bw = self._product(A, b)
         # GMR on t (dimension 0): a scalar gate per component, rank-one conditionals
         # μ_k^{o|t} = base_k + W_k t with bw = [base, W].
         times = phase + self._offsets  # [φ, φ − h, φ + h], (3, 1)
         z = times - mu_t  # (3, K)
-        log_w = fr.neg_half_prec * (z * z) + fr.gate
-        log_w -= log_w.max(axis=1, keepdims=True)
+        log_w = z * z
+        log_w *= fr.neg_half_prec
+        log_w += fr.gate
+        log_w -= np.maximum.reduce(log_w, axis=1, keepdims=True)
         hw = np.exp(log_w)
-        hw /= hw.sum(axis=1, keepdims=True)
+        hw /= np.add.reduce(hw, axis=1, keepdims=True)
         r = hw @ bw  # (3, 2·3d): Σ h base, Σ h W
-        mean = r[:, :n] + r[:, n:] * times  # (3, 3d)
+        mean = r[:, n:] * times
+        mean += r[:, :n]  # (3, 3d)
         h0 = hw[0]
-        dev = (bw[:, :n] + bw[:, n:] * phase - mean[0]) * np.sqrt(h0)[:, None]
-        sigma = (h0 @ fr.cond).reshape(n, n) + dev.T @ dev
+        dev = bw[:, n:] * phase
+        dev += bw[:, :n]
+        dev -= mean[0]
+        dev *= np.sqrt(h0)[:, None]
+        sigma = dev.T @ dev
+        sigma += (h0 @ fr.cond).reshape(n, n)
         rates = (mean[2, d:] - mean[1, d:]) * self._inv_2h
         return mean[0], sigma, np.concatenate([mean[0, d : 2 * d], rates])
 
@@ -363,7 +380,14 @@ class OnlineReference:
         lu, piv, info = lapack.dgetrf(L)
         if not info:
             inv, info = lapack.dgetri(lu, piv)
-        self._lyap_inv = None if info else inv
+        if info:
+            self._lyap_inv = None
+        else:
+            # Read the upper triangle of Res.ravel() and write Δ.ravel() (symmetric) in one
+            # (n², n²) product: no gather or scatter per iteration.
+            full = np.zeros((len(self._sym_flat), len(self._sym_flat)))
+            full[:, self._iu_flat] = inv[self._sym_flat]
+            self._lyap_inv = full
         self.stats["refreshes"] += 1
 
     def riccati(self, Q) -> np.ndarray:
@@ -396,17 +420,17 @@ class OnlineReference:
 
     def _warm(self, Q, q_min):
         S = self._predict()
-        iu, sym = self._iu, self._sym
         if self._lyap_inv is None:
             self._refresh(S)
             if self._lyap_inv is None:
                 return None
-        tol2 = 0.5 * self.rtol**2 * np.einsum("ij,ij->", S, S)
+        flat = S.ravel()
+        tol2 = self.rtol**2 * (flat @ flat)
         last = np.inf
         res = self._residual(S, Q)
         for _ in range(self.max_iter):
-            x = self._lyap_inv @ res[iu]  # −Δ on the upper triangle
-            step2 = x @ x  # ≥ ‖Δ‖_F² / 2
+            x = self._lyap_inv @ res.ravel()  # −Δ, flattened
+            step2 = x @ x  # ‖Δ‖_F²
             if not math.isfinite(step2):
                 return None
             if step2 > self._refresh2 * last:
@@ -414,9 +438,9 @@ class OnlineReference:
                 self._refresh(S)
                 if self._lyap_inv is None:
                     return None
-                x = self._lyap_inv @ res[iu]
+                x = self._lyap_inv @ res.ravel()
                 step2 = x @ x
-            S = S - x[sym]
+            S = S - x.reshape(S.shape)
             self.stats["iterations"] += 1
             res = self._residual(S, Q)
             # The chord iteration contracts by θ = |Δ_j| / |Δ_{j−1}| per step, so the error
@@ -431,7 +455,8 @@ class OnlineReference:
     def _certified(self, S, res, q_min) -> bool:
         # Lyapunov: S ≻ 0 and AcᵀS + SAc = Res − Q − SGS ≺ 0 ⇒ A − GS is Hurwitz; the
         # second holds when ‖Res‖₂ ≤ ‖Res‖_F < q_min ≤ λ_min(Q) ≤ λ_min(Q + SGS).
-        if not np.sqrt(np.einsum("ij,ij->", res, res)) < q_min:
+        flat = res.ravel()
+        if not math.sqrt(flat @ flat) < q_min:
             return False
         return lapack.dpotrf(S)[1] == 0
 
@@ -448,7 +473,7 @@ class OnlineReference:
             raise ValueError("cov: Σ̂ + reg is not positive definite")
         Q = 0.5 * (Q + Q.T)
         # λ_max(c) ≤ trace(c), so 1 / trace(c) ≤ λ_min(Q): the certificate's bound.
-        return Q, self._riccati(Q, 1.0 / np.trace(c))
+        return Q, self._riccati(Q, 1.0 / np.add.reduce(c.ravel()[:: len(c) + 1]))
 
     # -------------------------------------------------------------------- command
     def command(self, zeta, A, b, phase: float, rate: float = 1.0) -> np.ndarray:
@@ -462,7 +487,7 @@ class OnlineReference:
         that scaling, is kept in ``last_reference`` (3d,).
         """
         d = self.d
-        zeta = as_float_array("zeta", zeta, shape=(3 * d,))
+        zeta = _checked("zeta", zeta, (3 * d,))
         A, b = self._check_frames(A, b)
         zeta_bar, cov, dzeta_bar = self._reference(A, b, _check_phase(phase))
         self.last_reference = zeta_bar
@@ -505,3 +530,14 @@ def _check_phase(phase) -> float:
     if not np.isfinite(value):
         raise ValueError(f"phase: expected a finite time [s], got {phase!r}")
     return value
+
+
+def _checked(name: str, value, shape: tuple) -> np.ndarray:
+    """:func:`~compliant.checks.as_float_array` (``name``, ``value``, ``shape``), its common
+    case on the hot path in two cheap tests: a float64 array of that shape with a finite
+    xᵀx has no NaN or inf (an overflow of xᵀx only sends it to the full check)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape:
+        flat = value.ravel()
+        if math.isfinite(flat @ flat):
+            return value
+    return as_float_array(name, value, shape=shape)
