@@ -7,12 +7,12 @@ frame moves 5 cm along y, and in the second scenario also turns by 10°, so that
 frames move relative to each other and every tick needs the product of Eq. 1, GMR and a Riccati
 solve:
 
-- reference: today's online path with the frames read at the tick
+- reference: the online path of the reference, with the frames read at the tick
   (``frame_reference`` + ``MinimalIntervention.command``: the product, GMR on t, a cold
   ``solve_care`` and the law);
 - ``OnlineReference.command``: the same tick, precomputed and warm-started
   (``compliant/gains/online.py``); its largest relative difference from the reference's u on
-  the ticks both ran is printed beside its time (it must stay ≤ 1e-8);
+  300 ticks spread over the run is printed beside its time (it must stay ≤ 1e-8);
 - one Riccati solve alone: ``solve_care`` cold and the warm solve of a tick, against SciPy's
   ``solve_continuous_are`` at equal accuracy;
 - ``TransportSkill`` over the TP-GMM with static frames (the plan solved at ``reset``, indexed
@@ -68,7 +68,7 @@ from compliant.sim.transport import (  # noqa: E402
 )
 
 N_TICKS = 2000  # OnlineReference and the skills
-N_REFERENCE = 300  # the reference path, ~1–2 ms a tick: the first ticks of the same run
+N_REFERENCE = 300  # the reference path, ~1–2 ms a tick: every (N_TICKS // N_REFERENCE)th tick
 
 
 def ticks(fn, n: int) -> np.ndarray:
@@ -118,9 +118,11 @@ def online_scenario(name, tp, mi, scene, poses, zeta, turn):
     frames = moving_frames(*poses, N_TICKS, turn)
     phase = 2.0 + np.arange(N_TICKS) * scene.dt
     u_ref = np.empty((N_REFERENCE, 3))
+    every = N_TICKS // N_REFERENCE  # the reference on ticks spread over the whole run
 
     def ref_tick(i):
-        u_ref[i] = mi.command(zeta, *frame_reference(tp, *frames[i], phase[i]))
+        j = i * every
+        u_ref[i] = mi.command(zeta, *frame_reference(tp, *frames[j], phase[j]))
 
     online = OnlineReference(tp, mi)
     u_on = np.empty((N_TICKS, 3))
@@ -130,7 +132,8 @@ def online_scenario(name, tp, mi, scene, poses, zeta, turn):
 
     t_ref = ticks(ref_tick, N_REFERENCE)
     t_on = ticks(online_tick, N_TICKS)
-    err = np.max(np.linalg.norm(u_on[:N_REFERENCE] - u_ref, axis=1) / np.linalg.norm(u_ref, axis=1))
+    u_same = u_on[::every][:N_REFERENCE]
+    err = np.max(np.linalg.norm(u_same - u_ref, axis=1) / np.linalg.norm(u_ref, axis=1))
     st = online.stats
     print(f"-- {name}")
     line("reference: frame_reference + MinimalIntervention.command", t_ref, None)
@@ -155,11 +158,11 @@ def riccati_lines(tp, mi, online, frames, phase) -> None:
     warm = OnlineReference(tp, mi)
     for j in range(i - 50, i):
         warm.command(np.zeros(9), *frames[j], phase[j])
-    history, lu = list(warm._history), warm._lyap_inv
+    ring, count, head, lu = warm._hist.copy(), warm._count, warm._head, warm._lyap_inv
     q_min = 1.0 / np.trace(np.linalg.inv(Q))
 
     def warm_solve(_):
-        warm._history, warm._lyap_inv = list(history), lu
+        warm._hist[:], warm._count, warm._head, warm._lyap_inv = ring, count, head, lu
         warm._riccati(Q, q_min)
 
     t_scipy = ticks(lambda _: scipy.linalg.solve_continuous_are(mi.A, mi.B, Q, mi.R), 200)
@@ -224,7 +227,8 @@ def main() -> None:
     scene, demos, tp, mi, poses, zeta = setup()
     print(
         f"TP-GMM K = {tp.n_components}, P = {tp.n_frames_}, D = {tp.n_features_in_}; "
-        f"{N_TICKS} ticks at 1 kHz (reference: the first {N_REFERENCE}); load average "
+        f"{N_TICKS} ticks at 1 kHz (reference: {N_REFERENCE} of them, spread over the run); "
+        f"load average "
         f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     )
     online_scenario("goal slides 5 cm (A fixed, b moves)", tp, mi, scene, poses, zeta, 0.0)

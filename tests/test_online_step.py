@@ -6,6 +6,7 @@ import pytest
 import scipy.linalg
 
 from compliant.gains import OnlineReference
+from compliant.gains import online as online_module
 from compliant.gains.minimal_intervention import MinimalIntervention, frame_reference
 from compliant.linalg import care_residual, solve_care
 from compliant.models import TPGMM
@@ -246,3 +247,62 @@ def test_command_follows_the_gain_law_it_is_given(model, mi):
         u = online.command(zeta, A, b, phase)
         assert _relative(u, _reference_u(model, mi, zeta, A, b, phase)) < 1e-8
     assert online.stats["solves"] == 1
+
+
+def test_frames_that_are_not_orthogonal_take_the_general_inverse_and_stay_exact(model):
+    online = OnlineReference(model, MI)
+    rng = np.random.default_rng(11)
+    A, b = frames_for(*_poses(rng))
+    assert np.shares_memory(online._inverse(A), A)  # Frame.expand's blkdiag(1, R, R, R)
+    sheared = A.copy()
+    sheared[1, 1:4, 1:4] = sheared[1, 1:4, 1:4] @ np.array(
+        [[1.2, 0.1, 0.0], [0.0, 0.9, 0.05], [0.0, 0.0, 1.1]]
+    )
+    assert not np.shares_memory(online._inverse(sheared), sheared)
+    np.testing.assert_allclose(online._inverse(sheared), np.linalg.inv(sheared), atol=1e-13)
+    for phase in (0.7, 2.1):
+        for got, want in zip(
+            online.reference(sheared, b, phase),
+            frame_reference(model, sheared, b, phase),
+            strict=True,
+        ):
+            assert _relative(got, want) < 1e-10
+        zeta = _zeta(rng)
+        u = online.command(zeta, sheared, b, phase)
+        assert _relative(u, _reference_u(model, MI, zeta, sheared, b, phase)) < 1e-8
+    # Treating the sheared frame as a rotation (its transpose for its inverse) is far off.
+    wrong = OnlineReference(model, MI)
+    wrong._inverse = lambda A: np.swapaxes(A, 1, 2)
+    got = wrong.reference(sheared, b, 2.1)[0]
+    assert _relative(got, frame_reference(model, sheared, b, 2.1)[0]) > 1e-3
+
+
+def test_hot_path_checks_refuse_nan_and_inf_and_accept_what_converts(model):
+    online = OnlineReference(model, MI)
+    A, b = frames_for(*_poses(np.random.default_rng(12)))
+    zeta = np.zeros(9)
+    zeta[4] = np.nan
+    with pytest.raises(ValueError, match="zeta: holds NaN or inf"):
+        online.command(zeta, A, b, 1.0)
+    bad = b.copy()
+    bad[0, 2] = np.inf
+    with pytest.raises(ValueError, match="b: holds NaN or inf"):
+        online.command(np.zeros(9), A, bad, 1.0)
+    with pytest.raises(ValueError, match="A: holds NaN or inf"):
+        online.reference(np.where(A == 1.0, np.nan, A), b, 1.0)
+    huge = np.full(9, 1e300)  # finite: nothing to overflow in the test
+    assert online_module._checked("zeta", huge, (9,)) is huge
+    assert online_module._checked("zeta", [0.0] * 9, (9,)).dtype == np.float64
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 4])
+def test_extrapolation_of_past_solutions_is_exact_for_polynomials_of_its_degree(count):
+    w = online_module._EXTRAPOLATE
+    size = w.shape[1]
+    for head in range(size):
+        for degree, exact in ((count - 1, True), (count, False)):
+            ring = np.zeros(size)
+            for age in range(count):  # the value at tick −age of t ↦ (t + 2)^degree
+                ring[(head - age) % size] = (2.0 - age) ** degree
+            predicted = w[count, head] @ ring
+            assert np.isclose(predicted, 3.0**degree) == exact

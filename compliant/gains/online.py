@@ -15,28 +15,34 @@ precision and information vector (Calinon 2016, Eq. 5)
     Λ_k = Σ_j A_j⁻ᵀ Λ_k^(j) A_j⁻¹,     η_k = Σ_j A_j⁻ᵀ (η_k^(j) + Λ_k^(j) A_j⁻¹ b_j),
 
 with Λ_k^(j) = (Σ_k^(j))⁻¹ and η_k^(j) = Λ_k^(j) μ_k^(j) independent of the frames: they are
-formed once. Σ_k = Λ_k⁻¹ comes from one batched Cholesky factorisation (as in
-:func:`compliant.gaussian.product`, Σ_k = L_k⁻ᵀL_k⁻¹). Everything that depends on the frame
-matrices A alone is kept until A changes; the means μ_k = Σ_k η_k are affine in the origins b,
-so while only b moves (frames that translate) a tick costs one (K(1 + 2·3d) × P·D) product.
+formed once, side by side for all K, so that [Λ_k | η_k] for frames that move (or turn) is two
+matrix products, A_j⁻ᵀ[Λ^(j) | η^(j)] and then [·][[A_j⁻¹, A_j⁻¹b_j], [0, 1]]. A frame matrix
+that is orthogonal (the transport's blkdiag(1, R, R, R)) is inverted by its transpose, any
+other by LU. With the rows ordered [o, t], one batched Cholesky factorisation of Λ_k, bordered
+so that it also performs the triangular solves, gives what GMR on t needs — the conditional
+Σ_k^{o|t} = Λ_oo⁻¹ = L_oo⁻ᵀL_oo⁻¹, its mean base_k + W_k t and the gate's Σ_k^{tt}, μ_k^t —
+without an inverse or a subtraction (:meth:`OnlineReference._product`). What depends on the
+frame matrices A alone is kept until A changes; the means are affine in the origins b, so while
+only b moves (frames that translate) a tick costs one (K(1 + 2·3d) × P·D) product.
 
 *GMR on one scalar t* (Ghahramani & Jordan 1994; Calinon 2016, Eq. 10–12): the gate is K
 univariate Gaussians and the conditionals are rank-one updates, evaluated at t and t ± h for
 the central difference of ``frame_reference``.
 
 *Eq. 8.* The Riccati solution is a smooth function of Q. Between ticks the frames and the
-phase move little, so S extrapolated from the last three ticks is an excellent start for
-Newton's method on the Riccati map (Kleinman 1968): the correction Δ solves the Lyapunov
+phase move little, so S extrapolated from the last four ticks (a cubic) is an excellent start
+for Newton's method on the Riccati map (Kleinman 1968): the correction Δ solves the Lyapunov
 equation (A − GS)ᵀΔ + Δ(A − GS) = −Res(S), G = BR⁻¹Bᵀ. On the 45 unknowns of a symmetric
-9×9 matrix that equation is a 45×45 linear system; its LU factors are kept and reused by later
-ticks (the chord, or simplified Newton, iteration: it converges linearly, at the rate
-θ = |Δ_j| / |Δ_{j−1}|, which is the relative change of the closed loop since the factors were
-formed), and formed again at the current S whenever θ exceeds ``refresh_rate`` (that step is
-a true Newton step). The iteration stops when |Δ_j| ≤ rtol‖S‖ or when the error it leaves,
-about θ|Δ_j| / (1 − θ), is; with the default 1e-11 that is far below the 1e-8 the law is
-checked to, so the answer is the Riccati solution to rounding, not an approximation of it
-(``tests/test_online_step.py`` checks S against SciPy's ``solve_continuous_are`` and u against
-the reference path). The answer is certified stabilizing by Lyapunov's theorem: S ≻ 0 (one
+9×9 matrix that equation is a 45×45 linear system; its inverse, expanded to read Res and write
+Δ as flattened 9×9 matrices, is kept and reused by later ticks (the chord, or simplified
+Newton, iteration: it converges linearly, at the rate θ = |Δ_j| / |Δ_{j−1}|, which is the
+relative change of the closed loop since the inverse was formed), and formed again at the
+current S whenever θ exceeds ``refresh_rate`` (that step is a true Newton step). The
+iteration stops when |Δ_j| ≤ rtol‖S‖ or when the error it leaves, about θ|Δ_j| / (1 − θ),
+is; with the default 1e-11 that is far below the 1e-8 the law is checked to, so the answer is
+the Riccati solution to rounding, not an approximation of it (``tests/test_online_step.py``
+checks S against SciPy's ``solve_continuous_are`` and u against the reference path). The
+answer is certified stabilizing by Lyapunov's theorem: S ≻ 0 (one
 Cholesky factorisation) and (A − GS)ᵀS + S(A − GS) = Res − Q − SGS ≺ 0, which holds when
 ‖Res‖_F < 1/trace(Σ̂ + reg) ≤ λ_min(Q). If the iteration does not converge in ``max_iter``
 steps or the certificate fails, the tick is solved by :func:`compliant.linalg.solve_care`;
@@ -64,9 +70,10 @@ from compliant.gains.minimal_intervention import MinimalIntervention
 from compliant.linalg import solve_care
 from compliant.models.tpgmm import TPGMM
 
-_TWO_PI = 2.0 * np.pi
-#: A frame matrix whose Gram matrix is the identity to this (max-abs) is inverted by its
-#: transpose; rotations built from cos/sin are orthogonal to ~1e-16.
+_LOG_2PI = float(np.log(2.0 * np.pi))
+#: Frame matrices whose Gram matrices AᵀA are the identity to this (Frobenius norm, all P
+#: together) are inverted by their transposes; rotations built from cos/sin are orthogonal to
+#: ~1e-16.
 _ORTHO_TOL = 1e-12
 
 
@@ -75,9 +82,8 @@ class _Frames:
     """What one set of frame matrices A gives (see :meth:`OnlineReference._product`)."""
 
     key: bytes
-    Ainv: np.ndarray  # (P, D, D)
-    J: np.ndarray  # A_j⁻ᵀ[Λ_k^(j) | η_k^(j)][[A_j⁻¹, A_j⁻¹b_j], [0, 1]] as (P, D, K, D + 1)
-    cov: np.ndarray  # Σ_k, (K, D, D)
+    rows: np.ndarray  # P A_j⁻ᵀ (rows in [o, t] order), (P, D, D)
+    J: np.ndarray  # P A_j⁻ᵀ[Λ_k^(j) | η_k^(j)][[A_j⁻¹Pᵀ, A_j⁻¹b_j], [0, 1]], (P, D, K, D + 1)
     W: np.ndarray  # Σ_k^{ot} / Σ_k^{tt}, (K, D − 1)
     cond: np.ndarray  # Σ_k^{o|t} flattened, (K, (D − 1)²)
     gate: np.ndarray  # log π_k − log(2π Σ_k^{tt}) / 2, (K,)
@@ -120,10 +126,13 @@ class OnlineReference:
     The object carries state from tick to tick: the last Riccati solutions (the warm start)
     and what the last frame matrices gave. Call :meth:`reset` (or make a new one) when a new
     reproduction starts, and :meth:`seed` with a known S (the plan's at this phase) to make
-    even the first moved tick warm. A tick costs about 80 µs while only the frame origins move
-    and 150–190 µs when the frame matrices change too, against 1.1–1.2 ms for
-    ``frame_reference`` + ``command`` (``benchmarks/bench_online_transport.py``, a 2-core
-    machine with a load average of 2).
+    even the first moved tick warm. On this project's 2-core machine a tick costs about
+    65–100 µs while only the frame origins move and 120–220 µs when the frame matrices change
+    too (wall times that vary ~2× with the machine's state; ≈ 1.25× faster than this class's
+    first version measured interleaved in one run), against 1.1–1.9 ms for
+    ``frame_reference`` + ``command`` (``benchmarks/bench_online_transport.py``). When A
+    changes, the batched Cholesky factorisation of the K bordered products is the largest
+    single cost (~17–34 µs).
     """
 
     def __init__(
@@ -159,7 +168,10 @@ class OnlineReference:
         self._precompute_model()
         self._precompute_gains()
         self.S = None
-        self._history = []
+        # The last Riccati solutions, flattened, in a ring of _ORDER + 1 (newest at _head).
+        n = 3 * self.d
+        self._hist = np.zeros((_ORDER + 1, n * n))
+        self._count, self._head = 0, 0
         self._lyap_inv = None
         self._frames = None
         self.stats = {"ticks": 0, "iterations": 0, "refreshes": 0, "solves": 0}
@@ -183,11 +195,15 @@ class OnlineReference:
         with np.errstate(divide="ignore"):
             self._log_prior = np.log(m.priors_)
         self._p, self._k, self._D = p, k, D
-        # [[Λ_k, ·], [X, cI]] with X = [η_kᵀ; I]: its Cholesky factor's lower-left block is
-        # X L_k⁻ᵀ (see _product); c = 1e100 keeps the lower-right block positive.
-        self._aug = np.zeros((k, 2 * D + 1, 2 * D + 1))
-        self._aug[:, D + 1 :, :D] = np.eye(D)
-        self._aug[:, D:, D:] = 1e100 * np.eye(D + 1)
+        # The product is formed with t last, [o, t] (o = [x, ẋ, f]): its Cholesky factor then
+        # holds the conditional of o given t (see _product).
+        self._perm = np.r_[1:D, 0]
+        self._unperm = np.argsort(self._perm)
+        # [[Λ_k, ·], [X, cI]] with X = [η_kᵀ; I_{D−1} 0]: its Cholesky factor's lower-left block
+        # is X L_k⁻ᵀ (see _product); c = 1e100 keeps the lower-right block positive.
+        self._aug = np.zeros((k, 2 * D, 2 * D))
+        self._aug[:, D + 1 :, : D - 1] = np.eye(D - 1)
+        self._aug[:, D:, D:] = 1e100 * np.eye(D)
         self._eye_D = np.eye(D)
 
     def _precompute_gains(self) -> None:
@@ -256,11 +272,13 @@ class OnlineReference:
 
     def _inverse(self, A) -> np.ndarray:
         """A_j⁻¹ (P, D, D): A_jᵀ when every A_j is orthogonal to ``_ORTHO_TOL`` (the transport's
-        blkdiag(1, R, R, R), :meth:`~compliant.data.frame.Frame.expand`), else by LU."""
+        blkdiag(1, R, R, R) from :meth:`~compliant.data.frame.Frame.expand`; A_jᵀ then differs
+        from A_j⁻¹ by less than that, relative), else by LU."""
         At = np.swapaxes(A, 1, 2)
         gram = At @ A
         gram -= self._eye_D
-        if np.abs(gram).max() <= _ORTHO_TOL:
+        flat = gram.ravel()
+        if flat @ flat <= _ORTHO_TOL**2:
             return At
         Ainv = np.empty_like(A)
         for j in range(self._p):
@@ -270,72 +288,83 @@ class OnlineReference:
         return Ainv
 
     def _product(self, A, b):
-        """Eq. 1 and what GMR needs of it for the frames ``A``, ``b``: the frames' record
-        (formed again only when A changes), μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d).
+        """Eq. 1 and what GMR on t needs of it for the frames ``A``, ``b``: the frames' record
+        (formed again only when A changes), μ_k^t (K,) and [μ_k^{o|t=0}, W_k] (K, 2·3d).
 
         In information form, with J_k^(j) = A_j⁻ᵀ[Λ_k^(j) | η_k^(j)][[A_j⁻¹, A_j⁻¹b_j], [0, 1]]
         = [Y_k^(j) | A_j⁻ᵀη_k^(j) + Y_k^(j) b_j], Y_k^(j) = A_j⁻ᵀΛ_k^(j)A_j⁻¹, the sum over j
-        is [Λ_k | η_k] of Eq. 1 (Calinon 2016, Eq. 5): two matrix products for all K at once.
-        Σ_k and μ_k then come from one batched Cholesky factorisation of
-        [[Λ_k, ·], [X, cI]] with X = [η_kᵀ; I]: its lower-left block is X L_k⁻ᵀ (the triangular
-        solve of the factorisation, computed before and independently of the lower-right
-        block, which c = 1e100 keeps positive), so that (X L_k⁻ᵀ)(X L_k⁻ᵀ)ᵀ =
-        [[·, μ_kᵀ], [μ_k, Σ_k]] with Σ_k = L_k⁻ᵀL_k⁻¹ as :func:`compliant.gaussian.product`
-        forms it, without a general inverse."""
+        is [Λ_k | η_k] of Eq. 1 (Calinon 2016, Eq. 5): two matrix products for all K at once,
+        the rows and columns ordered [o, t]. One batched Cholesky factorisation of
+        [[Λ_k, ·], [X, cI]], X = [η_kᵀ; I 0], gives in its lower-left block X L_k⁻ᵀ (the
+        triangular solve of the factorisation, computed before and independently of the
+        lower-right block, which c = 1e100 keeps positive). With t last, L_k = [[L_oo, 0],
+        [l_to, l_tt]] and L_oo L_ooᵀ = Λ_oo, the precision of o given t, so (Bishop 2006,
+        Eq. 2.73–2.75; Calinon 2016, Eq. 10–12):
+
+            Σ_k^{o|t} = L_oo⁻ᵀL_oo⁻¹,  μ_k^{o|t} = Λ_oo⁻¹(η_o − Λ_ot t) = base_k + W_k t,
+            Σ_k^{tt} = 1 / l_tt²,      μ_k^t = w_t / l_tt  (w = L_k⁻¹η_k),
+
+        base_k = L_oo⁻ᵀ w_o and W_k = −Λ_oo⁻¹Λ_ot = l_tt (L_k⁻ᵀ)_{o,t}: all read off X L_k⁻ᵀ
+        and one batched product of it with itself, no inverse and no subtraction."""
         key = A.tobytes()
         fr = self._frames
         if fr is not None and key == fr.key:
             return (fr, *self._means(fr, b))
         p, k, D = self._p, self._k, self._D
         Ainv = self._inverse(A)
+        rows = np.swapaxes(Ainv, 1, 2)[:, self._perm]  # P A_j⁻ᵀ: rows in [o, t] order
         right = self._frame_aug
-        right[:, :D, :D] = Ainv
+        right[:, :D, :D] = np.swapaxes(rows, 1, 2)  # A_j⁻¹Pᵀ
         np.matmul(Ainv, b[:, :, None], out=right[:, :D, D:])
-        left = np.matmul(np.swapaxes(Ainv, 1, 2), self._info).reshape(p, D * k, D + 1)
+        left = np.matmul(rows, self._info).reshape(p, D * k, D + 1)
         J = np.matmul(left, right).reshape(p, D, k, D + 1)
+        total = J[0]
+        for j in range(1, p):
+            total = total + J[j]
         aug = self._aug
-        np.sum(J, axis=0, out=aug[:, : D + 1, :D].transpose(2, 0, 1))  # [Λ_k; η_kᵀ]
+        aug[:, : D + 1, :D] = total.transpose(1, 2, 0)  # [Λ_k; η_kᵀ]
         try:
             chol = np.linalg.cholesky(aug)
         except np.linalg.LinAlgError:
             raise ValueError("A: the product of Eq. 1 is singular for these frames") from None
-        lower = chol[:, D:, :D]  # X L_k⁻ᵀ
-        G = lower @ np.swapaxes(lower, 1, 2)
-        cov, mu = G[:, 1:, 1:], G[:, 0, 1:]
-        s_tt = cov[:, 0, 0]
-        s_ot = cov[:, 1:, 0]  # (K, 3d)
-        W = s_ot / s_tt[:, None]
-        # Σ_k^{o|t}; only its lower triangle is read downstream (dposv), and it is symmetric
-        # to rounding.
-        cond = cov[:, 1:, 1:] - W[:, :, None] * s_ot[:, None, :]
+        lower = chol[:, D:, :D]  # X L_k⁻ᵀ: [wᵀ; (L_k⁻ᵀ)_{o,·}]
+        lo = lower[:, :, : D - 1]
+        G = lo @ np.swapaxes(lo, 1, 2)  # [[·, baseᵀ], [base, Σ^{o|t}]]
+        l_tt = chol[:, D - 1, D - 1]
+        W = lower[:, 1:, D - 1] * l_tt[:, None]
         self._frames = _Frames(
             key=key,
-            Ainv=Ainv,
+            rows=rows,
             J=J,
-            cov=cov,
             W=W,
-            cond=cond.reshape(k, -1),
-            gate=self._log_prior - 0.5 * np.log(_TWO_PI * s_tt),
-            neg_half_prec=-0.5 / s_tt,
+            cond=G[:, 1:, 1:].reshape(k, -1),
+            gate=self._log_prior + np.log(l_tt) - 0.5 * _LOG_2PI,
+            neg_half_prec=-0.5 * l_tt * l_tt,
         )
-        return self._frames, mu[:, 0], np.concatenate([mu[:, 1:] - W * mu[:, :1], W], axis=1)
+        mu_t = lower[:, 0, D - 1] / l_tt
+        return self._frames, mu_t, np.concatenate([G[:, 1:, 0], W], axis=1)
 
     def _means(self, fr: _Frames, b):
-        """μ_k^t (K,) and [μ_k^o − W_k μ_k^t, W_k] (K, 2·3d) for the frame origins b while A
-        stays: μ_k = Σ_k η_k with η_k = Σ_j (A_j⁻ᵀη_k^(j) + Y_k^(j) b_j) is affine in b, so the
-        second tick with the same A forms that map and every later one applies it."""
+        """μ_k^t (K,) and [base_k, W_k] (K, 2·3d) for the frame origins b while A stays: with
+        η_k = Σ_j (A_j⁻ᵀη_k^(j) + Y_k^(j) b_j) affine in b, so are μ_k^t = Σ^{tt}(η_t + W_kᵀη_o)
+        and base_k = Σ^{o|t}η_o; the second tick with the same A forms that map and every
+        later one applies it."""
         k, D = self._k, self._D
         if fr.lin is None:
             p, W = self._p, fr.W
-            eta0 = (np.swapaxes(fr.Ainv, 1, 2)[:, None] @ self._eta).sum(axis=0)  # (K, D, 1)
-            mu0 = (fr.cov @ eta0)[:, :, 0]
-            Y = fr.J[..., :D].transpose(0, 2, 1, 3)  # Y_k^(j), (P, K, D, D)
-            Z = (fr.cov @ Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)  # ∂μ_k/∂b
-            lin = np.zeros((k, 2 * D - 2, p * D))
-            lin[:, : D - 1] = Z[:, 1:] - W[:, :, None] * Z[:, :1]
-            off = np.concatenate([mu0[:, 1:] - W * mu0[:, :1], W], axis=1)
-            fr.lin = np.concatenate([Z[:, 0], lin.reshape(-1, p * D)])
-            fr.off = np.concatenate([mu0[:, 0], off.reshape(-1)])
+            s_tt = -0.5 / fr.neg_half_prec
+            # η_k ↦ [μ_k^t, base_k], η in [o, t] order: (K, D, D).
+            M = np.zeros((k, D, D))
+            M[:, 0, : D - 1] = s_tt[:, None] * W
+            M[:, 0, D - 1] = s_tt
+            M[:, 1:, : D - 1] = fr.cond.reshape(k, D - 1, D - 1)
+            eta0 = (fr.rows[:, None] @ self._eta).sum(axis=0)[:, :, 0]  # (K, D)
+            Y = fr.J[..., :D][..., self._unperm].transpose(0, 2, 1, 3)  # (P, K, D, D)
+            Z = (M @ Y).transpose(1, 2, 0, 3).reshape(k, D, p * D)
+            lin = np.concatenate([Z, np.zeros((k, D - 1, p * D))], axis=1)  # W: no b
+            off = np.concatenate([(M @ eta0[:, :, None])[:, :, 0], W], axis=1)
+            fr.lin = np.concatenate([lin[:, 0], lin[:, 1:].reshape(-1, p * D)])
+            fr.off = np.concatenate([off[:, 0], off[:, 1:].reshape(-1)])
         out = fr.lin @ b.reshape(-1) + fr.off
         return out[:k], out[k:].reshape(k, 2 * D - 2)
 
@@ -399,24 +428,27 @@ class OnlineReference:
 
     def _riccati(self, Q, q_min):
         """S for Q, of which ``q_min`` ≤ λ_min(Q) is a lower bound."""
-        S = self._warm(Q, q_min) if self._history else None
+        S = self._warm(Q, q_min) if self._count else None
         if S is None:
             S = solve_care(self._A, self._B, Q, self._R)
             self.stats["solves"] += 1
             self._lyap_inv = None
-            self._history = []
-        self._history = [S, *self._history[:2]]
+            self._count = 0
+        self._remember(S)
         self.S = S
         return S
 
+    def _remember(self, S) -> None:
+        self._head = (self._head + 1) % (_ORDER + 1)
+        self._hist[self._head] = S.ravel()
+        self._count = min(self._count + 1, _ORDER + 1)
+
     def _predict(self):
-        """S extrapolated from the last ticks (a polynomial in the tick through them)."""
-        hist = self._history
-        if len(hist) == 3:
-            return 3.0 * (hist[0] - hist[1]) + hist[2]
-        if len(hist) == 2:
-            return 2.0 * hist[0] - hist[1]
-        return hist[0]
+        """S extrapolated from the last ticks: the polynomial of degree ≤ ``_ORDER`` in the
+        tick through the last ``_ORDER + 1`` (cubic: 4S₀ − 6S₋₁ + 4S₋₂ − S₋₃), one product
+        with the ring of past solutions."""
+        n = 3 * self.d
+        return (_EXTRAPOLATE[self._count, self._head] @ self._hist).reshape(n, n)
 
     def _warm(self, Q, q_min):
         S = self._predict()
@@ -513,13 +545,34 @@ class OnlineReference:
         still the Riccati solution for its own Q (or, failing that, a cold solve)."""
         n = 3 * self.d
         S = as_float_array("S", S, shape=(n, n))
-        self.S, self._history, self._lyap_inv = S.copy(), [S.copy()], None
+        self.S, self._count, self._lyap_inv = S.copy(), 0, None
+        self._remember(S)
 
     def reset(self) -> None:
         """Forget the warm start (the next tick solves Eq. 8 cold)."""
         self.S = None
-        self._history = []
+        self._count = 0
         self._lyap_inv = None
+
+
+def _extrapolation_weights(order: int) -> np.ndarray:
+    """w[count, head] (ring slots) such that w @ ring is the polynomial of degree count − 1 in
+    the tick through the last ``count`` solutions, evaluated one tick ahead (Newton's forward
+    differences: (−1)^(a+1) C(count, a + 1) for the solution a ticks old)."""
+    size = order + 1
+    w = np.zeros((size + 1, size, size))
+    for count in range(1, size + 1):
+        for head in range(size):
+            for age in range(count):
+                w[count, head, (head - age) % size] = (-1) ** age * math.comb(count, age + 1)
+    return w
+
+
+#: Degree of the extrapolation of S from past ticks (cubic: the prediction's error, the first
+#: Newton correction, is ~30× smaller than a quadratic's along the benchmark's ticks, and a tick
+#: needs ~2.0 instead of ~2.3 iterations).
+_ORDER = 3
+_EXTRAPOLATE = _extrapolation_weights(_ORDER)
 
 
 def _check_phase(phase) -> float:
@@ -533,11 +586,13 @@ def _check_phase(phase) -> float:
 
 
 def _checked(name: str, value, shape: tuple) -> np.ndarray:
-    """:func:`~compliant.checks.as_float_array` (``name``, ``value``, ``shape``), its common
-    case on the hot path in two cheap tests: a float64 array of that shape with a finite
-    xᵀx has no NaN or inf (an overflow of xᵀx only sends it to the full check)."""
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape:
-        flat = value.ravel()
-        if math.isfinite(flat @ flat):
-            return value
+    """:func:`~compliant.checks.as_float_array` (``name``, ``value``, ``shape``) with its
+    common case on the hot path (a finite float64 array of exactly that shape) in one test."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.shape == shape
+        and np.isfinite(value).all()
+    ):
+        return value
     return as_float_array(name, value, shape=shape)
