@@ -344,8 +344,7 @@ class TransportSkill:
             zeta_bar, cov = gmr.predict(times[:, None])
             self.plan = self.mi.plan(zeta_bar, cov, self.dt)
             self._K = self.plan.K  # (T, 3, 9), formed once
-            self.moved = False
-            self.online = OnlineReference(self.model, self.mi)
+            self.online = None  # built when the frames first move
             if self.phase is not None:
                 self.phase.reset()
 
@@ -382,11 +381,11 @@ class TransportSkill:
         rate = 1.0
         if self.phase is not None:
             i, rate = min(round(self.phase.phase / self.dt), last), self.phase.rate
-        if moved or self.moved:
+        if moved or self.online is not None:
             i = min(i, last)
-            if not self.moved:  # warm-start the online Riccati solve from the plan's S
+            if self.online is None:  # warm-started from the plan's Riccati solution here
+                self.online = OnlineReference(self.model, self.mi)
                 self.online.seed(self.plan.S[i])
-            self.moved = True
             u = self.online.command(zeta, self.A, self.b, i * self.dt, rate)
             row = self.online.last_reference
         else:
