@@ -704,7 +704,7 @@ def describe_demos(demos: DemoSet) -> str:
 
 
 def _experiments() -> dict:
-    """Experiment name → (run(quick, seed, map_fn) → ExperimentResult, figures function)."""
+    """Experiment name → (run(quick, seed, map_fn, tank) → ExperimentResult, figures function)."""
     from compliant.experiments.nullspace import run_nullspace
     from compliant.experiments.stiffness import run_stiffness
     from compliant.experiments.transport import run_transport
@@ -714,17 +714,19 @@ def _experiments() -> dict:
 
     return {
         "transport": (
-            lambda quick, seed, map_fn: run_transport(
+            lambda quick, seed, map_fn, tank: run_transport(
                 quick=quick, random_state=seed, map_fn=map_fn
             ),
             transport_plots.figures,
         ),
         "stiffness": (
-            lambda quick, seed, map_fn: run_stiffness(quick=quick, random_state=seed),
+            lambda quick, seed, map_fn, tank: run_stiffness(
+                quick=quick, random_state=seed, tank=tank
+            ),
             stiffness_plots.figures,
         ),
         "nullspace": (
-            lambda quick, seed, map_fn: run_nullspace(
+            lambda quick, seed, map_fn, tank: run_nullspace(
                 quick=quick, random_state=seed, map_fn=map_fn
             ),
             nullspace_plots.figures,
@@ -751,7 +753,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         for name in names:
             run_experiment, figures = experiments[name]
             start = time.perf_counter()
-            result = run_experiment(args.quick, args.seed, map_fn)
+            result = run_experiment(args.quick, args.seed, map_fn, args.tank == "on")
             folder = write_result(result, stage, figures(result), run=run)
             if args.video:
                 _videos(result, folder, Path(args.out) / name)
@@ -1340,6 +1342,15 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=int, default=None, help="local worker processes")
     rep.add_argument(
         "--address", default=None, help="Ray cluster address (default: start a local Ray instance)"
+    )
+    rep.add_argument(
+        "--tank",
+        choices=("on", "off"),
+        default="off",
+        help="on: every variable impedance on the arm pays its stiffness changes from an "
+        "energy tank (Ferraguti et al. 2013) and the claims are judged on those runs; default "
+        "off, the report's laws as printed. Either way each arm experiment also runs the other "
+        "setting and reports passivity and the tank's cost",
     )
     rep.add_argument(
         "--video",

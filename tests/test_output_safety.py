@@ -115,7 +115,7 @@ def fake_experiments(
     and one check."""
 
     def make(name):
-        def run(quick, seed, map_fn):
+        def run(quick, seed, map_fn, tank):
             calls.append(name)
             if name == fail_in:
                 raise error(f"interrupted in {name}")
@@ -238,9 +238,9 @@ def test_a_terminated_run_is_cleaned_up_and_leaves_the_previous_output(
     before = tree(out)
     run, figures = cli._experiments()["stiffness"]
 
-    def killed(quick, seed, map_fn):
+    def killed(quick, seed, map_fn, tank):
         os.kill(os.getpid(), signal.SIGTERM)  # as `kill PID` or a batch time limit would
-        return run(quick, seed, map_fn)
+        return run(quick, seed, map_fn, tank)
 
     fakes = {**cli._experiments(), "stiffness": (killed, figures)}
     monkeypatch.setattr(cli, "_experiments", lambda: fakes)

@@ -176,7 +176,9 @@ def learning_check(m4: dict, m5: dict) -> Claim:
     )
 
 
-def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResult:
+def run_stiffness(
+    quick: bool = False, random_state: int = 0, tank: bool = False
+) -> ExperimentResult:
     """The learning half of report §2.4: Fig. 3, 4 and 5 analogues (module docstring).
 
     Parameters
@@ -185,6 +187,9 @@ def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResul
         Fewer optimiser iterations (200 instead of 500).
     random_state : int
         Seed of the synthetic data and of the fits.
+    tank : bool
+        The arm's variable stiffness pays every change from an energy tank in the runs the
+        claims are judged on (:func:`run_stiffness_on_arm`); the other setting is run too.
 
     Returns
     -------
@@ -209,7 +214,7 @@ def run_stiffness(quick: bool = False, random_state: int = 0) -> ExperimentResul
     )
     data = {"fig3": _fig3(), "fig4": d4, "fig5": d5}
     # The arm half (report §2.3–2.4, Fig. 6–7): the Fig. 5 model drives the simulated LWR4+.
-    m_arm, d_arm = run_stiffness_on_arm(d5["model"], arm_stiffness_map(), quick)
+    m_arm, d_arm = run_stiffness_on_arm(d5["model"], arm_stiffness_map(), quick, tank=tank)
     metrics.update(m_arm)
     claims += arm_claims(m_arm)
     data["arm"] = d_arm

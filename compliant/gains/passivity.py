@@ -229,3 +229,60 @@ def _as_mass(mass, d: int) -> np.ndarray:
     if not np.allclose(M, M.T) or np.linalg.eigvalsh(M)[0] <= 0.0:
         raise ValueError("mass: expected a symmetric positive definite inertia")
     return M
+
+
+# ------------------------------------------------------------------- the element's energy
+def impedance_energy_excess(x_err, force, stiffness, tank_energy=None) -> np.ndarray:
+    """The energy a sampled impedance element created, tick by tick [J].
+
+    The element is the spring and damper between the controlled point x and its reference
+    x_d: a two-port whose force on the robot is ``F = −K x̃ − D ẋ̃`` (x̃ = x − x_d), held
+    over each control period (zero-order hold), with the storage ``S = ½ x̃ᵀ K_sym x̃ + T``
+    (K_sym the symmetric part of the K applied at that tick, T a tank's energy). Over one
+    step the element gives the robot ``F_i·(x_{i+1} − x_i)`` and takes ``F_i·(x_{d,i+1} −
+    x_{d,i})`` from whatever moves the reference, so the energy it created up to tick k is
+
+        E_k = Σ_{i<k} F_iᵀ (x̃_{i+1} − x̃_i) + S_k − S_0                      [J]
+
+    A passive element keeps ``E_k ≤ 0``: a constant spring returns what it stored (up to
+    the sampling's ``½ Δx̃ᵀ K Δx̃`` a step, a real property of a sampled spring, which the
+    damper's ``δt ẋ̃ᵀ D ẋ̃`` exceeds for ``D > K δt / 2``), the damper only takes. What makes
+    E grow is what is not a spring or damper: a stiffness raised while x̃ ≠ 0 (the jump
+    ½ x̃ᵀ ΔK x̃ appears in S with no work done), a K that is not symmetric (its skew part
+    does work that no potential stores), a negative damping. A tank that pays every
+    stiffness change from T keeps the jumps out of S + T
+    (:class:`~compliant.control.energy_tank.EnergyTank`).
+
+    The element's view does not depend on the arm: it is exact for the sampled law whatever
+    the integrator, and says nothing of the arm's own terms (the Coriolis compensation, the
+    null-space torque: :mod:`compliant.sim.passivity` measures the closed loop). Forces that
+    are not the element's (feed-forward, force feedback) are sources by design and are not
+    passed in.
+
+    Parameters
+    ----------
+    x_err : array_like, shape (T + 1, d)
+        x̃ at the ticks [m].
+    force : array_like, shape (T, d)
+        The element's force on the robot at ticks 0 … T − 1 [N] (per kg: [m/s²] for a unit
+        apparent mass, then E is in J per kg).
+    stiffness : array_like, shape (T + 1, d, d)
+        The K applied at each tick [N/m] (repeat the last for tick T).
+    tank_energy : array_like, shape (T + 1,), optional
+        T at each tick after its payment [J].
+
+    Returns
+    -------
+    ndarray, shape (T + 1,)
+        E_k [J], E_0 = 0.
+    """
+    x_err = as_float_array("x_err", x_err, ndim=2)
+    n, d = x_err.shape
+    force = as_float_array("force", force, shape=(n - 1, d))
+    K = as_float_array("stiffness", stiffness, shape=(n, d, d))
+    K_sym = 0.5 * (K + np.swapaxes(K, 1, 2))
+    storage = 0.5 * np.einsum("ti,tij,tj->t", x_err, K_sym, x_err)
+    if tank_energy is not None:
+        storage = storage + as_float_array("tank_energy", tank_energy, shape=(n,))
+    work = np.concatenate([[0.0], np.cumsum(np.einsum("ti,ti->t", force, np.diff(x_err, axis=0)))])
+    return work + storage - storage[0]
