@@ -207,23 +207,97 @@ def contact_rows(results: Iterable[ExperimentResult]) -> list[dict]:
     return rows
 
 
+def _cell(value) -> str:
+    if value is None or isinstance(value, str):
+        return "–" if value is None else value
+    return ("yes" if value else "no") if isinstance(value, bool) else f"{value:.3g}"
+
+
 def _contact_cells(row: dict) -> list[str]:
-    cells = [row["experiment"], row["run"], str(row["region"])]
-    for key, _ in CONTACT_COLUMNS:
-        value = row[key]
-        if value is None or isinstance(value, str):
-            cells.append("–" if value is None else value)
-        else:
-            cells.append(("yes" if value else "no") if isinstance(value, bool) else f"{value:.3g}")
-    return cells
+    return [row["experiment"], row["run"], str(row["region"])] + [
+        _cell(row[key]) for key, _ in CONTACT_COLUMNS
+    ]
 
 
-def _md_contacts(rows: list[dict]) -> list[str]:
-    if not rows:
+#: The columns of the passivity table: (key of a :func:`passivity_rows` row, heading).
+PASSIVITY_COLUMNS = (
+    ("claims_use", "claims use"),
+    ("excess_without_J", "energy excess, no tank [J]"),
+    ("excess_with_J", "energy excess, tank [J]"),
+    ("rms_without_mm", "tracking RMS, no tank [mm]"),
+    ("rms_with_mm", "tracking RMS, tank [mm]"),
+    ("cost_mm", "tank's cost [mm]"),
+    ("refused_ticks", "ticks refused"),
+    ("kronander_billard_fraction", "Kronander–Billard holds (fraction)"),
+    ("diverged", "run failed"),
+)
+PASSIVITY_NOTE = (
+    "Passivity of each experiment's variable impedance element (compliant.gains.passivity): "
+    "the energy excess is the largest energy the sampled spring-damper created over the run "
+    "(≤ 0: it never gave out more than it stored and was given), without and with an energy "
+    "tank (Ferraguti et al. 2013); the tank's cost is the change of the tracking error's "
+    "RMS; Kronander–Billard is the fraction of the schedule's steps where that sufficient "
+    "stability condition holds (not necessary: failing it does not show instability). "
+    '"claims use" says which variant the claims are judged on (reproduce --tank).'
+)
+
+
+def passivity_rows(results: Iterable[ExperimentResult]) -> list[dict]:
+    """One row per run of every experiment's ``metrics["passivity"]["runs"]``: both variants'
+    energy excess [J] and tracking RMS [mm], the tank's cost, refused ticks and the
+    Kronander–Billard fraction (:data:`PASSIVITY_COLUMNS`)."""
+    rows = []
+    for r in results:
+        block = r.metrics.get("passivity") or {}
+        for run, v in (block.get("runs") or {}).items():
+            a, b = v["without_tank"], v["with_tank"]
+            rows.append(
+                {
+                    "experiment": r.name,
+                    "run": run,
+                    "claims_use": "tank" if block.get("tank") else "no tank",
+                    "excess_without_J": a["energy_excess_J"],
+                    "excess_with_J": b["energy_excess_J"],
+                    "rms_without_mm": 1e3 * a["tracking_error_rms_m"],
+                    "rms_with_mm": 1e3 * b["tracking_error_rms_m"],
+                    "cost_mm": 1e3 * v["tracking_cost_m"],
+                    "refused_ticks": (b.get("tank") or {}).get("refused_ticks"),
+                    "kronander_billard_fraction": v.get("kronander_billard_fraction"),
+                    "diverged": bool(a["diverged"] or b["diverged"]),
+                }
+            )
+    return rows
+
+
+def _passivity_cells(row: dict) -> list[str]:
+    return [row["experiment"], row["run"]] + [_cell(row[key]) for key, _ in PASSIVITY_COLUMNS]
+
+
+def _side_tables(results) -> list[tuple[list[list[str]], list[str], str, str]]:
+    """The summary's tables beside the claims: (cells, head, note, HTML class) each."""
+    contacts = [_contact_cells(r) for r in contact_rows(results)]
+    passivity = [_passivity_cells(r) for r in passivity_rows(results)]
+    return [
+        (
+            contacts,
+            ["experiment", "run", "region", *(h for _, h in CONTACT_COLUMNS)],
+            CONTACTS_NOTE,
+            "contacts",
+        ),
+        (
+            passivity,
+            ["experiment", "run", *(h for _, h in PASSIVITY_COLUMNS)],
+            PASSIVITY_NOTE,
+            "passivity",
+        ),
+    ]
+
+
+def _md_rows(cells: list[list[str]], head: list[str], note: str) -> list[str]:
+    if not cells:
         return []
-    head = ["experiment", "run", "region", *(h for _, h in CONTACT_COLUMNS)]
-    lines = [CONTACTS_NOTE, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(md_cell(c) for c in _contact_cells(row)) + " |" for row in rows]
+    lines = [note, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(md_cell(c) for c in row) + " |" for row in cells]
     return [*lines, ""]
 
 
@@ -659,8 +733,9 @@ def write_summary(
     if checks:
         md += ["Checks (true by construction; not counted among the claims):", ""]
         md += _md_table(checks, "check", with_experiment=True)
-    contacts = contact_rows(results)
-    md += _md_contacts(contacts)
+    side = _side_tables(results)
+    for cells, head, note, _ in side:
+        md += _md_rows(cells, head, note)
     for r in results:
         took = f" ({durations[r.name]:.0f} s)" if r.name in durations else ""
         md.append(f"- [{r.name}]({r.name}/report.md){took}: {shorten(r.summary)}")
@@ -686,13 +761,13 @@ def write_summary(
     if checks:
         parts.append("<p>Checks (true by construction; not counted among the claims):</p>")
         parts += _html_table(checks, "check")
-    if contacts:
-        head = ["experiment", "run", "region", *(h for _, h in CONTACT_COLUMNS)]
-        parts.append(f"<p>{esc(CONTACTS_NOTE)}</p><table class='contacts'><tr>")
+    for cells, head, note, cls in side:
+        if not cells:
+            continue
+        parts.append(f"<p>{esc(note)}</p><table class='{cls}'><tr>")
         parts.append("".join(f"<th>{esc(h)}</th>" for h in head) + "</tr>")
-        for row in contacts:
-            cells = "".join(f"<td>{esc(c)}</td>" for c in _contact_cells(row))
-            parts.append(f"<tr>{cells}</tr>")
+        for row in cells:
+            parts.append("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>")
         parts.append("</table>")
     for r in results:
         parts.append(f"<h2>{esc(r.name)}</h2><p>{esc(r.summary.strip())}</p>")

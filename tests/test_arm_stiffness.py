@@ -238,3 +238,52 @@ def test_limb_safety_is_added_without_a_claim(run):
     assert {"constant", "variable", "variable_tank"} <= set(limb)
     assert len(arm_claims(metrics)) == 4
     json.dumps(limb)  # plain numbers and strings for metrics.json
+
+
+# ------------------------------------------------------------ passivity and the tank
+def test_passivity_reports_both_variants_and_the_claims_use_the_untanked_by_default(run):
+    p = run[0]["passivity"]
+    assert p["tank"] is False
+    for name in ("variable", "variable, pushed"):
+        r = p["runs"][name]
+        assert r["without_tank"]["energy_excess_J"] <= 0.0  # a passive element
+        assert r["with_tank"]["energy_excess_J"] <= 0.0
+        assert r["with_tank"]["tank"]["energy_final_J"] >= 0.01
+        assert r["tracking_cost_m"] == pytest.approx(
+            r["with_tank"]["tracking_error_rms_m"] - r["without_tank"]["tracking_error_rms_m"]
+        )
+    assert 0.0 < p["runs"]["variable"]["kronander_billard_fraction"] <= 1.0
+    # The claims' runs are the untanked ones.
+    assert run[0]["variable"]["tracking_error_rms_m"] == pytest.approx(
+        p["runs"]["variable"]["without_tank"]["tracking_error_rms_m"], rel=1e-12
+    )
+
+
+def test_the_fig7_push_is_a_transient_hand_contact_against_its_limit(run):
+    push = run[0]["safety"]["push"]
+    assert push["region"] == "hand_fingers" and push["kind"] == "transient"
+    assert push["peak_force_N"] == pytest.approx(20.0) and push["limit_N"] == 280.0
+    assert push["prescribed"] is True
+
+
+def test_the_tank_claim_holds_with_the_tank_and_fails_without_one():
+    from compliant.experiments.arm_stiffness import tank_claim
+    from compliant.sim import MujocoArm
+    from compliant.sim.passivity import designed_check
+
+    arm = MujocoArm.lwr4()
+    held = designed_check(arm, n_random=1)
+    assert held["designed"]["without_tank"]["max_excess_J"] > 0.5
+    assert tank_claim(held).holds
+    none = designed_check(arm, tank=False, n_random=1)  # "with tank" runs without one
+    assert not tank_claim(none).holds
+
+
+def test_with_tank_on_the_claims_use_the_tanked_runs(seds):
+    metrics, _ = run_stiffness_on_arm(seds, arm_stiffness_map(), quick=True, tank=True)
+    p = metrics["passivity"]
+    assert p["tank"] is True
+    assert metrics["variable"]["tracking_error_rms_m"] == pytest.approx(
+        p["runs"]["variable"]["with_tank"]["tracking_error_rms_m"], rel=1e-12
+    )
+    assert all(c.holds for c in arm_claims(metrics))

@@ -49,14 +49,15 @@ def test_falling_back_from_a_stiff_state_refunds_the_spring_energy():
     assert tank.energy == pytest.approx(0.2 - 0.045 + 0.5 * 900.0 * 0.03**2)
 
 
-def test_damping_fills_the_tank_by_the_dissipated_energy():
+def test_damping_fills_the_tank_by_the_work_of_the_held_damping_force():
     tank = EnergyTank(100.0, energy_min=0.01, energy_max=1.0, fill_fraction=0.5, dt=1e-3)
     D = np.diag([20.0, 30.0, 40.0])
     v0, v1 = np.array([0.2, -0.1, 0.3]), np.array([0.1, 0.1, 0.2])
+    x1 = 1e-3 * 0.5 * (v0 + v1)  # the error's displacement over the step
     K = 100.0 * np.eye(3)
     tank.step(np.zeros(3), v0, K, D)
-    tank.step(np.zeros(3), v1, K, D)
-    expected = 0.5 * 1e-3 * 0.5 * (v0 + v1) @ D @ v0
+    tank.step(x1, v1, K, D)
+    expected = 0.5 * x1 @ D @ v0  # η times the damping force of tick 0 over the displacement
     assert tank.energy == pytest.approx(0.01 + expected, rel=1e-12)
     assert tank.energy_filled == pytest.approx(expected, rel=1e-12)
 
@@ -64,8 +65,8 @@ def test_damping_fills_the_tank_by_the_dissipated_energy():
 def test_cap_is_never_exceeded():
     tank = EnergyTank(100.0, energy_min=0.01, energy_max=0.05, energy_initial=0.05)
     D = 500.0 * np.eye(3)
-    for _ in range(100):
-        tank.step(np.zeros(3), np.array([1.0, 0.0, 0.0]), 100.0 * np.eye(3), D)
+    for i in range(100):  # 1 m/s: 0.5 J dissipated a step
+        tank.step(np.array([1e-3 * i, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), 100.0 * np.eye(3), D)
         assert tank.energy <= 0.05
     assert tank.energy == 0.05
 

@@ -24,7 +24,7 @@ def test_quick_stiffness_experiment_meets_the_report_claims(result):
     (check,) = result.checks
     assert check.holds and check.text.startswith("Fig. 4–5: the learned systems are stable")
     assert not any("stable" in c.text for c in result.claims)
-    assert len(result.claims) == 6 and m["diverged"] is False
+    assert len(result.claims) == 7 and m["diverged"] is False  # 6 of the report, the tank
     s = result.data["fig5"]["stiffness_eigenvalues"]
     assert s.min() >= 0.0 and s.max() <= 1.0
 

@@ -3,12 +3,14 @@ import re
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pytest
 
 from compliant.plots import captioned, figure_problems
 from compliant.report import (
     contact_rows,
     figure_caption,
     metric_tables,
+    passivity_rows,
     shorten,
     split_unit,
     write_result,
@@ -256,3 +258,36 @@ def test_every_contact_the_experiments_record_is_in_one_table_with_its_limit(tmp
     # No experiment with contacts: no table.
     md, page = write_summary([make_result()], tmp_path / "other")
     assert "ISO/TS 15066" not in md.read_text() and "ISO/TS 15066" not in page.read_text()
+
+
+def _variant(excess, rms, tank=None):
+    return {"energy_excess_J": excess, "tracking_error_rms_m": rms, "diverged": False} | (
+        {} if tank is None else {"tank": {"refused_ticks": tank}}
+    )
+
+
+def test_every_experiments_passivity_is_in_one_table_with_both_variants(tmp_path):
+    passivity = {
+        "tank": True,
+        "element": "the flange's spring-damper",
+        "runs": {
+            "free": {
+                "without_tank": _variant(0.25, 0.0123),
+                "with_tank": _variant(-0.5, 0.0130, tank=17),
+                "tracking_cost_m": 0.0007,
+                "kronander_billard_fraction": 0.99,
+            }
+        },
+    }
+    arm = ExperimentResult("arm", {"passivity": passivity}, [], summary="A run.")
+    (row,) = passivity_rows([arm, make_result()])
+    assert row["claims_use"] == "tank" and row["refused_ticks"] == 17
+    assert row["rms_with_mm"] == pytest.approx(13.0) and row["cost_mm"] == pytest.approx(0.7)
+    for result in (arm, make_result()):
+        write_result(result, tmp_path)
+    md, page = write_summary([arm, make_result()], tmp_path)
+    text, html = md.read_text(), page.read_text()
+    assert "| arm | free | tank | 0.25 | -0.5 | 12.3 | 13 | 0.7 | 17 | 0.99 | no |" in text
+    assert "<td>arm</td><td>free</td><td>tank</td><td>0.25</td>" in html
+    md, _ = write_summary([make_result()], tmp_path / "other")
+    assert "energy excess" not in md.read_text()

@@ -48,6 +48,20 @@ Metrics (``metrics.json`` of the ``stiffness`` experiment):
   and the variable one through an energy tank; per run the contact against the region's
   limits, the approach speed, the arm's effective mass and v_max
   (:mod:`compliant.sim.limb_scene`). Measurements only: no claim uses them.
+* ``safety.push``: the Fig. 7 push read as a person's hand pushing the flange (ISO/TS 15066
+  hand and fingers, transient): a prescribed 20 N for 5 ms, not a measured force, so its
+  ratio to the limit (0.07) holds by construction; it is in the contacts table for
+  completeness.
+* ``passivity``: the variable arm's translational impedance element (spring K(x) and damper
+  D(x) between the flange and the DS reference) run without and with an energy tank
+  (``reproduce --tank`` picks which the claims use): per run its energy excess (the largest
+  energy it created, :func:`~compliant.gains.passivity.impedance_energy_excess`, ≤ 0 when
+  passive), the tracking error's RMS and the tank's record; the Kronander–Billard fraction
+  of the free run's K(t), D(t) with M the largest Cartesian inertia along it; and ``check``,
+  the closed-loop measurement of :func:`compliant.sim.passivity.designed_check` (the designed
+  stiffness rise and random schedules at a fixed set point, with and without the tank),
+  which the experiment's tank claim reads (:func:`tank_claim`).
+  ``constant.energy_excess_J`` is the constant arm's, for comparison.
 * ``control_us_per_step``: wall-clock time of one whole loop step (reference query, Σ̂_x,
   stiffness and damping, control law, physics) of the variable-stiffness runs, the fastest
   of 250-step windows (the least disturbed, as in ``benchmarks/bench_arm_loop.py``);
@@ -68,6 +82,7 @@ import numpy as np
 from compliant.checks import check_positive
 from compliant.control import CartesianImpedance
 from compliant.data.synthetic import POINT_TO_POINT_GOAL, POINT_TO_POINT_START
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import StiffnessPolicy, acceleration, reference_trajectory
@@ -100,10 +115,13 @@ def _run(
     constant=None,
     impulse: bool = False,
     limits: FailureLimits = DEFAULT_LIMITS,
+    tank_floor: float | None = None,
 ):
-    """One run from home at rest; flange positions, the reference, timing windows, and why
-    the run failed (``failure``: the arm's :meth:`~compliant.sim.MujocoArm.failure_reasons`
-    plus the flange's largest distance from the reference, by ``limits``).
+    """One run from home at rest; flange positions, the reference, timing windows, why the
+    run failed (``failure``: the arm's :meth:`~compliant.sim.MujocoArm.failure_reasons` plus
+    the flange's largest distance from the reference, by ``limits``), and the translational
+    impedance element's energy excess (``energy_excess``, (T + 1,) [J],
+    :func:`~compliant.gains.passivity.impedance_energy_excess`).
 
     Parameters
     ----------
@@ -112,14 +130,26 @@ def _run(
         from the policy).
     impulse : bool
         Push the flange with IMPULSE_FORCE for IMPULSE_DURATION from IMPULSE_START.
+    tank_floor : float, optional
+        Pay every stiffness change, and the Coriolis compensation, from an energy tank
+        (:class:`~compliant.control.energy_tank.TankedImpedance`, ``coriolis="tank"``; bounds
+        0.01 J and 1 J, starting at 0.01 J) that falls back to ``tank_floor`` I [N/m].
     """
     arm.reset()
     ctrl = _controller(arm)
+    if tank_floor is not None:
+        from compliant.control.energy_tank import EnergyTank, TankedImpedance
+
+        ctrl = TankedImpedance(ctrl, EnergyTank(tank_floor, dt=arm.dt), coriolis="tank")
     dt = arm.dt
     i_imp = round(IMPULSE_START / dt) if impulse else -1
     X = np.empty((n_steps + 1, 3))
     Xd = np.empty((n_steps + 1, 3))
     Q = np.empty((n_steps + 1, arm.n_joints))  # for the optional video
+    F = np.empty((n_steps, 3))  # the element's force [N] and the K it applied [N/m]
+    K_applied = np.empty((n_steps + 1, 3, 3))
+    T = np.zeros(n_steps + 1)  # the tank's energy after each tick [J]
+    tank = getattr(ctrl, "tank", None)
     windows = []
     fk, torque, step, velocity = arm.forward_kinematics, ctrl.torque, arm.step, policy.velocity
     x_d = np.array(POINT_TO_POINT_START, dtype=float)
@@ -137,6 +167,13 @@ def _run(
         X[i] = x
         Xd[i] = x_d
         Q[i] = q
+        F[i] = ctrl.last_wrench[:3]
+        if tank is None:
+            K_applied[i] = K
+        else:
+            # What the tank paid for the Coriolis term left the element through the arm:
+            # counted as stored here, it is the element's work (E then includes it).
+            K_applied[i], T[i] = ctrl.last_stiffness, tank.energy + tank.energy_extra
         x_d = x_d + dt * v_d
         if (i + 1) % TIMING_WINDOW == 0:
             toc = time.perf_counter()
@@ -145,16 +182,20 @@ def _run(
     X[n_steps] = fk(arm.q, FRAME)[0]
     Xd[n_steps] = x_d
     Q[n_steps] = arm.q
+    K_applied[n_steps], T[n_steps] = K_applied[n_steps - 1], T[n_steps - 1]
     report = arm.report()
     failure = arm.failure_reasons(limits)
     deviation = float(np.linalg.norm(X - Xd, axis=1).max())
     failure += ["the flange " + r for r in failure_reasons(limits, deviation_m=deviation)]
     if ctrl.n_refused:
         failure.append(f"the controller refused {ctrl.n_refused} non-finite commands")
+    excess = impedance_energy_excess(X - Xd, F, K_applied, T if tank is not None else None)
     return {
         "x": X,
         "x_d": Xd,
         "q": Q,
+        "energy_excess": excess,
+        "tank": None if tank is None else tank.record(),
         "windows": np.array(windows),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"] + ctrl.n_refused),
@@ -168,6 +209,7 @@ def run_stiffness_on_arm(
     quick: bool = False,
     constant_stiffness: float = K_CONSTANT,
     limits: FailureLimits = DEFAULT_LIMITS,
+    tank: bool = False,
 ):
     """Report §2.4 on the LWR4+: variable vs constant stiffness, free and with a collision.
 
@@ -187,6 +229,10 @@ def run_stiffness_on_arm(
         show the claims failing).
     limits : FailureLimits
         When a run counts as failed (:mod:`compliant.sim.failure`).
+    tank : bool
+        The variable arm's runs that the claims and figures use pay every stiffness change
+        (and the Coriolis compensation) from an energy tank with the floor ``s_min`` I of the
+        map. The variable arm is run with the other setting too, for ``passivity``.
 
     Returns
     -------
@@ -217,12 +263,20 @@ def run_stiffness_on_arm(
     constant = (K_c, smap.damping(K_c))
     goal = np.asarray(POINT_TO_POINT_GOAL, dtype=float)
 
-    runs = {}
+    runs, other = {}, {}
     for name, gains in (("variable", None), ("constant", constant)):
+        floor = smap.s_min if tank and gains is None else None
         runs[name] = {
-            "free": _run(arm, policy, n_steps, gains, limits=limits),
-            "impulse": _run(arm, policy, n_steps, gains, impulse=True, limits=limits),
+            "free": _run(arm, policy, n_steps, gains, limits=limits, tank_floor=floor),
+            "impulse": _run(
+                arm, policy, n_steps, gains, impulse=True, limits=limits, tank_floor=floor
+            ),
         }
+    floor = None if tank else smap.s_min
+    other = {
+        "free": _run(arm, policy, n_steps, None, limits=limits, tank_floor=floor),
+        "impulse": _run(arm, policy, n_steps, None, impulse=True, limits=limits, tank_floor=floor),
+    }
 
     t = dt * np.arange(n_steps + 1)
     i0 = round(IMPULSE_START / dt)
@@ -291,13 +345,70 @@ def run_stiffness_on_arm(
         "constant_stiffness_N_per_m": float(constant_stiffness),
         "reference_vs_seds_predict_max_m": float(np.abs(x_d - reference).max()),
     }
-    # New measurements, no claim: the skill against a human-limb stand-in (ISO/TS 15066).
+    metrics["passivity"] = _passivity(arm, runs["variable"], other, tank, x_d, policy, dt)
+    from compliant.sim.passivity import designed_check
+
+    metrics["passivity"]["check"] = designed_check(arm)
+    metrics["constant"]["energy_excess_J"] = float(runs["constant"]["free"]["energy_excess"].max())
+    # New measurements, no claim: the skill against a human-limb stand-in (ISO/TS 15066), and
+    # the Fig. 7 push as a person's hand pushing the flange (a prescribed force, not measured).
+    from compliant.safety import assess_contacts
     from compliant.sim.limb_scene import limb_safety
 
+    push = np.zeros(n_steps + 1)
+    push[i0:i1] = np.linalg.norm(IMPULSE_FORCE)
+    (record,) = assess_contacts(t, push, "hand_fingers")
     metrics["safety"] = {
-        "limb": limb_safety(policy, reference, constant, smap.s_min, limits=limits)
+        "limb": limb_safety(policy, reference, constant, smap.s_min, limits=limits),
+        "push": record.as_dict() | {"prescribed": True},
     }
     return metrics, data
+
+
+def _passivity(arm, claimed: dict, other: dict, tank: bool, x_d, policy, dt) -> dict:
+    """``metrics["passivity"]``: the variable arm's translational impedance element with and
+    without the tank (free and pushed runs), and the Kronander–Billard certificate of the
+    schedule K(t), D(t) of the free run without the tank with the largest Cartesian inertia
+    along it as M (the certificate is for that impedance model, not the arm)."""
+    with_tank, without = (claimed, other) if tank else (other, claimed)
+    free = without["free"]
+    _, K, D = policy.batch(x_d, free["x"])
+    q = free["q"][:: max(1, len(free["q"]) // 200)]
+    mass = max(float(np.linalg.eigvalsh(_cartesian_inertia(arm, qi)).max()) for qi in q)
+    certificate = kronander_billard(K, D, dt, mass=mass)
+    out = {
+        "tank": bool(tank),
+        "element": "the flange's translational impedance K(x), D(x) between x and the DS "
+        "reference x_d (the tank also pays the Coriolis compensation, counted as the "
+        "element's work); tracking error |x − x_d|",
+        "runs": {},
+        "kronander_billard_mass_kg": mass,
+    }
+    for name, key in (("variable", "free"), ("variable, pushed", "impulse")):
+        a, b = without[key], with_tank[key]
+        rms = [float(np.sqrt(np.mean(np.sum((r["x"] - r["x_d"]) ** 2, axis=1)))) for r in (a, b)]
+        out["runs"][name] = {
+            "without_tank": {
+                "energy_excess_J": float(a["energy_excess"].max()),
+                "tracking_error_rms_m": rms[0],
+                "diverged": bool(a["failure"]),
+            },
+            "with_tank": {
+                "energy_excess_J": float(b["energy_excess"].max()),
+                "tracking_error_rms_m": rms[1],
+                "diverged": bool(b["failure"]),
+                "tank": b["tank"],
+            },
+            "tracking_cost_m": rms[1] - rms[0],
+            "kronander_billard_fraction": certificate.fraction if key == "free" else None,
+        }
+    return out
+
+
+def _cartesian_inertia(arm, q) -> np.ndarray:
+    """Λ = (J_v M⁻¹ J_vᵀ)⁻¹ at the flange, (3, 3) [kg]."""
+    J = arm.jacobian(q, FRAME)[:3]
+    return np.linalg.inv(J @ np.linalg.solve(arm.mass_matrix(q), J.T))
 
 
 def arm_claims(metrics: dict) -> list[Claim]:
@@ -323,6 +434,26 @@ def arm_claims(metrics: dict) -> list[Claim]:
         f"{name} arm, {r}" for name in ("variable", "constant") for r in metrics[name]["failure"]
     ]
     return void_claims(claims, reasons, "a run")
+
+
+def tank_claim(check: dict) -> Claim:
+    """Ours, not the report's: the designed stiffness rise makes the arm non-passive (energy
+    excess above the tolerance) and the energy tank keeps it passive, as it does every random
+    schedule (:func:`compliant.sim.passivity.designed_check`). Fails for a "tank" that is
+    none (tested), or a schedule that is passive anyway."""
+    d = check["designed"]
+    tol = check["tolerance_J"]
+    randoms = check["random"]
+    held = sum(r["with_tank"]["holds"] for r in randoms)
+    return Claim(
+        "An energy tank keeps the LWR4+ passive under a stiffness rise of 100 → 1000 N/m in "
+        f"10 ms at a 5 cm offset (max H(t) − H(0) − W(t) ≤ {tol:g} J), which is not passive "
+        "without it; and under random stiffness schedules with pushes",
+        f"without the tank {d['without_tank']['max_excess_J']:.3f} J, with it "
+        f"{d['with_tank']['max_excess_J']:.4f} J ({d['with_tank']['refused_ticks']} ticks "
+        f"refused); random schedules passive with it: {held} of {len(randoms)}",
+        bool(not d["without_tank"]["holds"] and d["with_tank"]["holds"] and held == len(randoms)),
+    )
 
 
 def reach_claim(metrics: dict) -> Claim:
@@ -381,7 +512,28 @@ def arm_summary(metrics: dict) -> str:
         f"arm's run without the push. Loop: {metrics['control_us_per_step']:.1f} µs per step, "
         f"{metrics['realtime_factor']:.1f}× real time."
         + _failure_sentence(metrics)
+        + _passivity_sentence(metrics.get("passivity"))
         + _limb_sentence(metrics.get("safety", {}).get("limb"))
+    )
+
+
+def _passivity_sentence(p: dict | None) -> str:
+    """What the tank did and cost on the free run, and the closed-loop check."""
+    if p is None:
+        return ""
+    free = p["runs"]["variable"]
+    a, b = free["without_tank"], free["with_tank"]
+    d = p["check"]["designed"]
+    return (
+        f" Passivity: the variable impedance element's largest energy excess is "
+        f"{a['energy_excess_J']:.2g} J without a tank and {b['energy_excess_J']:.2g} J with "
+        f"one, which refused {b['tank']['refused_ticks']} ticks and changed the tracking RMS "
+        f"by {free['tracking_cost_m'] * 1e3:.3g} mm (the claims use the run "
+        f"{'with' if p['tank'] else 'without'} it); Kronander–Billard holds on "
+        f"{100 * free['kronander_billard_fraction']:.1f}% of the schedule. At a fixed set "
+        f"point a stiffness rise of 100 → 1000 N/m in 10 ms creates "
+        f"{d['without_tank']['max_excess_J']:.2f} J without the tank and "
+        f"{d['with_tank']['max_excess_J']:.3f} J with it."
     )
 
 

@@ -34,7 +34,12 @@ from compliant.data.synthetic import (
     constrained_ends_2d,
     point_to_point_3d,
 )
-from compliant.experiments.arm_stiffness import arm_claims, arm_summary, run_stiffness_on_arm
+from compliant.experiments.arm_stiffness import (
+    arm_claims,
+    arm_summary,
+    run_stiffness_on_arm,
+    tank_claim,
+)
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import arm_stiffness_map, fit_seds
@@ -216,7 +221,7 @@ def run_stiffness(
     # The arm half (report §2.3–2.4, Fig. 6–7): the Fig. 5 model drives the simulated LWR4+.
     m_arm, d_arm = run_stiffness_on_arm(d5["model"], arm_stiffness_map(), quick, tank=tank)
     metrics.update(m_arm)
-    claims += arm_claims(m_arm)
+    claims += [*arm_claims(m_arm), tank_claim(m_arm["passivity"]["check"])]
     data["arm"] = d_arm
     summary += " " + arm_summary(m_arm)
     return ExperimentResult(

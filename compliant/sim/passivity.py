@@ -370,3 +370,74 @@ def random_schedule(
     j = np.minimum((t // period).astype(int), n_knots - 2)
     a = np.clip((t - j * period) / ramp, 0.0, 1.0)[:, None, None]
     return (1.0 - a) * knots[j] + a * knots[j + 1]
+
+
+# ------------------------------------------------------------------ the reported check
+#: The designed violation: 100 → 1000 N/m in 10 ms from t = 0.1 s, the set point 5 cm from
+#: the flange at home along x, D = 2√K, 0.5 s (about 1.1 J appear without a tank).
+DESIGNED = {"k_low": 100.0, "k_high": 1000.0, "t_jump": 0.1, "ramp": 0.01, "duration": 0.5}
+DESIGNED_OFFSET = (0.05, 0.0, 0.0)  # m
+#: The tank of the reported check [J]: floor 100 N/m (the schedule's lowest), starting empty.
+DESIGNED_TANK = {"energy_min": 0.01, "energy_max": 0.5}
+
+
+def designed_check(arm, tank: bool = True, n_random: int = 3, random_state: int = 0) -> dict:
+    """The designed stiffness rise without and with the tank, and random schedules.
+
+    The rise of :data:`DESIGNED` at the :data:`DESIGNED_OFFSET` is run with the schedule as
+    is and through an :class:`~compliant.control.energy_tank.EnergyTank` (floor 100 N/m,
+    :data:`DESIGNED_TANK`); then ``n_random`` random schedules (:func:`random_schedule`,
+    eigenvalues in [100, 1000] N/m, a new one every 50 ms reached in 5 ms, a random offset of
+    up to 5 cm per axis and a push of up to 15 N per axis for 30 ms) likewise. Passive law
+    ``τ = Jᵀ F + g(q)`` at a fixed set point (module docstring).
+
+    Parameters
+    ----------
+    arm : MujocoArm
+    tank : bool
+        False runs the "with tank" runs without one too (for the tests: the check must then
+        fail).
+    n_random : int
+        Random schedules (≥ 0).
+    random_state : int
+        Seed of the random schedules.
+
+    Returns
+    -------
+    dict
+        ``designed``: ``without_tank`` and ``with_tank``, each ``max_excess_J``,
+        ``saturated_steps``, ``holds`` (excess ≤ :data:`EXCESS_TOLERANCE`, no clipped
+        torque), ``refused_ticks``; ``random``: the same per schedule; ``tolerance_J``.
+    """
+    n_random = check_int("n_random", n_random, minimum=0)
+    n = round(DESIGNED["duration"] / arm.dt)
+    x0 = arm.forward_kinematics(arm.home, FRAME)[0]
+    rng = np.random.default_rng(random_state)
+
+    def both(K, x_d, pushes=()):
+        D = damping_for(K)
+        runs = {}
+        for key, with_tank in (("without_tank", False), ("with_tank", tank)):
+            t = EnergyTank(100.0, dt=arm.dt, **DESIGNED_TANK) if with_tank else None
+            r = run_passivity(arm, K, D, x_d, tank=t, pushes=pushes)
+            runs[key] = {
+                "max_excess_J": r.max_excess,
+                "saturated_steps": r.saturated_steps,
+                "holds": r.holds(),
+                "refused_ticks": r.refused,
+            }
+        return runs
+
+    rise = {k: DESIGNED[k] for k in ("k_low", "k_high", "t_jump", "ramp")}
+    out = {
+        "designed": both(step_schedule(n, arm.dt, **rise), x0 + np.array(DESIGNED_OFFSET)),
+        "random": [],
+        "tolerance_J": EXCESS_TOLERANCE,
+        "tank": bool(tank),
+    }
+    for _ in range(n_random):
+        K = random_schedule(n, arm.dt, (100.0, 1000.0), 0.05, 0.005, rng)
+        offset = rng.uniform(-0.05, 0.05, 3)
+        push = Push(rng.uniform(-15.0, 15.0, 3), rng.uniform(0.05, 0.4), 0.03)
+        out["random"].append(both(K, x0 + offset, [push]))
+    return out
