@@ -715,7 +715,7 @@ def _experiments() -> dict:
     return {
         "transport": (
             lambda quick, seed, map_fn, tank: run_transport(
-                quick=quick, random_state=seed, map_fn=map_fn
+                quick=quick, random_state=seed, map_fn=map_fn, tank=tank
             ),
             transport_plots.figures,
         ),
@@ -727,7 +727,7 @@ def _experiments() -> dict:
         ),
         "nullspace": (
             lambda quick, seed, map_fn, tank: run_nullspace(
-                quick=quick, random_state=seed, map_fn=map_fn
+                quick=quick, random_state=seed, map_fn=map_fn, tank=tank
             ),
             nullspace_plots.figures,
         ),
@@ -995,7 +995,7 @@ def _simulation(args: argparse.Namespace, model):
                 f"--robot: the transport scene is built around the LWR4+; {args.robot!r} runs "
                 "SEDS skills only"
             )
-        for option in ("impulse", "start", "stiffness", "duration", "impulse_duration", "tank"):
+        for option in ("impulse", "start", "stiffness", "duration", "impulse_duration"):
             if getattr(args, option) is not None:
                 raise ValueError(
                     f"--{option.replace('_', '-')}: an option of a SEDS skill, not of a TP-GMM"
@@ -1011,6 +1011,7 @@ def _simulation(args: argparse.Namespace, model):
             poses["goal_pose"],
             quick=args.quick,
             partner=_partner(args.partner),
+            tank=args.tank == "on",
         )
     raise ValueError(
         f"MODEL: simulate runs a SEDS (+ stiffness) or a TP-GMM skill; {args.path!r} holds "
@@ -1444,8 +1445,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--tank",
         choices=("on", "off"),
         help="seds: on pays every stiffness change from an energy tank that the damping fills "
-        "(Ferraguti et al. 2013), falling back to SMIN when it is empty; default off, the "
-        "report's law as printed",
+        "(Ferraguti et al. 2013), falling back to SMIN when it is empty; tpgmm: the same on "
+        "the MI impedance of both controllers, falling back to the plan's smallest stiffness; "
+        "default off, the report's law as printed",
     )
     sim.add_argument(
         "--start-pose", help="tpgmm: object's initial pose x,y,yaw [m, m, rad] (frame 0)"

@@ -1081,7 +1081,7 @@ def _placement_text(metrics: dict, log, goal) -> str:
 
 
 def run_tpgmm_on_arm(
-    model: TPGMM, start=None, goal=None, quick: bool = False, partner=None
+    model: TPGMM, start=None, goal=None, quick: bool = False, partner=None, tank: bool = False
 ) -> ExperimentResult:
     """One reproduction of the collaborative transport with the LWR4+ (report §1.3), by two
     controllers side by side: the time-driven MI and the skill that follows its partner.
@@ -1108,6 +1108,16 @@ def run_tpgmm_on_arm(
     partner : Variation, optional
         The partner's pace (``time_scale``), pause [s] and back-off [m]
         (:class:`compliant.sim.transport.Variation`); as demonstrated by default.
+    tank : bool
+        Both controllers pay their element's stiffness changes (and the work of K^P's skew
+        part) from an energy tank (:class:`~compliant.policies.transport.MIElement`, floor
+        the plan's smallest eigenvalue of sym(K^P), bounds 0.01 J and 1 J per kg, starting
+        at 0.01 J; one tank a run). Default off: the report's law. With it, metrics hold
+        ``tank``: the bounds, the floor [1/s²] and per controller (``mi``, ``timefree``) the
+        tank's record (:meth:`~compliant.control.energy_tank.EnergyTank.record`; its
+        ``coriolis_*`` fields count the skew part of K^P) and ``energy_excess_J`` (the
+        element's, :func:`~compliant.gains.passivity.impedance_energy_excess`, max over the
+        run).
 
     Returns
     -------
@@ -1131,6 +1141,8 @@ def run_tpgmm_on_arm(
     from compliant.sim.arm_transport import ArmTransportWorld
     from compliant.sim.transport import TransportScene, Variation, pregrasp
 
+    if not isinstance(tank, bool):
+        raise ValueError(f"tank: expected True or False, got {tank!r}")
     check_transport_model(model)
     if partner is None:
         partner = Variation()
@@ -1149,8 +1161,12 @@ def run_tpgmm_on_arm(
             ) from exc
     zeta_bar, plan, inputs = _transport_plan(model, scene, start, goal)
     run = {"start": start, "goal": goal, "zeta_bar": zeta_bar, "plan": plan, "partner": partner}
-    mi, mi_log, _ = _run_controller(model, scene, run, mi_controller, quick)
-    follow = partial(partner_follower, dt=scene.dt)
+    lead = _tanked_transport(scene.dt, follow=False) if tank else mi_controller
+    mi, mi_log, leader = _run_controller(model, scene, run, lead, quick)
+    if tank:
+        follow = _tanked_transport(scene.dt, follow=True)
+    else:
+        follow = partial(partner_follower, dt=scene.dt)
     tf, tf_log, follower = _run_controller(model, scene, run, follow, quick)
     phase = np.asarray(getattr(follower, "phases", []), dtype=float)
     if phase.size:
@@ -1164,6 +1180,8 @@ def run_tpgmm_on_arm(
         "description": describe_partner(partner),
     }
     metrics["input_weights"] = inputs
+    if tank:
+        metrics["tank"] = _transport_tank_metrics(plan, {"mi": leader, "timefree": follower})
     metrics["settings"] = {
         "robot": "lwr4",
         "start_pose": [*start.position.tolist(), float(start.yaw)],
@@ -1198,11 +1216,58 @@ def run_tpgmm_on_arm(
         + "; ".join(f"`{k}`, {v}" for k, v in TRANSPORT_CONTROLLERS.items())
         + ". The phase delay is how far the follower's phase fell behind the clock by the "
         "end: the time it waited for its partner."
+        + (_transport_tank_sentence(metrics["tank"]) if tank else "")
         + _failure_sentence(failure)
         + "\n\n"
         + "\n".join(transport_table(metrics))
     )
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
+
+
+def _tanked_transport(dt: float, follow: bool):
+    """``make(plan)`` of a transport controller whose element is paid from a tank
+    (:func:`~compliant.policies.transport.tanked_controller`): time-driven or, with
+    ``follow``, indexed by the partner's phase."""
+    from compliant.policies.transport import PartnerPhase, mi_tank, tanked_controller
+
+    def make(plan):
+        return tanked_controller(plan, dt, mi_tank(plan, dt), PartnerPhase(dt) if follow else None)
+
+    return make
+
+
+def _transport_tank_metrics(plan, elements: dict) -> dict:
+    """``run_tpgmm_on_arm(tank=True)``'s ``metrics["tank"]``: bounds [J per kg], floor
+    [1/s²], and per controller the tank's record and the element's energy excess [J]."""
+    from compliant.policies.transport import MI_TANK_ENERGY, mi_stiffness_floor
+
+    out = {
+        "energy_min_J": MI_TANK_ENERGY[0],
+        "energy_max_J": MI_TANK_ENERGY[1],
+        "energy_initial_J": MI_TANK_ENERGY[0],
+        "stiffness_floor_per_s2": mi_stiffness_floor(plan)[0],
+    }
+    for name, element in elements.items():
+        if element is None:  # the pose was out of reach: nothing ran
+            out[name] = None
+            continue
+        E = element.energy_excess()
+        out[name] = {
+            **element.tank.record(),
+            "energy_excess_J": float(E.max()) if E.size else float("nan"),
+        }
+    return out
+
+
+def _transport_tank_sentence(m: dict) -> str:
+    runs = {k: m[k] for k in ("mi", "timefree") if m.get(k)}
+    return (
+        " Both controllers pay every change of their stiffness sym(K^P) and the work of its "
+        f"skew part from an energy tank (floor {m['stiffness_floor_per_s2']:.0f} 1/s², "
+        f"{m['energy_min_J']:g} to {m['energy_max_J']:g} J per kg); it refused "
+        + ", ".join(f"{r['refused_ticks']} ticks ({k})" for k, r in runs.items())
+        + "."
+    )
 
 
 def _transport_claims(mi, tf, mi_log, tf_log, goal, as_demonstrated: bool) -> list[Claim]:

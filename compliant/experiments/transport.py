@@ -29,6 +29,7 @@ from compliant.gains.minimal_intervention import (
     MIPlan,
     force_input_weight,
 )
+from compliant.gains.passivity import kronander_billard
 from compliant.models import TPGMM
 from compliant.policies.transport import (
     FIELDS,
@@ -36,8 +37,11 @@ from compliant.policies.transport import (
     PartnerPhase,
     impedance_controller,
     mi_controller,
+    mi_stiffness_floor,
+    mi_tank,
     partner_controller,
     reference,
+    tanked_controller,
 )
 from compliant.progress import progress
 from compliant.results import Claim, ExperimentResult
@@ -292,14 +296,27 @@ def _simulate_task(task) -> TransportLog:
     return log
 
 
-def arm_partners(model: TPGMM, scene: TransportScene, runs: list[dict], r_v: float) -> dict:
+def arm_partners(
+    model: TPGMM, scene: TransportScene, runs: list[dict], r_v: float, tank: bool = False
+) -> dict:
     """Every partner variation on the LWR4+ for both controllers of
     :data:`PARTNER_CONTROLLERS`: ``{variation: {controller: scores}}`` (aggregates of
-    :func:`run_transport_on_arm` over ``runs``)."""
-    controllers = {
-        "mi": mi_controller,
-        "timefree": lambda plan: partner_controller(plan, PartnerPhase(scene.dt)),
-    }
+    :func:`run_transport_on_arm` over ``runs``). ``tank``: both controllers pay their
+    element's stiffness from a tank (:func:`~compliant.policies.transport.tanked_controller`,
+    :func:`~compliant.policies.transport.mi_tank`)."""
+    dt = scene.dt
+    if tank:
+        controllers = {
+            "mi": lambda plan: tanked_controller(plan, dt, mi_tank(plan, dt)),
+            "timefree": lambda plan: tanked_controller(
+                plan, dt, mi_tank(plan, dt), PartnerPhase(dt)
+            ),
+        }
+    else:
+        controllers = {
+            "mi": mi_controller,
+            "timefree": lambda plan: partner_controller(plan, PartnerPhase(dt)),
+        }
     return {
         name: {
             who: run_transport_on_arm(
@@ -309,6 +326,112 @@ def arm_partners(model: TPGMM, scene: TransportScene, runs: list[dict], r_v: flo
         }
         for name, change in progress(list(PARTNER_VARIATIONS.items()), "arm partners")
     }
+
+
+#: What the passivity block says the numbers are for (metrics["passivity"]["element"]).
+PASSIVITY_ELEMENT = (
+    "the minimal-intervention hand impedance per unit apparent mass (J per kg): spring "
+    "K^P (storage ½ x̃ᵀ sym(K^P) x̃) and damper K^V on x̃ = x − x̄ at the grip, on the LWR4+"
+)
+
+
+def _element_runs(model, scene, runs, quick: bool, r_v: float, tank: bool):
+    """The time-driven MI as demonstrated on the arm, each run's element recorded
+    (:class:`~compliant.policies.transport.MIElement`), with or without a tank: the scores of
+    :func:`run_transport_on_arm` and ``[(run index, element, log)]`` of the runs made."""
+    made, logs = [], []
+
+    def build(plan):
+        tank_ = mi_tank(plan, scene.dt) if tank else None
+        made.append(tanked_controller(plan, scene.dt, tank_))
+        return made[-1]
+
+    scores = run_transport_on_arm(
+        model, scene, runs, quick=quick, r_v=r_v, controller=build, logs=logs
+    )
+    index = {id(r["plan"]): n for n, r in enumerate(runs)}
+    return scores, [(index[id(e.plan)], e, log) for e, log in zip(made, logs, strict=True)]
+
+
+def _element_numbers(element, log) -> dict:
+    """One run's entry of the passivity block (without the tank's record)."""
+    E = element.energy_excess()
+    return {
+        "energy_excess_J": float(E.max()) if E.size else float("nan"),
+        "tracking_error_rms_m": element.tracking_error_rms(),
+        "diverged": bool(log.diverged),
+    }
+
+
+def energy_rise(E: np.ndarray) -> float:
+    """The most energy the element created over any interval of the run [J]:
+    max_k (E_k − min_{j ≤ k} E_j) for E of
+    :func:`~compliant.gains.passivity.impedance_energy_excess` (the cumulative E's maximum
+    hides an injection that follows a larger dissipation)."""
+    E = np.asarray(E, dtype=float)
+    return float((E - np.minimum.accumulate(E)).max()) if E.size else float("nan")
+
+
+def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, dict, dict]:
+    """The time-driven MI as demonstrated on the arm with and without the tank on its element.
+
+    Each reproduction run on the arm (those of :func:`run_transport_on_arm` at ``quick``)
+    is one run of the block, named ``"mi:rep<n>"`` (n its index in ``runs``; the last is the
+    extrapolation). ``kronander_billard_fraction`` is for the plan's schedule sym(K^P)(t),
+    sym(K^V)(t) with a unit mass (the schedule run without the tank; with the tank the
+    applied stiffness depends on the run, not on the plan alone).
+
+    Returns
+    -------
+    block : dict
+        ``{"element", "runs"}`` of ``metrics["passivity"]`` (the caller adds ``"tank"``).
+    scores : dict
+        ``{"without_tank": ..., "with_tank": ...}``: :func:`run_transport_on_arm`'s scores.
+    extra : dict
+        Per run and variant, numbers outside the block's shape: the largest energy rise over
+        an interval (:func:`energy_rise`) [J], the peak force on the partner's hand [N], the
+        tank's floor [1/s²] and the plan's largest ‖skew K^P‖ / ‖K^P‖ (Frobenius).
+    """
+    variants = {
+        v: _element_runs(model, scene, runs, quick, r_v, v == "with_tank")
+        for v in ("without_tank", "with_tank")
+    }
+    block, extra = {"element": PASSIVITY_ELEMENT, "runs": {}}, {}
+    without = {n: (e, log) for n, e, log in variants["without_tank"][1]}
+    for n, tanked, log in variants["with_tank"][1]:
+        if n not in without:
+            continue
+        pair = {"without_tank": without[n], "with_tank": (tanked, log)}
+        entry = {v: _element_numbers(e, lg) for v, (e, lg) in pair.items()}
+        entry["with_tank"]["tank"] = tanked.tank.record()
+        entry["tracking_cost_m"] = (
+            entry["with_tank"]["tracking_error_rms_m"]
+            - entry["without_tank"]["tracking_error_rms_m"]
+        )
+        plan = runs[n]["plan"]
+        cert = kronander_billard(_sym(plan.KP), _sym(plan.KV), scene.dt, mass=1.0)
+        entry["kronander_billard_fraction"] = cert.fraction
+        name = f"mi:rep{n}"
+        block["runs"][name] = entry
+        skew = np.linalg.norm(plan.KP - _sym(plan.KP), axis=(1, 2))
+        extra[name] = {
+            "stiffness_floor_per_s2": mi_stiffness_floor(plan)[0],
+            "skew_fraction_max": float((skew / np.linalg.norm(plan.KP, axis=(1, 2))).max()),
+        }
+        for v, (e, lg) in pair.items():
+            extra[name][v] = {
+                "energy_rise_J": energy_rise(e.energy_excess()),
+                "partner_peak_force_N": _peak(lg.partner_force[: lg.steps]),
+            }
+    return block, {v: sc for v, (sc, _) in variants.items()}, extra
+
+
+def _sym(A: np.ndarray) -> np.ndarray:
+    return 0.5 * (A + np.swapaxes(A, -1, -2))
+
+
+def _peak(force: np.ndarray) -> float:
+    return float(np.linalg.norm(force, axis=1).max()) if len(force) else 0.0
 
 
 #: The partner's hand at its grasp of the object (ISO/TS 15066 Annex A region).
@@ -361,7 +484,37 @@ def grasp_safety(runs: list[dict]) -> dict:
     return out
 
 
-def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> ExperimentResult:
+def tank_sentence(passivity: dict, extra: dict) -> str:
+    """One sentence: what the tank on the MI element did and what it cost on the arm."""
+    runs = passivity["runs"]
+    if not runs:
+        return "The tank was not measured (no reproduction ran on the arm)."
+
+    def worst(key, variant):
+        return max(extra[n][variant][key] for n in runs)
+
+    refused = sum(r["with_tank"]["tank"]["refused_ticks"] for r in runs.values())
+    withheld = sum(r["with_tank"]["tank"]["coriolis_withheld_ticks"] for r in runs.values())
+    cost = max(r["tracking_cost_m"] for r in runs.values())
+    failed = [
+        n for n, r in runs.items() if r["with_tank"]["diverged"] or r["without_tank"]["diverged"]
+    ]
+    return (
+        f"An energy tank on the MI element ({'on' if passivity['tank'] else 'off'} for the arm "
+        f"claims; {len(runs)} reproduction(s) of MI as demonstrated run both ways): the most "
+        "energy the element created over an interval fell from "
+        f"{worst('energy_rise_J', 'without_tank'):.3g} J/kg to "
+        f"{worst('energy_rise_J', 'with_tank'):.3g} J/kg; it refused {refused} stiffness "
+        f"changes and withheld the skew part of K^P at {withheld} ticks, at a tracking cost of "
+        f"at most {cost * 1e3:+.2f} mm RMS"
+        + (f" (failed: {', '.join(failed)})" if failed else "")
+        + "."
+    )
+
+
+def run_transport(
+    quick: bool = False, random_state: int = 0, map_fn=map, tank: bool = False
+) -> ExperimentResult:
     """Run the collaborative-transport experiment.
 
     Parameters
@@ -373,6 +526,12 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
     map_fn : callable
         ``map``-like; runs the task-space simulations (every controller on every
         reproduction), e.g. in parallel with :func:`compliant.parallel.parallel_map`.
+    tank : bool
+        The MI runs on the arm that the claims are judged on (``arm``, MI as demonstrated,
+        and ``arm.partner``, both controllers with every partner) pay their element's
+        stiffness from an energy tank (:class:`~compliant.policies.transport.MIElement`).
+        Either way the arm's MI as demonstrated is run with and without it
+        (``passivity``). Default off: the report's law as printed.
 
     Returns
     -------
@@ -389,8 +548,14 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         ``care_residual_max``, ``plan_us_per_step``, ``arm`` (its ``partner`` as below, on
         the arm), ``partner`` (per variation of :data:`PARTNER_VARIATIONS`, ``{"mi":
         scores, "timefree": scores}``: the time-driven MI and the plan indexed by the
-        partner's phase, with that partner).
+        partner's phase, with that partner), ``passivity`` (the element's energy excess,
+        tracking error and the tank's record with and without the tank:
+        :func:`arm_passivity`; ``arm.passivity_extra`` its numbers outside that shape: the
+        energy rise, the partner's hand's peak force, the tank's floor, how far K^P is from
+        symmetric), ``arm.tank`` (whether ``arm`` and ``arm.partner`` ran with the tank).
     """
+    if not isinstance(tank, bool):
+        raise ValueError(f"tank: expected True or False, got {tank!r}")
     cfg = TransportSettings.quick() if quick else TransportSettings()
     rng = np.random.default_rng(random_state)
     scene = TransportScene()
@@ -512,9 +677,18 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         }
     )
     # The same reproductions with the simulated LWR4+ as the robot (report §1.3 on an arm).
-    metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick, r_v=r_v)
+    block, variants, extra = arm_passivity(model, scene, runs, quick, r_v)
+    metrics["passivity"] = {"tank": tank, **block}
+    if tank:
+        metrics["arm"] = variants["with_tank"]
+    else:  # the report's law as printed (its per-run scores keep the task-space comparison)
+        metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick, r_v=r_v)
     arm = metrics["arm"]
-    arm["partner"] = arm_partners(model, scene, runs[: ARM_PARTNER_REPRODUCTIONS[quick]], r_v)
+    arm["tank"] = tank
+    arm["passivity_extra"] = extra
+    arm["partner"] = arm_partners(
+        model, scene, runs[: ARM_PARTNER_REPRODUCTIONS[quick]], r_v, tank=tank
+    )
     claims = [
         tradeoff_claim(metrics["mi"], metrics["sweep"]),
         failure_claim(metrics["mi"], len(runs)),
@@ -587,7 +761,8 @@ def run_transport(quick: bool = False, random_state: int = 0, map_fn=map) -> Exp
         + "; ".join(partner_row(metrics["partner"], n) for n in PARTNER_VARIATIONS)
         + f"; LWR4+ ({len(runs[: ARM_PARTNER_REPRODUCTIONS[quick]])} reproduction(s)): "
         + "; ".join(partner_row(arm["partner"], n) for n in PARTNER_VARIATIONS)
-        + "."
+        + ". "
+        + tank_sentence(metrics["passivity"], extra)
     )
     return ExperimentResult(
         "transport",

@@ -227,6 +227,241 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     return control
 
 
+#: The tank on the MI element (:func:`tanked_controller`): bounds [J per kg of the unit
+#: apparent mass], the defaults of :class:`~compliant.control.energy_tank.EnergyTank`; it
+#: starts at the lower bound and fills by the damping K^V's dissipation.
+MI_TANK_ENERGY = (0.01, 1.0)
+#: The floor is this fraction below the plan's smallest eigenvalue of sym(K^P), so that every
+#: sym(K^P) − floor is positive semi-definite despite rounding in the tank's check.
+MI_FLOOR_MARGIN = 1e-6
+
+
+def mi_stiffness_floor(plan: MIPlan) -> tuple[float, int]:
+    """The tank's constant stiffness for a plan: ``k_c`` [1/s²] with k_c I ⪯ sym(K^P_t).
+
+    k_c = (1 − :data:`MI_FLOOR_MARGIN`) min_t λ_min(sym K^P_t). If some sym(K^P_t) is not
+    positive definite (not seen on the transport's plans: their λ_min is 180–310 1/s²), k_c
+    comes from the smallest *positive* λ_min of the plan instead, and the steps below it are
+    counted: :func:`tanked_controller` raises their eigenvalues to k_c (a stiffening the plan
+    did not ask for, stated in its docstring) so that the tank's fallback stays below every
+    desired stiffness.
+
+    Returns
+    -------
+    floor : float
+        k_c [1/s²] (N/m per kg).
+    n_clipped : int
+        Steps whose sym(K^P) has an eigenvalue below k_c (0 when all are positive definite).
+
+    Raises
+    ------
+    ValueError
+        ``plan``: no step has a positive definite sym(K^P).
+    """
+    lam = np.linalg.eigvalsh(_sym(plan.KP))[:, 0]
+    positive = lam[lam > 0.0]
+    if positive.size == 0:
+        raise ValueError(
+            "plan: no step's symmetric part of K^P is positive definite (largest λ_min "
+            f"{lam.max():.3g} 1/s²); the tank has no stiffness to fall back on"
+        )
+    floor = (1.0 - MI_FLOOR_MARGIN) * float(positive.min())
+    return floor, int(np.count_nonzero(lam < floor))
+
+
+def mi_tank(plan: MIPlan, dt: float):
+    """An :class:`~compliant.control.energy_tank.EnergyTank` for the MI element of ``plan``:
+    floor :func:`mi_stiffness_floor` times I, bounds :data:`MI_TANK_ENERGY` [J per kg],
+    control period ``dt`` [s]."""
+    from compliant.control.energy_tank import EnergyTank
+
+    lo, hi = MI_TANK_ENERGY
+    return EnergyTank(mi_stiffness_floor(plan)[0], energy_min=lo, energy_max=hi, dt=dt)
+
+
+def _sym(A: np.ndarray) -> np.ndarray:
+    return 0.5 * (A + np.swapaxes(A, -1, -2))
+
+
+def _clip_below(K: np.ndarray, floor: float) -> np.ndarray:
+    """Symmetric matrices (T, 3, 3) with their eigenvalues raised to at least ``floor``."""
+    lam, V = np.linalg.eigh(K)
+    if lam.min() >= floor:
+        return K
+    return np.einsum("tij,tj,tkj->tik", V, np.maximum(lam, floor), V)
+
+
+class MIElement:
+    """Eq. 7 one tick at a time, its impedance element recorded and, with a tank, passive.
+
+    The element is the virtual spring-damper per unit mass between the hand and its
+    reference: x̃ = x − x̄, ẋ̃ = dx̃/dt = ẋ − dx̄/dt, force ``F = −K^P x̃ − K^V ẋ̃`` [m/s²,
+    = N per kg], storage ``½ x̃ᵀ sym(K^P) x̃`` [J per kg; J for the unit apparent mass Eq. 3
+    renders]. The command is Eq. 7 rewritten,
+
+        u = F + K^V (x̄̇ − dx̄/dt) − K^F (f − f̄) + u_ff,
+
+    since the plan's velocity reference x̄̇ (GMR's conditional mean of ẋ) is not the rate of
+    its position reference x̄: measured on the transport's first quick reproduction,
+    ‖x̄̇ − dx̄/dt‖ is up to 0.33 m/s (RMS 0.074 m/s). A damper on ẋ − x̄̇ is therefore not a
+    dissipator of the spring's elongation (there, its work was −0.67 J per kg against the
+    −1.64 J per kg that δt Σ ẋ̃ᵀ K^V ẋ̃ with ẋ̃ = ẋ − x̄̇ counts, and a tank filled by the latter
+    stored energy the element never dissipated). The term K^V (x̄̇ − dx̄/dt) depends on time
+    only: it is a reference term like u_ff. It, the force feedback and the feed-forward are
+    the controller's sources by design (the reference's velocity and acceleration, force
+    tracking, the expected force) and stay outside the tank. dx̄/dt is the plan's x̄
+    differentiated on its grid (:func:`numpy.gradient`, second order), times ρ for a phase
+    (:func:`at_rate`), zero past the plan's end (x̄ held).
+
+    Without a tank (``tank=None``) u is computed exactly as :func:`mi_controller` (or
+    :func:`partner_controller` with ``phase``) computes it, bit for bit; the element is only
+    recorded. With a tank (:class:`~compliant.control.energy_tank.EnergyTank`, e.g.
+    :func:`mi_tank`), every tick:
+
+    1. **sym(K^P)** goes through :meth:`EnergyTank.step` (x̃, ẋ̃, sym K^P_t, sym K^V_t): every
+       change of it is paid from the tank, and when the tank cannot pay it falls back to the
+       floor k_c I (:func:`mi_stiffness_floor`); sym K^V fills the tank by its dissipation.
+    2. **The skew part** W = K^P − sym(K^P) (up to 17 % of ‖K^P‖ on the transport's plans: the
+       LQR gain is not symmetric) stores nothing, and its force −W x̃ does work
+       ``−x̃ᵀ Wᵀ ẋ̃`` that no potential accounts for. Its work over the coming step,
+       estimated ``δt (−W x̃)ᵀ ẋ̃`` with this tick's velocity, is paid by
+       :meth:`EnergyTank.pay`; when the tank cannot pay, W is withheld for this tick (the
+       applied stiffness is then symmetric). Negative work refills the tank. The estimate's
+       error, O(δt²) a step, is not paid and shows in :meth:`energy_excess`. In the tank's
+       :meth:`~EnergyTank.record` the fields ``coriolis_withheld_ticks`` and
+       ``coriolis_energy_J`` therefore count the skew part (there is no Coriolis term in this
+       element).
+    3. **K^V** is applied as planned: it is checked symmetric positive semi-definite once,
+       for the whole plan (its symmetric part; a skew part ``S`` would do no work,
+       ẋ̃ᵀ S ẋ̃ = 0).
+
+    A plan whose sym(K^P) is not positive definite somewhere has those steps' eigenvalues
+    raised to the floor before the tank sees them (:func:`mi_stiffness_floor`); their count is
+    :attr:`n_clipped_steps`.
+
+    What it does not make passive: the moving reference (x̄ moves; the work it does on the
+    element is counted in :func:`~compliant.gains.passivity.impedance_energy_excess` as the
+    element's input, not as energy created) and the arm's own terms (the operational-space
+    law renders u + f, its Coriolis compensation is not paid: :mod:`compliant.sim.passivity`).
+
+    Parameters
+    ----------
+    plan : MIPlan
+    dt : float
+        Control tick [s], the plan's grid step.
+    tank : EnergyTank, optional
+        Reset here. Its floor must lie below every sym(K^P) of the plan; its ``dt`` is ``dt``.
+    phase : PartnerPhase, optional
+        Index the plan by the partner's phase (:func:`partner_controller`) instead of the
+        clock; reset here; its ``dt`` is ``dt``.
+
+    Attributes
+    ----------
+    x_err, force, stiffness, tank_energy : list
+        Per tick: x̃ (3,) [m], F (3,) [m/s²], the K^P applied (3, 3) [1/s²] and the tank's
+        energy after its payments [J per kg] (nothing without a tank).
+    phases, rates : list
+        With ``phase``: φ [s] and ρ per tick, as :func:`partner_controller` records them.
+    n_clipped_steps : int
+    """
+
+    def __init__(self, plan: MIPlan, dt: float, tank=None, phase: PartnerPhase | None = None):
+        self.dt = check_positive("dt", dt)
+        for name, part in (("tank", tank), ("phase", phase)):
+            if part is not None and not math.isclose(part.dt, self.dt, rel_tol=1e-12):
+                raise ValueError(f"{name}: expected its dt = {self.dt:g} s, got {part.dt:g} s")
+        self.plan, self.tank, self.phase = plan, tank, phase
+        # The rate of the position reference (class docstring): 2nd order, as the baseline's.
+        self._xbar_rate = np.gradient(plan.zeta_bar[:, :3], self.dt, axis=0, edge_order=2)
+        self._K, self._KP, self._KV, self._KF = plan.K, plan.KP, plan.KV, plan.KF
+        self._last = len(plan.zeta_bar) - 1
+        self.n_clipped_steps = 0
+        if tank is not None:
+            floor, self.n_clipped_steps = mi_stiffness_floor(plan)
+            sym = _sym(plan.KP)
+            self._sym_KP = _clip_below(sym, floor) if self.n_clipped_steps else sym
+            self._skew_KP = plan.KP - sym
+            self._sym_KV = _sym(plan.KV)
+            lam = np.linalg.eigvalsh(self._sym_KV)[:, 0]
+            if lam.min() < -1e-9 * np.abs(self._sym_KV).max():
+                k = int(np.argmin(lam))
+                raise ValueError(
+                    f"plan: the symmetric part of K^V is not positive semi-definite at step "
+                    f"{k} (λ_min = {lam[k]:.3g} 1/s); a tank cannot keep negative damping passive"
+                )
+            tank.reset()
+        if phase is not None:
+            phase.reset()
+        self.x_err, self.force, self.stiffness, self.tank_energy = [], [], [], []
+        self.phases, self.rates = [], []
+
+    def __call__(self, i, x, dx, f):
+        phase = self.phase
+        if phase is None:
+            j = min(i, self._last)
+            row, ff = self.plan.zeta_bar[j], self.plan.u_ff[j]
+            rate = 1.0 if i <= self._last else 0.0  # x̄ is held past the plan's end
+        else:
+            j = min(round(phase.phase / phase.dt), self._last)
+            row, ff = at_rate(self.plan.zeta_bar[j], self.plan.u_ff[j], phase.rate)
+            rate = phase.rate if phase.phase / phase.dt < self._last else 0.0
+        e = np.concatenate([x, dx, f]) - row
+        x_err = e[:3]
+        v_err = dx - rate * self._xbar_rate[j]  # dx̃/dt, not ẋ − x̄̇ (class docstring)
+        if self.tank is None:
+            u = -(self._K[j] @ e) + ff  # mi_controller's and partner_controller's expression
+            KP = self._KP[j]
+        else:
+            KP = self._tanked_stiffness(j, x_err, v_err)
+            u = -(KP @ x_err) - self._KV[j] @ e[3:6] - self._KF[j] @ e[6:9] + ff
+            self.tank_energy.append(self.tank.energy)
+        self.x_err.append(x_err)
+        self.force.append(-(KP @ x_err) - self._KV[j] @ v_err)
+        self.stiffness.append(KP)
+        if phase is not None:
+            phase.advance(f, self.plan.zeta_bar[j])
+            self.phases.append(phase.phase)
+            self.rates.append(phase.rate)
+        return u
+
+    def _tanked_stiffness(self, j: int, x_err: np.ndarray, v_err: np.ndarray) -> np.ndarray:
+        """The K^P of this tick: sym(K^P) or the floor from the tank, plus the skew part if
+        the tank pays its work over the step (class docstring)."""
+        tank = self.tank
+        K, _ = tank.step(x_err, v_err, self._sym_KP[j], self._sym_KV[j])
+        W = self._skew_KP[j]
+        if tank.pay(-tank.dt * float((W @ x_err) @ v_err)):
+            K = K + W
+        return K
+
+    def energy_excess(self) -> np.ndarray:
+        """E_k [J per kg] of :func:`~compliant.gains.passivity.impedance_energy_excess` over
+        the ticks run (the storage with the tank's energy when there is a tank); (n,)."""
+        from compliant.gains.passivity import impedance_energy_excess
+
+        if len(self.x_err) < 2:
+            return np.zeros(len(self.x_err))
+        tank = np.asarray(self.tank_energy) if self.tank is not None else None
+        return impedance_energy_excess(
+            np.asarray(self.x_err), np.asarray(self.force[:-1]), np.asarray(self.stiffness), tank
+        )
+
+    def tracking_error_rms(self) -> float:
+        """RMS over the ticks run of |x − x̄| [m] (x̄ at the tick's step or phase)."""
+        if not self.x_err:
+            return float("nan")
+        return float(np.sqrt(np.mean(np.sum(np.square(self.x_err), axis=1))))
+
+
+def tanked_controller(
+    plan: MIPlan, dt: float, tank=None, phase: PartnerPhase | None = None
+) -> MIElement:
+    """The MI controller of ``plan`` (tick ``dt`` [s]) with its element's stiffness paid from
+    ``tank`` (:class:`MIElement`): time-driven, or indexed by the partner's ``phase``.
+    ``tank=None`` runs the plain law (recorded)."""
+    return MIElement(plan, dt, tank, phase)
+
+
 def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
     """Constant impedance, critically damped for the unit apparent mass of Eq. 3:
     u = −k e − 2√k ė + x̄̈ − f̄, with the reference's acceleration and the expected force as
