@@ -360,14 +360,22 @@ def seds_in_front(tmp_path_factory):
     return model
 
 
-def test_simulate_runs_a_seds_skill_on_the_wam(seds_in_front, tmp_path):
+@pytest.mark.parametrize("tank", ["off", "on"])
+def test_simulate_runs_a_seds_skill_on_the_wam(seds_in_front, tmp_path, tank):
     out = tmp_path / "out"
     argv = ["simulate", str(seds_in_front), "--robot", "wam", "--quick", "--out", str(out)]
-    assert main(argv) == 0
+    assert main([*argv, "--tank", tank]) == 0
     metrics = json.loads((out / "simulate" / "metrics.json").read_text())
     assert metrics["settings"]["robot"] == "wam"
     assert metrics["final_error_m"] <= 0.005 and metrics["saturated_steps"] == 0
     assert "Barrett WAM" in (out / "simulate" / "report.md").read_text()
+    if tank == "on":  # the tank stayed within its bounds on the WAM too
+        t = metrics["tank"]
+        for run in ("free",):
+            assert t["energy_min_J"] <= t[run]["energy_final_J"] <= t["energy_max_J"]
+            assert t[run]["energy_filled_J"] > 0.0
+    else:
+        assert "tank" not in metrics
 
 
 def test_a_skill_beyond_the_lwr4s_reach_is_refused_naming_the_arm(seds_in_front, capsys):
