@@ -5,7 +5,7 @@ Controllers never import a simulator; they take any object implementing
 """
 
 from compliant.control.cartesian_impedance import CartesianImpedance, CommandGuard
-from compliant.control.energy_tank import EnergyTank, TankedImpedance
+from compliant.control.energy_tank import EnergyTank, TankedImpedance, TankedNullSpace
 from compliant.control.nullspace import NullSpaceImpedance
 from compliant.control.operational_space import OperationalSpace
 from compliant.control.robot import RobotModel, check_robot, orientation_error, rotation_matrix
@@ -18,6 +18,7 @@ __all__ = [
     "OperationalSpace",
     "RobotModel",
     "TankedImpedance",
+    "TankedNullSpace",
     "check_robot",
     "orientation_error",
     "rotation_matrix",

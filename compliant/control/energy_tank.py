@@ -35,7 +35,9 @@ always applied (a positive semi-definite damping only dissipates, whatever its r
 change).
 
 :class:`TankedImpedance` puts a tank in front of a :class:`~compliant.control.CartesianImpedance`
-(the same ``torque`` call, the gains of every tick through :meth:`EnergyTank.step`).
+(the same ``torque`` call, the gains of every tick through :meth:`EnergyTank.step`);
+:class:`TankedNullSpace` in front of the body impedance of a
+:class:`~compliant.control.NullSpaceImpedance` (below).
 
 The Coriolis compensation
 -------------------------
@@ -77,6 +79,21 @@ error's RMS is 12.136 mm against 12.093 mm (max 45.80 against 45.70 mm; final er
 either way). The default ``coriolis="cancel"`` keeps the controller's law (the experiments'
 law), which is not passive with respect to H.
 
+The null-space body impedance
+-----------------------------
+:class:`TankedNullSpace` puts a tank in front of the body impedance of
+:class:`~compliant.control.NullSpaceImpedance` (report Eq. 25): the spring and damper
+``F = K_ns (p_d − p) + D_ns (ṗ_d − ṗ)`` at the body point p (the elbow), with
+``p_d = p(q_d)`` and ``ṗ_d = J_p(q_d) q̇_d``. The tank measures p̃ = p − p_d and
+ṗ̃ = J_p(q) q̇ − ṗ_d there and pays every change of K_ns, exactly as above with x̃ → p̃; the
+floor is the schedule's k_min I. Its energy statement is the element's (the virtual force F
+before it is mapped by J_pᵀ and projected into the null space), which is what
+:func:`~compliant.gains.passivity.impedance_energy_excess` measures. Outside the tank: the
+task (end-effector) part of the law, an inverse-dynamics servo ``τ = M q̈ + n`` (Eq. 23–24)
+that is not an impedance and has no storage to pay from; the Coriolis term, compensated inside
+that inverse dynamics (the ``n`` of τ) and not paid; and the reference's motion (q_d moves, so
+p_d does). The tank makes the body *element* passive, not the closed loop.
+
 What it does not cover: the rotational impedance and the null-space posture torque of
 :class:`~compliant.control.CartesianImpedance` (constant gains, not paid from the tank; the
 dynamically consistent null-space torque is not passive with respect to this storage), and a
@@ -100,6 +117,7 @@ import math
 import numpy as np
 
 from compliant.checks import as_float_array, check_choice, check_positive
+from compliant.control.nullspace import _sqrt_psd
 from compliant.control.robot import check_spd3, gain_matrix, state_vector
 
 #: Default bounds [J]: the lower bound keeps the tank's state away from x_t = 0 (where the
@@ -405,3 +423,119 @@ class TankedImpedance:
             tau = tau - tau_c
         self.last_coriolis_applied = applied
         return tau
+
+
+def body_error(controller, q, qd, q_d, qd_d) -> tuple[np.ndarray, np.ndarray]:
+    """p̃ = p(q) − p(q_d) [m] and ṗ̃ = J_p(q) q̇ − J_p(q_d) q̇_d [m/s], each (3,), at the body
+    point of a :class:`~compliant.control.NullSpaceImpedance`, as its Eq. 25 computes them.
+
+    Parameters
+    ----------
+    controller : NullSpaceImpedance
+    q, qd : ndarray, shape (n,)
+        Measured joint positions [rad] and velocities [rad/s].
+    q_d, qd_d : ndarray, shape (n,)
+        Null-space joint reference [rad, rad/s].
+    """
+    robot, body = controller.robot, controller.body_point
+    p = robot.forward_kinematics(q, body)[0]
+    pd = robot.jacobian(q, body)[:3] @ qd
+    # The controller's own (cached) target, so that the tank sees the error the law acts on.
+    p_d, pd_d = controller._body_target(q_d, qd_d)
+    return p - p_d, pd - pd_d
+
+
+class TankedNullSpace:
+    """A :class:`~compliant.control.NullSpaceImpedance` whose body stiffness goes through a tank.
+
+    Drop-in for the controller: :meth:`torque` has the signature of
+    :meth:`NullSpaceImpedance.torque`. Each tick it measures p̃ and ṗ̃ at the body point
+    (:func:`body_error`), asks the tank for the gains (:meth:`EnergyTank.step`) and returns
+    the controller's torque with the applied K_ns. The task part of the law, the Coriolis
+    compensation inside its inverse dynamics and the reference's motion are outside the tank
+    (module docstring, "The null-space body impedance").
+
+    The damping of a ``D_ns=None`` call is ``2 √K_ns`` of the *desired* stiffness, the
+    controller's default, fixed before the tank decides. Why not of the applied one: the tank
+    fills by the dissipation of the damping it is given (:meth:`EnergyTank.step` takes D with
+    K and applies it unchanged), so the damping has to be known before the stiffness is; and a
+    damping is passive whatever its value, so at a refused tick the floor k_min with the
+    desired (larger) damping only dissipates more — an over-damped fallback.
+
+    Parameters
+    ----------
+    controller : NullSpaceImpedance
+    tank : EnergyTank
+        Its ``stiffness_floor`` is the fallback K_ns (e.g. k_min I); reset here and by
+        :meth:`reset`; its ``dt`` must be the control period.
+
+    Attributes
+    ----------
+    last_error, last_velocity_error : ndarray, shape (3,)
+        p̃ [m] and ṗ̃ [m/s] at the last tick.
+    last_stiffness, last_damping : ndarray, shape (3, 3)
+        The body gains applied at the last tick [N/m, N s/m].
+    """
+
+    def __init__(self, controller, tank: EnergyTank):
+        if not all(hasattr(controller, a) for a in ("torque", "body_point", "_body_target")):
+            raise TypeError(
+                f"controller: expected a NullSpaceImpedance, got {type(controller).__name__}"
+            )
+        if not isinstance(tank, EnergyTank):
+            raise TypeError(f"tank: expected an EnergyTank, got {type(tank).__name__}")
+        self.controller, self.tank = controller, tank
+        self.robot, self.n = controller.robot, controller.n
+        self.reset()
+
+    @property
+    def n_refused(self) -> int:
+        """Commands the controller refused (non-finite), as :class:`NullSpaceImpedance`."""
+        return self.controller.n_refused
+
+    def reset(self, posture=None, orientation=None) -> None:
+        """Refill the tank (its ``energy_initial``) and reset the controller's latched targets
+        (:meth:`NullSpaceImpedance.reset`)."""
+        self.controller.reset(posture=posture, orientation=orientation)
+        self.tank.reset()
+        self.last_error = np.zeros(3)
+        self.last_velocity_error = np.zeros(3)
+        self.last_stiffness = self.tank.stiffness.copy()
+        self.last_damping = np.zeros((3, 3))
+
+    def torque(self, q, qd, x_d, K_ns, *, D_ns=None, q_d=None, qd_d=None, **kwargs) -> np.ndarray:
+        """Joint torques (n,) [N m]: :meth:`NullSpaceImpedance.torque` with the tank's K_ns.
+
+        Parameters and errors as :meth:`NullSpaceImpedance.torque` (the other keywords, R_d,
+        xd_d, xdd_d, qdd_d and tau_ext, go to it unchanged); K_ns must also be ⪰ the tank's
+        ``stiffness_floor``. A K_ns or D_ns holding NaN or inf goes to the controller as it
+        is, which refuses it and holds the arm; the tank does not change.
+        """
+        ctrl = self.controller
+        K = _body_gain("K_ns", K_ns)
+        D = _sqrt_psd(K, 2.0) if D_ns is None else _body_gain("D_ns", D_ns)
+        if not math.isfinite(float(np.sum(K) + np.sum(D))):
+            return ctrl.torque(q, qd, x_d, K, D_ns=D, q_d=q_d, qd_d=qd_d, **kwargs)
+        q = state_vector("q", q, self.n)
+        qd = state_vector("qd", qd, self.n)
+        # The controller's defaults: the posture latched at its first command (q, if this is
+        # that command) and a resting reference.
+        if q_d is None:
+            q_d = q if ctrl.posture is None else ctrl.posture
+        q_d = state_vector("q_d", q_d, self.n)
+        qd_d = np.zeros(self.n) if qd_d is None else state_vector("qd_d", qd_d, self.n)
+        p_err, v_err = body_error(ctrl, q, qd, q_d, qd_d)
+        K, D = self.tank.step(p_err, v_err, K, D)
+        self.last_error, self.last_velocity_error = p_err, v_err
+        self.last_stiffness, self.last_damping = K, D
+        return ctrl.torque(q, qd, x_d, K, D_ns=D, q_d=q_d, qd_d=qd_d, **kwargs)
+
+
+def _body_gain(name: str, value) -> np.ndarray:
+    """A (3,) diagonal or (3, 3) body gain as (3, 3), finite or not (the controller judges)."""
+    arr = as_float_array(name, value, ndim=(1, 2), finite=False)
+    if arr.shape == (3,):
+        return np.diag(arr)
+    if arr.shape != (3, 3):
+        raise ValueError(f"{name}: expected (3,) diagonal or (3, 3), got shape {arr.shape}")
+    return arr

@@ -74,8 +74,10 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from compliant.checks import check_int, check_positive
-from compliant.control import NullSpaceImpedance
+from compliant.control import EnergyTank, NullSpaceImpedance, TankedNullSpace
+from compliant.control.energy_tank import ENERGY_MAX, ENERGY_MIN, body_error
 from compliant.control.robot import orientation_error
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard
 from compliant.learn import PoWER
 from compliant.learn.rewards import nullspace_reward, nullspace_reward_floor
 from compliant.models.dmp import DMP, StiffnessSystem
@@ -448,13 +450,19 @@ class RolloutTask:
     theta_sti : ndarray, shape (3, n_basis)
         Stiffness weights [N/m] (Eq. 28).
     record : bool
-        Keep the time series (for the figures) besides the rewards and scores.
+        Keep the time series (for the figures) besides the rewards and scores, and measure
+        the body impedance's energy (:func:`body_element`).
+    tank : bool
+        Pay every change of the null-space stiffness from an energy tank
+        (:class:`~compliant.control.TankedNullSpace`, floor ``k_min I``, the tank's default
+        bounds 0.01–1 J, starting at 0.01 J).
     """
 
     scene: NullspaceScene
     theta_tra: np.ndarray
     theta_sti: np.ndarray
     record: bool = False
+    tank: bool = False
 
 
 @dataclass
@@ -475,12 +483,14 @@ class RolloutResult:
         ``saturated_steps``, ``refused_commands``, ``longest_saturation_s``,
         ``joint_limit_excess_rad``, ``swivel_ref_outside_arc_rad``, ``stiffness_min_N_per_m``,
         ``stiffness_max_N_per_m``, ``diverged`` (the run failed, :func:`run_failure`),
-        ``failure`` (why; empty if it did not) and ``failed_at_s`` (None if it did not).
+        ``failure`` (why; empty if it did not) and ``failed_at_s`` (None if it did not),
+        ``tank`` (:meth:`EnergyTank.record`; None without the tank).
         ``min_distance_m`` is None without the post.
     traces : dict
         With ``record``: ``t`` (T,), ``ee_error`` (T,) [m], ``contact_force`` (T,) [N];
         ``t_r`` (T_r,), ``distance`` (T_r,) [m], ``stiffness`` (T_r, 3) [N/m],
-        ``swivel`` and ``swivel_ref`` (T_r,) [rad], ``q`` (T_r, 7) [rad].
+        ``swivel`` and ``swivel_ref`` (T_r,) [rad], ``q`` (T_r, 7) [rad]; ``body``, the
+        body impedance's energy and tracking (:func:`body_element`).
     """
 
     rewards: np.ndarray
@@ -711,6 +721,162 @@ def elbow_reference(scene: NullspaceScene, theta_tra, kin: SwivelKinematics | No
     return swivel, q_d
 
 
+#: What ``metrics["passivity"]`` measures (:func:`passivity_metrics`).
+BODY_ELEMENT = (
+    "the null-space body impedance K_ns, D_ns = 2√K_ns at the elbow: the virtual force "
+    "K_ns (p_d − p) + D_ns (ṗ_d − ṗ) before J_pᵀ and the null-space projection; tracking "
+    "error |p − p_d| of the elbow"
+)
+
+
+def _body_inertia(arm: MujocoArm, body_point: str) -> float:
+    """The largest eigenvalue [kg] of the body point's Cartesian inertia, on the range of J_p.
+
+    ``Λ_p = (J_p M⁻¹ J_pᵀ)⁺``: the elbow of the LWR4+ moves on a sphere about the shoulder
+    (J_p has rank 2, Λ_p is infinite along the radius), so the inertia is taken over the
+    directions it can move. It is the free arm's, not the inertia the elbow shows with the
+    task held (larger: the null space leaves it one direction).
+    """
+    q = arm.q
+    Jp = arm.jacobian(q, body_point)[:3]
+    w = np.linalg.eigvalsh(Jp @ np.linalg.solve(arm.mass_matrix(q), Jp.T))
+    return float(1.0 / w[w > 1e-9 * w[-1]][0])
+
+
+class _BodyLog:
+    """The body impedance's state at every control tick of a recorded rollout."""
+
+    def __init__(self, n_steps: int, n_samples: int):
+        self.error = np.zeros((n_steps + 1, 3))
+        self.velocity_error = np.zeros((n_steps + 1, 3))
+        self.stiffness = np.zeros((n_steps + 1, 3, 3))
+        self.damping = np.zeros((n_steps + 1, 3, 3))
+        self.desired = np.zeros((n_steps + 1, 3))
+        self.tank_energy = np.full(n_steps + 1, np.nan)
+        self.inertia = np.zeros(n_samples)
+
+    def log(self, i: int, policy: NullspacePolicy, controller, arm: MujocoArm) -> None:
+        """Tick i's p̃, ṗ̃ and applied gains (after its command; i = T: the final state)."""
+        ctrl = policy.controller
+        tanked = isinstance(ctrl, TankedNullSpace)
+        final = i == len(self.error) - 1
+        self.desired[i] = policy.K[i]
+        if tanked and not final:
+            self.error[i], self.velocity_error[i] = ctrl.last_error, ctrl.last_velocity_error
+            self.stiffness[i], self.damping[i] = ctrl.last_stiffness, ctrl.last_damping
+        else:
+            self.error[i], self.velocity_error[i] = body_error(
+                controller, arm.q, arm.qd, policy.q_d[i], policy.qd_d[i]
+            )
+            if final:  # no command at T: the last applied gains stand
+                self.stiffness[i], self.damping[i] = self.stiffness[i - 1], self.damping[i - 1]
+            else:  # the controller's default damping, 2 √K_ns
+                self.stiffness[i] = np.diag(policy.K[i])
+                self.damping[i] = np.diag(2.0 * np.sqrt(policy.K[i]))
+        if tanked:
+            self.tank_energy[i] = ctrl.tank.energy
+
+    def result(self, dt: float) -> dict:
+        """The traces and figures of :func:`body_element`."""
+        force = -np.einsum("tij,tj->ti", self.stiffness[:-1], self.error[:-1]) - np.einsum(
+            "tij,tj->ti", self.damping[:-1], self.velocity_error[:-1]
+        )
+        tanked = bool(np.isfinite(self.tank_energy).any())
+        excess = impedance_energy_excess(
+            self.error, force, self.stiffness, self.tank_energy if tanked else None
+        )
+        distance = np.linalg.norm(self.error, axis=1)
+        return {
+            "dt": dt,
+            "error": self.error,
+            "stiffness_applied": np.einsum("tii->ti", self.stiffness),
+            "stiffness_desired": self.desired,
+            "tank_energy": self.tank_energy if tanked else None,
+            "energy_excess": excess,
+            "energy_excess_max_J": float(excess.max()),
+            "tracking_error_rms_m": float(np.sqrt(np.mean(distance**2))),
+            "inertia_max_kg": float(self.inertia.max()),
+        }
+
+
+def body_element(result: RolloutResult) -> dict:
+    """The body impedance's energy and tracking in a recorded rollout (``traces["body"]``).
+
+    The element is the spring and damper at the elbow of Eq. 25, ``F = K_ns (p_d − p) +
+    D_ns (ṗ_d − ṗ)`` with the gains applied at each tick (the tank's, with the tank), the
+    virtual force before it is mapped by J_pᵀ and projected into the null space.
+
+    Returns
+    -------
+    dict
+        ``dt`` [s]; per control tick (T + 1 rows): ``error`` p̃ = p − p_d (T + 1, 3) [m],
+        ``stiffness_applied`` and ``stiffness_desired`` (T + 1, 3) [N/m] (diagonals),
+        ``tank_energy`` (T + 1,) [J] or None, ``energy_excess`` (T + 1,) [J]
+        (:func:`~compliant.gains.passivity.impedance_energy_excess`, the tank's energy in the
+        storage); ``energy_excess_max_J``, ``tracking_error_rms_m`` (RMS of |p̃|) and
+        ``inertia_max_kg`` (:func:`_body_inertia`'s largest over the 10 ms samples).
+    """
+    if "body" not in result.traces:
+        raise ValueError("result: expected a rollout recorded with record=True")
+    return result.traces["body"]
+
+
+def passivity_metrics(tank: bool, runs: dict) -> dict:
+    """``metrics["passivity"]``: the body element's energy excess with and without the tank.
+
+    Parameters
+    ----------
+    tank : bool
+        Whether the claims are judged on the runs with the tank.
+    runs : dict of str to (RolloutResult, RolloutResult)
+        Per run name, the same policy recorded without and with the tank.
+
+    Returns
+    -------
+    dict
+        ``tank``, ``element`` (:data:`BODY_ELEMENT`) and per run ``without_tank`` and
+        ``with_tank`` (``energy_excess_J``: the largest E of :func:`body_element` [J];
+        ``tracking_error_rms_m``; ``diverged``; with the tank, ``tank``:
+        :meth:`EnergyTank.record`), ``tracking_cost_m`` (with minus without) and
+        ``kronander_billard_fraction``: the fraction of the 1 ms ticks where the
+        Kronander–Billard condition holds for the desired schedule K_ns(t), D_ns = 2√K_ns(t)
+        (the one run without the tank) with the mass the largest eigenvalue of the elbow's
+        Cartesian inertia along that run (:func:`_body_inertia`: the free arm's, on the
+        directions the elbow can move), a certificate for the impedance model with that mass,
+        not for the arm.
+    """
+    out = {"tank": bool(tank), "element": BODY_ELEMENT, "runs": {}}
+    for name, (off, on) in runs.items():
+        for res, flag in ((off, False), (on, True)):
+            if (res.scores.get("tank") is not None) != flag:
+                raise ValueError(
+                    f"runs: {name!r} expected (without tank, with tank), got a run "
+                    f"{'with' if res.scores.get('tank') is not None else 'without'} it in "
+                    f"the {'second' if flag else 'first'} place"
+                )
+        b_off, b_on = body_element(off), body_element(on)
+        without = {
+            "energy_excess_J": b_off["energy_excess_max_J"],
+            "tracking_error_rms_m": b_off["tracking_error_rms_m"],
+            "diverged": bool(off.scores["diverged"]),
+        }
+        with_tank = {
+            "energy_excess_J": b_on["energy_excess_max_J"],
+            "tracking_error_rms_m": b_on["tracking_error_rms_m"],
+            "diverged": bool(on.scores["diverged"]),
+            "tank": on.scores["tank"],
+        }
+        K = b_off["stiffness_desired"]
+        cert = kronander_billard(K, 2.0 * np.sqrt(K), b_off["dt"], mass=b_off["inertia_max_kg"])
+        out["runs"][name] = {
+            "without_tank": without,
+            "with_tank": with_tank,
+            "tracking_cost_m": with_tank["tracking_error_rms_m"] - without["tracking_error_rms_m"],
+            "kronander_billard_fraction": cert.fraction,
+        }
+    return out
+
+
 def rollout(task: RolloutTask) -> RolloutResult:
     """Simulate one stroke with the policy ``(θ_tra, θ_sti)`` and score it (Eq. 29).
 
@@ -725,8 +891,11 @@ def rollout(task: RolloutTask) -> RolloutResult:
     # The policy's schedules: the task DMP, the elbow's joint reference, Eq. 28's stiffness.
     swivel_ref, q_knots = elbow_reference(scene, task.theta_tra, kin)
     R_d = scene.R_d
+    controller = NullSpaceImpedance(
+        arm, task_stiffness=cfg.task_stiffness, task_damping=cfg.task_damping
+    )
     policy = NullspacePolicy(
-        NullSpaceImpedance(arm, task_stiffness=cfg.task_stiffness, task_damping=cfg.task_damping),
+        controller,
         DMP.from_params(**scene.ee_dmp),
         scene.knots,
         q_knots,
@@ -737,12 +906,19 @@ def rollout(task: RolloutTask) -> RolloutResult:
         dt,
         cfg.horizon,
     )
+    tank = None
+    if task.tank:
+        tank = EnergyTank(cfg.k_min, dt=dt)
+        # NullspacePolicy checks the type of the controller it is built with and drives any
+        # with NullSpaceImpedance.torque's signature: the tank goes in after construction.
+        policy.controller = TankedNullSpace(controller, tank)
     t, x_d, K = policy.t, policy.x_d, policy.K
     nominal = CubicSpline(scene.knots, scene.q_nominal, bc_type="clamped")
 
     arm.reset(scene.q0)
     policy.reset()  # the orientation is constant: set once rather than checked every step
     n_r = n_steps // every + 1
+    body = _BodyLog(n_steps, n_r) if task.record else None
     distance = np.full(n_r, 1.0)
     p, p_d = np.zeros((n_r, 3)), np.zeros((n_r, 3))
     swivel = np.zeros(n_r)
@@ -786,7 +962,11 @@ def rollout(task: RolloutTask) -> RolloutResult:
     for i in range(n_steps):
         if i % every == 0:
             sample(i)
+            if body is not None:
+                body.inertia[i // every] = _body_inertia(arm, controller.body_point)
         tau = policy.torque(i, arm.q, arm.qd)
+        if body is not None:
+            body.log(i, policy, controller, arm)
         # NaN compares False: a refused command counts as saturated (the arm holds instead).
         if not bool(np.all(np.abs(tau) <= tau_limit)):
             saturated[i] = True
@@ -806,6 +986,9 @@ def rollout(task: RolloutTask) -> RolloutResult:
         err[i + 1] = math.sqrt(float((x - x_d[i + 1]) @ (x - x_d[i + 1])))
         rot_err[i + 1] = float(np.linalg.norm(orientation_error(R_d, R)))
     sample(n_steps)
+    if body is not None:
+        body.inertia[-1] = _body_inertia(arm, controller.body_point)
+        body.log(n_steps, policy, controller, arm)
 
     t_r = t[::every]
     K_r = K[::every]
@@ -871,6 +1054,7 @@ def rollout(task: RolloutTask) -> RolloutResult:
         "diverged": bool(failure),
         "failure": failure,
         "failed_at_s": None if failed_step is None else float(t[failed_step]),
+        "tank": None if tank is None else tank.record(),
     }
     traces = {}
     if task.record:
@@ -888,6 +1072,7 @@ def rollout(task: RolloutTask) -> RolloutResult:
             "q": q_r,
             "p": p,
             "p_d": p_d,
+            "body": body.result(dt),
         }
     return RolloutResult(rewards, float(rewards.sum()), scores, traces)
 
@@ -939,7 +1124,7 @@ def _check_seed(random_state) -> int | None:
 
 
 def learn(
-    scene: NullspaceScene, random_state=0, map_fn=map
+    scene: NullspaceScene, random_state=0, map_fn=map, tank: bool = False
 ) -> tuple[PoWER, PoWER, list[float], list[RolloutResult]]:
     """PoWER on θ_tra and θ_sti, in batches of ``batch_size`` rollouts mapped by ``map_fn``.
 
@@ -949,7 +1134,8 @@ def learn(
     optimiser over the concatenated parameters with the right basis for each block.
 
     ``random_state`` (None or int) seeds both explorations; every batch's parameters are
-    drawn here, before ``map_fn`` runs it.
+    drawn here, before ``map_fn`` runs it. ``tank``: every rollout pays its null-space
+    stiffness changes from an energy tank (:class:`RolloutTask`).
 
     Returns
     -------
@@ -982,7 +1168,7 @@ def learn(
     for _ in progress(range(n_batches), "PoWER rollouts (batches)"):
         size = min(cfg.batch_size, cfg.n_rollouts - len(returns))
         thetas = [(tra.ask(), sti.ask()) for _ in range(size)]
-        tasks = [RolloutTask(scene, a, b) for a, b in thetas]
+        tasks = [RolloutTask(scene, a, b, tank=tank) for a, b in thetas]
         for (a, b), res in zip(thetas, map_fn(rollout, tasks), strict=True):
             res = _checked(res, len(returns))
             tra.tell(a, res.rewards, features=phi_tra)
@@ -1147,6 +1333,7 @@ def run_nullspace(
     random_state: int = 0,
     map_fn=map,
     settings: NullspaceSettings | None = None,
+    tank: bool = False,
 ) -> ExperimentResult:
     """Run the null-space impedance experiment (report §3.3, Fig. 8–9).
 
@@ -1161,6 +1348,12 @@ def run_nullspace(
         ``compliant.parallel.map_function()``); results do not depend on it.
     settings : NullspaceSettings, optional
         Overrides ``quick``.
+    tank : bool
+        Every rollout, learning and evaluation, pays its null-space stiffness changes from an
+        energy tank (:class:`~compliant.control.TankedNullSpace`, floor ``k_min I``); the
+        claims, the figures and ``safety`` are those runs'. Whatever it is, the constant and
+        the learned policy are also run with the other setting (``other_tank_setting``,
+        ``passivity``).
 
     Returns
     -------
@@ -1171,7 +1364,11 @@ def run_nullspace(
         and ``rollout_failure`` (per rollout), ``rollouts_diverged``, ``diverged`` (an
         evaluated run failed), ``failure_limits``, ``wall_time_s``, ``scene`` (clearances),
         ``reward`` and ``stiffness`` (the constants), ``safety`` (the constant and learned
-        runs' contacts against ISO/TS 15066, :func:`contact_safety`; no claim uses it).
+        runs' contacts against ISO/TS 15066, :func:`contact_safety`; no claim uses it),
+        ``passivity`` (:func:`passivity_metrics`: the body impedance's energy with and without
+        the tank, for the constant and the learned policy), ``other_tank_setting`` (``tank``
+        and the constant and learned runs' :func:`policy_metrics` with the other setting),
+        ``body_impedance`` (the tank's floor and bounds, the Kronander–Billard mass per run).
         Claims and checks: :func:`nullspace_claims`.
     """
     cfg = (
@@ -1182,18 +1379,31 @@ def run_nullspace(
     if not isinstance(cfg, NullspaceSettings):
         raise ValueError(f"settings: expected a NullspaceSettings, got {type(cfg).__name__}")
     _check_seed(random_state)
+    if not isinstance(tank, bool | np.bool_):
+        raise ValueError(f"tank: expected a bool, got {tank!r}")
+    tank = bool(tank)
+    if tank and not cfg.k_min > 0.0:
+        raise ValueError(
+            f"settings: expected k_min > 0 with tank=True (the tank's floor), got {cfg.k_min:g}"
+        )
     tic = time.perf_counter()
     scene = build_scene(cfg)
     scene_s = time.perf_counter() - tic
-    tra, sti, returns, rollouts = learn(scene, random_state, map_fn)
+    tra, sti, returns, rollouts = learn(scene, random_state, map_fn, tank=tank)
     learn_s = time.perf_counter() - tic - scene_s
     constant_sti = np.full((3, cfg.n_basis), cfg.k0)
+    nominal = scene.elbow_dmp["weights"]
     evaluations = [
-        RolloutTask(scene, scene.elbow_dmp["weights"], constant_sti, record=True),
-        RolloutTask(scene, tra.mean_, sti.mean_, record=True),
-        RolloutTask(replace(scene, obstacle=None), scene.elbow_dmp["weights"], constant_sti, True),
+        RolloutTask(scene, nominal, constant_sti, record=True, tank=tank),
+        RolloutTask(scene, tra.mean_, sti.mean_, record=True, tank=tank),
+        RolloutTask(replace(scene, obstacle=None), nominal, constant_sti, True, tank),
+        # The other setting, for the tank's cost (metrics["passivity"]); no claim uses them.
+        RolloutTask(scene, nominal, constant_sti, record=True, tank=not tank),
+        RolloutTask(scene, tra.mean_, sti.mean_, record=True, tank=not tank),
     ]
-    constant, learned, free = (_checked(r, i) for i, r in enumerate(map_fn(rollout, evaluations)))
+    constant, learned, free, constant_o, learned_o = (
+        _checked(r, i) for i, r in enumerate(map_fn(rollout, evaluations))
+    )
     wall = time.perf_counter() - tic
 
     metrics = {
@@ -1212,6 +1422,23 @@ def run_nullspace(
         "batch_size": cfg.batch_size,
     }
     metrics["safety"] = contact_safety({"constant": constant, "learned": learned})
+    pairs = {"constant": (constant, constant_o), "learned": (learned, learned_o)}
+    if tank:
+        pairs = {name: (other, run) for name, (run, other) in pairs.items()}
+    metrics["passivity"] = passivity_metrics(tank, pairs)
+    metrics["other_tank_setting"] = {
+        "tank": not tank,
+        "constant": policy_metrics(constant_o),
+        "learned": learned_metrics(learned_o),
+    }
+    metrics["body_impedance"] = {
+        "tank_floor_N_per_m": cfg.k_min,
+        "tank_energy_min_J": ENERGY_MIN,
+        "tank_energy_max_J": ENERGY_MAX,
+        "kronander_billard_mass_kg": {
+            name: body_element(off)["inertia_max_kg"] for name, (off, _) in pairs.items()
+        },
+    }
     metrics["learned"]["stiffness_saturation"] = StiffnessSystem(
         3, cfg.n_basis, cfg.gamma_sti, cfg.k_min, cfg.k_max
     ).saturation(free.traces["t_r"], cfg.horizon, sti.mean_)
@@ -1226,6 +1453,8 @@ def run_nullspace(
             "constant": constant,
             "learned": learned,
             "unobstructed": free,
+            "constant_other_tank": constant_o,
+            "learned_other_tank": learned_o,
             "theta_tra": tra.mean_,
             "theta_sti": sti.mean_,
             "settings": cfg,
@@ -1410,7 +1639,25 @@ def _summary(cfg: NullspaceSettings, metrics: dict) -> str:
         f"path, constant stiffness). Contact force: the total force of the post on the arm "
         f"per 1 ms step (MuJoCo's default contact, so the first touch is an impact); the "
         f"contact impulse is its integral over the run. {_failure_sentence(cfg, metrics)} "
-        f"Wall time {metrics['wall_time_s']:.0f} s."
+        f"{_tank_sentence(cfg, metrics)} Wall time {metrics['wall_time_s']:.0f} s."
+    )
+
+
+def _tank_sentence(cfg: NullspaceSettings, metrics: dict) -> str:
+    """What the tank on the body impedance did to the learned schedule, and what it cost."""
+    pas = metrics["passivity"]
+    run = pas["runs"]["learned"]
+    off, on = run["without_tank"], run["with_tank"]
+    failed = [k for k, v in (("without", off), ("with", on)) if v["diverged"]]
+    return (
+        f"An energy tank on the elbow's body impedance (floor {cfg.k_min:g} N/m, "
+        f"{ENERGY_MIN:g}–{ENERGY_MAX:g} J; the claims use the runs "
+        f"{'with' if pas['tank'] else 'without'} it) refused {on['tank']['refused_ticks']} "
+        f"ticks of the learned stiffness schedule and took the body element's energy excess "
+        f"from {off['energy_excess_J']:.3g} J to {on['energy_excess_J']:.3g} J, at a cost of "
+        f"{run['tracking_cost_m'] * 1000:+.2f} mm in the elbow's RMS tracking error "
+        f"({on['tracking_error_rms_m'] * 1000:.2f} vs {off['tracking_error_rms_m'] * 1000:.2f} "
+        f"mm)" + (f" (the run {' and '.join(failed)} the tank FAILED)." if failed else ".")
     )
 
 
