@@ -41,6 +41,7 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_int, check_positive
 from compliant.data import DemoSet, load_npz, read_csv
+from compliant.gains.passivity import impedance_energy_excess
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.guards import DemonstrationDirectionWarning, mean_cosine
@@ -463,14 +464,20 @@ def _reachable(
 
 
 def _arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
-    """One run at rest from ``q0`` following the reference; flange positions, timing, and
-    why the run failed (:func:`run_failure`)."""
+    """One run at rest from ``q0`` following the reference; flange positions, timing, why the
+    run failed (:func:`run_failure`), and the largest energy the translational impedance
+    element created (:func:`~compliant.gains.passivity.impedance_energy_excess`; what a tank
+    paid for the Coriolis term counts as the element's work)."""
     arm.reset(q0)
     ctrl = ctrl_factory()
     dt = arm.dt
     n_steps = len(X_ref) - 1
     i_imp = round(impulse.time / dt) if impulse is not None else -1
     X = np.empty((n_steps + 1, 3))
+    F = np.zeros((n_steps, 3))  # the impedance element's force [N], K applied [N/m]
+    K_applied = np.zeros((n_steps + 1, 3, 3))
+    T = np.zeros(n_steps + 1)  # the tank's energy and what it paid for the Coriolis term [J]
+    tank = getattr(ctrl, "tank", None)
     windows = []
     fk, torque, step = arm.forward_kinematics, ctrl.torque, arm.step
     tic = time.perf_counter()
@@ -483,15 +490,23 @@ def _arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
         v_d, K, D = policy(X_ref[i], x)
         step(torque(q, qd, X_ref[i], v_d, K, D))
         X[i] = x
+        F[i] = ctrl.last_wrench[:3]
+        if tank is None:
+            K_applied[i] = K
+        else:
+            K_applied[i], T[i] = ctrl.last_stiffness, tank.energy + tank.energy_extra
         if (i + 1) % TIMING_WINDOW == 0:
             toc = time.perf_counter()
             windows.append((toc - tic) / TIMING_WINDOW)
             tic = toc
     X[n_steps] = fk(arm.q, "flange")[0]
+    K_applied[n_steps], T[n_steps] = K_applied[n_steps - 1], T[n_steps - 1]
     report = arm.report()
     deviation = float(np.linalg.norm(X - X_ref, axis=1).max())
+    excess = impedance_energy_excess(X - X_ref, F, K_applied, None if tank is None else T)
     return {
         "x": X,
+        "energy_excess_J": float(excess.max()),
         "windows": np.array(windows) if windows else np.array([np.nan]),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"] + ctrl.n_refused),
@@ -643,12 +658,15 @@ def run_seds_on_arm(
         ``name="simulate"``. Metrics: ``final_error_m`` (``|x(T) − x*|``),
         ``tracking_error_rms_m``, ``tracking_error_max_m``, ``final_tracking_error_m``
         (``|x − x_d|``), ``reference_final_error_m``, ``stiffness_eigenvalue_range_N_per_m``,
-        ``saturated_steps``, ``refused_commands``, ``control_us_per_step`` (fastest 250-step
-        window), ``realtime_factor``, ``settings`` (start, target, duration, dt, σ range,
-        stiffness map), and with an impulse ``impulse`` (``force_N``, ``time_s``,
-        ``duration_s``, ``peak_deviation_m`` against the free run, ``peak_deviation_time_s``,
-        ``peak_acceleration_mps2`` after the push, ``final_error_m``). Claims: the flange ends
-        within 5 mm of the target (free, and after the push). ``data`` holds the time series
+        ``saturated_steps``, ``refused_commands``, ``energy_excess_J`` (the largest energy
+        the translational impedance element created over the run, ≤ 0 when it was passive:
+        :func:`~compliant.gains.passivity.impedance_energy_excess`), ``control_us_per_step``
+        (fastest 250-step window), ``realtime_factor``, ``settings`` (start, target,
+        duration, dt, σ range, stiffness map), and with an impulse ``impulse``
+        (``force_N``, ``time_s``, ``duration_s``, ``peak_deviation_m`` against the free
+        run, ``peak_deviation_time_s``, ``peak_acceleration_mps2`` after the push,
+        ``final_error_m``). Claims: the flange ends within 5 mm of the target (free, and
+        after the push). ``data`` holds the time series
         for :func:`compliant.plots.models.simulation_figures`.
 
     Raises
@@ -737,6 +755,7 @@ def run_seds_on_arm(
         "longest_saturation_s": free["longest_saturation_s"],
         "joint_limit_excess_rad": free["joint_limit_excess_rad"],
         "mujoco_warnings": free["mujoco_warnings"],
+        "energy_excess_J": free["energy_excess_J"],
         "diverged": bool(free["failure"]),
         "failure": list(free["failure"]),
     }
@@ -779,6 +798,7 @@ def run_seds_on_arm(
             "longest_saturation_s": pushed["longest_saturation_s"],
             "joint_limit_excess_rad": pushed["joint_limit_excess_rad"],
             "mujoco_warnings": pushed["mujoco_warnings"],
+            "energy_excess_J": pushed["energy_excess_J"],
             "diverged": bool(pushed["failure"]),
             "failure": list(pushed["failure"]),
         }

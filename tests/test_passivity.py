@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from compliant.control.energy_tank import EnergyTank
-from compliant.gains.passivity import kronander_billard
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard
 from compliant.sim import MujocoArm
 from compliant.sim.arm import Obstacle
 from compliant.sim.passivity import (
@@ -305,3 +305,65 @@ def test_certificate_bad_input_is_named(args, message):
 def test_certificate_bad_mass_is_named():
     with pytest.raises(ValueError, match="mass"):
         kronander_billard(np.ones(10), np.ones(10), DT, mass=-1.0)
+
+
+# ------------------------------------------------- the element's energy, closed forms
+def _element_run(K, D, x0=0.05, dt=1e-3, tank=None):
+    """A unit mass on the sampled element F = −K x − D v (1-D), semi-implicit Euler."""
+    n = len(K)
+    x = np.zeros((n + 1, 1))
+    x[0] = x0
+    v, F, applied, T = 0.0, np.zeros((n, 1)), np.zeros((n + 1, 1, 1)), np.zeros(n + 1)
+    for i in range(n):
+        k = K[i]
+        if tank is not None:
+            k = tank.step(
+                np.array([x[i, 0], 0, 0]), np.array([v, 0, 0]), k * np.eye(3), D * np.eye(3)
+            )[0][0, 0]
+            T[i] = tank.energy
+        applied[i] = k
+        F[i] = -k * x[i] - D * v
+        v += dt * F[i, 0]
+        x[i + 1] = x[i] + dt * v
+    applied[n], T[n] = applied[n - 1], T[n - 1]
+    return x, F, applied, (T if tank is not None else None)
+
+
+def test_element_energy_of_an_instant_stiffness_jump_is_half_dk_x_squared():
+    x = np.array([[0.05], [0.05]])  # at rest, held: no work done
+    K = np.array([[[100.0]], [[1000.0]]])
+    E = impedance_energy_excess(x, np.array([[-5.0]]), K)
+    assert E[-1] == pytest.approx(0.5 * 900.0 * 0.05**2, rel=1e-12)
+
+
+def test_constant_damped_element_never_creates_energy():
+    K = np.full(2000, 300.0)
+    E = impedance_energy_excess(*_element_run(K, D=2 * np.sqrt(300.0)))
+    assert E.max() <= 1e-6 and E[-1] < -0.3  # it dissipated ≈ all of ½ 300 0.05² = 0.375 J
+
+
+def test_element_energy_of_a_designed_rise_is_positive_and_the_tank_removes_it():
+    K = np.where(np.arange(1000) > 20, 1000.0, 100.0)
+    assert impedance_energy_excess(*_element_run(K, D=20.0)).max() > 0.5
+    tank = EnergyTank(100.0, energy_min=0.01, energy_max=0.5, dt=1e-3)
+    E = impedance_energy_excess(*_element_run(K, D=20.0, tank=tank))
+    # The sampled spring's first step, ½ Δx K Δx ≈ 1e-9 J, before the damper has taken any.
+    assert E.max() <= 1e-6 and tank.n_refused > 0
+
+
+def test_a_skew_stiffness_does_work_that_no_potential_stores():
+    # F = −K x with K = k [[0, 1], [−1, 0]] is k (−x₂, x₁), along a counter-clockwise circle:
+    # ∮ F·dx = k ∮ (x₁ dx₂ − x₂ dx₁) = 2 k π r² with no potential to store it.
+    theta = np.linspace(0.0, 2 * np.pi, 2001)
+    x = 0.05 * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    K = 100.0 * np.array([[0.0, 1.0], [-1.0, 0.0]])
+    F = -(x[:-1] @ K.T)
+    E = impedance_energy_excess(x, F, np.broadcast_to(K, (len(x), 2, 2)))
+    assert E[-1] == pytest.approx(2 * 100.0 * np.pi * 0.05**2, rel=1e-3)
+
+
+def test_element_energy_bad_shapes_are_named():
+    with pytest.raises(ValueError, match="force"):
+        impedance_energy_excess(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2, 2)))
+    with pytest.raises(ValueError, match="stiffness"):
+        impedance_energy_excess(np.zeros((3, 2)), np.zeros((2, 2)), np.zeros((2, 2, 2)))
