@@ -269,14 +269,26 @@ def mi_stiffness_floor(plan: MIPlan) -> tuple[float, int]:
     return floor, int(np.count_nonzero(lam < floor))
 
 
-def mi_tank(plan: MIPlan, dt: float):
+def mi_tank(plan: MIPlan, dt: float, energy_max: float = MI_TANK_ENERGY[1]):
     """An :class:`~compliant.control.energy_tank.EnergyTank` for the MI element of ``plan``:
-    floor :func:`mi_stiffness_floor` times I, bounds :data:`MI_TANK_ENERGY` [J per kg],
-    control period ``dt`` [s]."""
+    floor :func:`mi_stiffness_floor` times I, bounds :data:`MI_TANK_ENERGY` [J per kg] (or
+    the cap ``energy_max``), control period ``dt`` [s].
+
+    The cap decides whether the tank helps or hurts where the hand is far from its reference.
+    Measured on the LWR4+ (``run_transport(quick=True)``, seed 0, the extrapolated
+    reproduction, whose hand is up to 14 cm off x̄ around t = 0.6 s while K^P rises: without
+    a tank the element creates 12.4 J/kg in 50 ms): with the 1 J/kg cap the tank refuses
+    2776 of 10 000 ticks, the stiffness stays near the floor (179 1/s²) and the handle is
+    placed 41.5 mm off (RMS tracking 38.5 mm against 27.6 mm without a tank); with 10 J/kg
+    112 ticks, 4.6 mm (29.6 mm RMS); with 100 J/kg 6 ticks, 2.4 mm (27.2 mm RMS). Once the
+    stiffness has fallen back, raising it again at an offset x̃ costs ½ x̃ᵀ (K − k_c I) x̃,
+    which a small cap can never pay while x̃ is large. The default stays the tank's
+    default (1 J, here per kg) rather than a value chosen to make a claim hold.
+    """
     from compliant.control.energy_tank import EnergyTank
 
-    lo, hi = MI_TANK_ENERGY
-    return EnergyTank(mi_stiffness_floor(plan)[0], energy_min=lo, energy_max=hi, dt=dt)
+    lo = MI_TANK_ENERGY[0]
+    return EnergyTank(mi_stiffness_floor(plan)[0], energy_min=lo, energy_max=energy_max, dt=dt)
 
 
 def _sym(A: np.ndarray) -> np.ndarray:
