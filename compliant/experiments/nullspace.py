@@ -53,6 +53,15 @@ Scene, stated
   ``metrics.json``; a claim that uses a failed run does not hold. A failed rollout keeps its
   rewards up to the failure and scores Eq. 29's floor from then on (:func:`run_failure` says
   why).
+* **Energy tank** (``run_nullspace(tank=True)``, ``reproduce --tank on``): every rollout,
+  learning and evaluation, pays each change of the elbow's K_ns from a tank
+  (:class:`~compliant.control.TankedNullSpace`: floor k_min I, 0.01–1 J, starting empty at
+  0.01 J; a change it cannot pay falls back to the floor). The task servo and the Coriolis
+  compensation inside its inverse dynamics are outside it. Either way the constant and the
+  learned policy are also run the other way, and ``metrics["passivity"]`` gives the body
+  element's energy excess, the elbow's tracking and the tank's record for both
+  (:func:`passivity_metrics`). Learning with the tank is learning a different closed loop:
+  the learned policy differs, not only its execution.
 * **Claims** are computed from the metrics alone (:func:`nullspace_claims`), so that each can
   be shown failing for a policy or a scene that should fail it.
 * **Rollouts** are pure functions of their parameters (the simulation is deterministic and
@@ -1655,7 +1664,7 @@ def _tank_sentence(cfg: NullspaceSettings, metrics: dict) -> str:
         f"{'with' if pas['tank'] else 'without'} it) refused {on['tank']['refused_ticks']} "
         f"ticks of the learned stiffness schedule and took the body element's energy excess "
         f"from {off['energy_excess_J']:.3g} J to {on['energy_excess_J']:.3g} J, at a cost of "
-        f"{run['tracking_cost_m'] * 1000:+.2f} mm in the elbow's RMS tracking error "
+        f"{run['tracking_cost_m'] * 1000:+.3g} mm in the elbow's RMS tracking error "
         f"({on['tracking_error_rms_m'] * 1000:.2f} vs {off['tracking_error_rms_m'] * 1000:.2f} "
         f"mm)" + (f" (the run {' and '.join(failed)} the tank FAILED)." if failed else ".")
     )
