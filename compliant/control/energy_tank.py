@@ -13,11 +13,14 @@ Bookkeeping used here (per tick, discrete, exact for the jump of a tick)
 ------------------------------------------------------------------------
 At tick k, with x̃_k = x_k − x_d,k (m) and ẋ̃_k = ẋ_k − ẋ_d,k (m/s):
 
-1. **fill**: ``T += η δt ½ (ẋ̃_{k−1} + ẋ̃_k)ᵀ D_{k−1} ẋ̃_{k−1}`` (clipped at zero): the
-   energy the damping force of tick k−1 took from the kinetic energy over the last step
-   (in a step of δt a force f changes ½ vᵀ Λ v by δt f · (v_{k−1} + v_k)/2), a fraction
-   η ∈ (0, 1] of it (the paper's dissipation term ``σ ẋ̃ᵀ D ẋ̃``; η < 1 is a margin against
-   the estimate's error);
+1. **fill**: ``T += η (x̃_k − x̃_{k−1})ᵀ D_{k−1} ẋ̃_{k−1}`` (clipped at zero): the
+   energy the damping force of tick k−1, held over the step, took over the error's
+   displacement since, a fraction η ∈ (0, 1] of it (the paper's dissipation term
+   ``σ ẋ̃ᵀ D ẋ̃``). The displacement, not δt times a velocity, because it is exactly what the
+   sampled damper took: an estimate from velocities (tried first: the step's mean velocity)
+   over-filled the tank by 0.9 mJ over the 8 s SEDS run, which then showed as energy
+   created (:func:`~compliant.gains.passivity.impedance_energy_excess`). η < 1 is a margin
+   for what x̃ does not see (the arm's own dynamics between ticks);
 2. **pay**: the desired stiffness K_des costs ``e = ½ x̃_kᵀ (K_des − K_{k−1}) x̃_k`` (J), the
    jump of the spring energy at this instant. If ``T − e ≥ T_min`` it is applied and
    ``T −= e`` (a decrease, e < 0, refills the tank). Otherwise the variable part is not
@@ -125,6 +128,12 @@ from compliant.control.robot import check_spd3, gain_matrix, state_vector
 #: release.
 ENERGY_MIN = 0.01  # J
 ENERGY_MAX = 1.0  # J
+#: Default η: the sampled spring creates ½ Δx̃ᵀ K Δx̃ a step (it is held over the step while
+#: x̃ moves) and a held damping force sometimes gives energy back; with η = 1 everything the
+#: damper took goes to the tank and those small gains show as energy created: 0.47 mJ over the
+#: 8 s SEDS run on the LWR4+ (``reproduce stiffness --quick``), none with η = 0.98. 0.95 keeps
+#: a margin of 2.5 times that.
+FILL_FRACTION = 0.95
 
 
 class EnergyTank:
@@ -144,7 +153,8 @@ class EnergyTank:
         T(0) [J] in [energy_min, energy_max]; default energy_min (the tank starts empty and
         fills by the damping's dissipation).
     fill_fraction : float
-        η ∈ (0, 1]: the fraction of the estimated dissipation that fills the tank.
+        η ∈ (0, 1]: the fraction of the damping's work that fills the tank
+        (:data:`FILL_FRACTION`).
     dt : float
         Control period [s].
 
@@ -171,7 +181,7 @@ class EnergyTank:
         energy_min: float = ENERGY_MIN,
         energy_max: float = ENERGY_MAX,
         energy_initial: float | None = None,
-        fill_fraction: float = 1.0,
+        fill_fraction: float = FILL_FRACTION,
         dt: float = 1e-3,
     ):
         self.stiffness_floor = _matrix3("stiffness_floor", stiffness_floor)
@@ -229,6 +239,7 @@ class EnergyTank:
         self.energy_extra = 0.0
         self._last_damping = np.zeros((3, 3))
         self._last_velocity = np.zeros(3)
+        self._last_error: np.ndarray | None = None
 
     def step(self, x_err, v_err, K, D) -> tuple[np.ndarray, np.ndarray]:
         """One tick: fill, pay or fall back, cap; the gains to apply.
@@ -267,9 +278,11 @@ class EnergyTank:
         # Raises, naming "K − stiffness_floor", unless K ⪰ the floor.
         check_spd3("K − stiffness_floor", K - self.stiffness_floor, allow_semidefinite=True)
 
-        # The last tick's damping force at the step's mean velocity (only ≥ 0 is kept).
-        work = 0.5 * float((self._last_velocity + v_err) @ self._last_damping @ self._last_velocity)
-        filled = self.fill_fraction * self.dt * max(work, 0.0)
+        # The last tick's damping force over the error's displacement (only ≥ 0 is kept).
+        work = 0.0
+        if self._last_error is not None:
+            work = float((x_err - self._last_error) @ self._last_damping @ self._last_velocity)
+        filled = self.fill_fraction * max(work, 0.0)
         self.energy_filled += filled
         energy = self.energy + filled
 
@@ -285,6 +298,7 @@ class EnergyTank:
         self.stiffness = np.array(applied, dtype=float)
         self._last_damping = D.copy()
         self._last_velocity = v_err.copy()
+        self._last_error = x_err.copy()
         return self.stiffness.copy(), D.copy()
 
     def pay(self, energy: float) -> bool:
