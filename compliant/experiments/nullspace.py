@@ -903,8 +903,9 @@ def rollout(task: RolloutTask) -> RolloutResult:
     controller = NullSpaceImpedance(
         arm, task_stiffness=cfg.task_stiffness, task_damping=cfg.task_damping
     )
+    tank = EnergyTank(cfg.k_min, dt=dt) if task.tank else None
     policy = NullspacePolicy(
-        controller,
+        controller if tank is None else TankedNullSpace(controller, tank),
         DMP.from_params(**scene.ee_dmp),
         scene.knots,
         q_knots,
@@ -915,12 +916,6 @@ def rollout(task: RolloutTask) -> RolloutResult:
         dt,
         cfg.horizon,
     )
-    tank = None
-    if task.tank:
-        tank = EnergyTank(cfg.k_min, dt=dt)
-        # NullspacePolicy checks the type of the controller it is built with and drives any
-        # with NullSpaceImpedance.torque's signature: the tank goes in after construction.
-        policy.controller = TankedNullSpace(controller, tank)
     t, x_d, K = policy.t, policy.x_d, policy.K
     nominal = CubicSpline(scene.knots, scene.q_nominal, bc_type="clamped")
 

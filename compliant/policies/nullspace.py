@@ -26,7 +26,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from compliant.checks import as_float_array, check_positive
-from compliant.control import NullSpaceImpedance
+from compliant.control import NullSpaceImpedance, TankedNullSpace
 from compliant.models.dmp import DMP, StiffnessSystem
 
 
@@ -35,8 +35,9 @@ class NullspacePolicy:
 
     Parameters
     ----------
-    controller : NullSpaceImpedance
-        Eq. 23–25 on the robot the policy drives.
+    controller : NullSpaceImpedance or TankedNullSpace
+        Eq. 23–25 on the robot the policy drives; a ``TankedNullSpace`` pays the body
+        stiffness's changes from its energy tank.
     task : DMP
         Fitted, 3-D: the end-effector positions [m]; rolled out from its own start to its
         own goal over its own duration.
@@ -82,9 +83,10 @@ class NullspacePolicy:
         dt: float,
         horizon: float,
     ):
-        if not isinstance(controller, NullSpaceImpedance):
+        if not isinstance(controller, NullSpaceImpedance | TankedNullSpace):
             raise TypeError(
-                f"controller: expected a NullSpaceImpedance, got {type(controller).__name__}"
+                "controller: expected a NullSpaceImpedance or a TankedNullSpace, got "
+                f"{type(controller).__name__}"
             )
         if not isinstance(task, DMP) or task.n_dims != 3:
             raise ValueError(f"task: expected a fitted 3-D DMP, got {task!r}")
