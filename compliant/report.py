@@ -233,12 +233,12 @@ PASSIVITY_COLUMNS = (
 )
 PASSIVITY_NOTE = (
     "Passivity of each experiment's variable impedance element (compliant.gains.passivity): "
-    "the energy excess is the largest energy the sampled spring-damper created over the run "
-    "(≤ 0: it never gave out more than it stored and was given), without and with an energy "
-    "tank (Ferraguti et al. 2013); the tank's cost is the change of the tracking error's "
-    "RMS; Kronander–Billard is the fraction of the schedule's steps where that sufficient "
-    "stability condition holds (not necessary: failing it does not show instability). "
-    '"claims use" says which variant the claims are judged on (reproduce --tank).'
+    "the energy excess is the most energy the sampled spring-damper created over any "
+    "interval of the run (0: it never gave out more than it stored and was given), without "
+    "and with an energy tank (Ferraguti et al. 2013); the tank's cost is the change of the "
+    "tracking error's RMS; Kronander–Billard is the fraction of the schedule's steps where "
+    "that sufficient stability condition holds (not necessary: failing it does not show "
+    'instability). "claims use" says which variant the claims are judged on (reproduce --tank).'
 )
 
 

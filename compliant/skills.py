@@ -41,7 +41,7 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_int, check_positive
 from compliant.data import DemoSet, load_npz, read_csv
-from compliant.gains.passivity import impedance_energy_excess
+from compliant.gains.passivity import impedance_energy_excess, largest_rise
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
 from compliant.models.guards import DemonstrationDirectionWarning, mean_cosine
@@ -506,7 +506,7 @@ def _arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
     excess = impedance_energy_excess(X - X_ref, F, K_applied, None if tank is None else T)
     return {
         "x": X,
-        "energy_excess_J": float(excess.max()),
+        "energy_excess_J": largest_rise(excess),
         "windows": np.array(windows) if windows else np.array([np.nan]),
         "saturated_steps": int(report["saturated_steps"]),
         "refused_commands": int(report["refused_commands"] + ctrl.n_refused),
@@ -658,9 +658,9 @@ def run_seds_on_arm(
         ``name="simulate"``. Metrics: ``final_error_m`` (``|x(T) − x*|``),
         ``tracking_error_rms_m``, ``tracking_error_max_m``, ``final_tracking_error_m``
         (``|x − x_d|``), ``reference_final_error_m``, ``stiffness_eigenvalue_range_N_per_m``,
-        ``saturated_steps``, ``refused_commands``, ``energy_excess_J`` (the largest energy
-        the translational impedance element created over the run, ≤ 0 when it was passive:
-        :func:`~compliant.gains.passivity.impedance_energy_excess`), ``control_us_per_step``
+        ``saturated_steps``, ``refused_commands``, ``energy_excess_J`` (the most energy the
+        translational impedance element created over any interval of the run, 0 when it was
+        passive: :func:`~compliant.gains.passivity.largest_rise`), ``control_us_per_step``
         (fastest 250-step window), ``realtime_factor``, ``settings`` (start, target,
         duration, dt, σ range, stiffness map), and with an impulse ``impulse``
         (``force_N``, ``time_s``, ``duration_s``, ``peak_deviation_m`` against the free
@@ -1136,8 +1136,8 @@ def run_tpgmm_on_arm(
         ``tank``: the bounds, the floor [1/s²] and per controller (``mi``, ``timefree``) the
         tank's record (:meth:`~compliant.control.energy_tank.EnergyTank.record`; its
         ``coriolis_*`` fields count the skew part of K^P) and ``energy_excess_J`` (the
-        element's, :func:`~compliant.gains.passivity.impedance_energy_excess`, max over the
-        run).
+        most energy the element created over any interval of the run,
+        :func:`~compliant.gains.passivity.largest_rise`).
 
     Returns
     -------
@@ -1274,7 +1274,7 @@ def _transport_tank_metrics(plan, elements: dict) -> dict:
         E = element.energy_excess()
         out[name] = {
             **element.tank.record(),
-            "energy_excess_J": float(E.max()) if E.size else float("nan"),
+            "energy_excess_J": largest_rise(E),
         }
     return out
 

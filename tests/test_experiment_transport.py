@@ -306,7 +306,7 @@ def test_passivity_block_reports_mi_on_the_arm_with_and_without_the_tank(result)
     block, arm = result.metrics["passivity"], result.metrics["arm"]
     assert block["tank"] is False and arm["tank"] is False and "per kg" in block["element"]
     assert len(block["runs"]) == arm["n_reproductions"]
-    for name, run in block["runs"].items():
+    for run in block["runs"].values():
         for variant in ("without_tank", "with_tank"):
             assert {"energy_excess_J", "tracking_error_rms_m", "diverged"} <= set(run[variant])
             assert run[variant]["diverged"] is False
@@ -315,8 +315,8 @@ def test_passivity_block_reports_mi_on_the_arm_with_and_without_the_tank(result)
         assert 0.0 <= run["kronander_billard_fraction"] <= 1.0
         assert 0.01 <= run["with_tank"]["tank"]["energy_final_J"] <= 1.0
         # With the tank the element creates no energy over any interval (sampling aside).
-        assert arm["passivity_extra"][name]["with_tank"]["energy_rise_J"] <= 0.02
+        assert run["with_tank"]["energy_excess_J"] <= 0.02
     # Without it, the rising K^P created some somewhere: the comparison is not empty.
-    rises = [e["without_tank"]["energy_rise_J"] for e in arm["passivity_extra"].values()]
+    rises = [r["without_tank"]["energy_excess_J"] for r in block["runs"].values()]
     assert max(rises) > 0.02
     assert "An energy tank on the MI element" in result.summary

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from compliant.control.energy_tank import EnergyTank
-from compliant.gains.passivity import impedance_energy_excess, kronander_billard
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard, largest_rise
 from compliant.sim import MujocoArm
 from compliant.sim.arm import Obstacle
 from compliant.sim.passivity import (
@@ -367,3 +367,9 @@ def test_element_energy_bad_shapes_are_named():
         impedance_energy_excess(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2, 2)))
     with pytest.raises(ValueError, match="stiffness"):
         impedance_energy_excess(np.zeros((3, 2)), np.zeros((2, 2)), np.zeros((2, 2, 2)))
+
+
+def test_largest_rise_sees_an_injection_after_a_larger_dissipation():
+    E = np.array([0.0, -2.0, -1.5, -3.0, -0.5, -1.0])  # its maximum is the start's 0
+    assert largest_rise(E) == pytest.approx(2.5)  # from −3 up to −0.5
+    assert largest_rise(np.array([0.0, -1.0, -2.0])) == 0.0

@@ -55,7 +55,7 @@ Metrics (``metrics.json`` of the ``stiffness`` experiment):
 * ``passivity``: the variable arm's translational impedance element (spring K(x) and damper
   D(x) between the flange and the DS reference) run without and with an energy tank
   (``reproduce --tank`` picks which the claims use): per run its energy excess (the largest
-  energy it created, :func:`~compliant.gains.passivity.impedance_energy_excess`, ≤ 0 when
+  energy it created over any interval, :func:`~compliant.gains.passivity.largest_rise`, 0 when
   passive), the tracking error's RMS and the tank's record; the Kronander–Billard fraction
   of the free run's K(t), D(t) with M the largest Cartesian inertia along it; and ``check``,
   the closed-loop measurement of :func:`compliant.sim.passivity.designed_check` (the designed
@@ -82,7 +82,7 @@ import numpy as np
 from compliant.checks import check_positive
 from compliant.control import CartesianImpedance
 from compliant.data.synthetic import POINT_TO_POINT_GOAL, POINT_TO_POINT_START
-from compliant.gains.passivity import impedance_energy_excess, kronander_billard
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard, largest_rise
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import StiffnessPolicy, acceleration, reference_trajectory
@@ -349,7 +349,7 @@ def run_stiffness_on_arm(
     from compliant.sim.passivity import designed_check
 
     metrics["passivity"]["check"] = designed_check(arm)
-    metrics["constant"]["energy_excess_J"] = float(runs["constant"]["free"]["energy_excess"].max())
+    metrics["constant"]["energy_excess_J"] = largest_rise(runs["constant"]["free"]["energy_excess"])
     # New measurements, no claim: the skill against a human-limb stand-in (ISO/TS 15066), and
     # the Fig. 7 push as a person's hand pushing the flange (a prescribed force, not measured).
     from compliant.safety import assess_contacts
@@ -389,12 +389,12 @@ def _passivity(arm, claimed: dict, other: dict, tank: bool, x_d, policy, dt) -> 
         rms = [float(np.sqrt(np.mean(np.sum((r["x"] - r["x_d"]) ** 2, axis=1)))) for r in (a, b)]
         out["runs"][name] = {
             "without_tank": {
-                "energy_excess_J": float(a["energy_excess"].max()),
+                "energy_excess_J": largest_rise(a["energy_excess"]),
                 "tracking_error_rms_m": rms[0],
                 "diverged": bool(a["failure"]),
             },
             "with_tank": {
-                "energy_excess_J": float(b["energy_excess"].max()),
+                "energy_excess_J": largest_rise(b["energy_excess"]),
                 "tracking_error_rms_m": rms[1],
                 "diverged": bool(b["failure"]),
                 "tank": b["tank"],

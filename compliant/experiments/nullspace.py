@@ -86,7 +86,7 @@ from compliant.checks import check_int, check_positive
 from compliant.control import EnergyTank, NullSpaceImpedance, TankedNullSpace
 from compliant.control.energy_tank import ENERGY_MAX, ENERGY_MIN, body_error
 from compliant.control.robot import orientation_error
-from compliant.gains.passivity import impedance_energy_excess, kronander_billard
+from compliant.gains.passivity import impedance_energy_excess, kronander_billard, largest_rise
 from compliant.learn import PoWER
 from compliant.learn.rewards import nullspace_reward, nullspace_reward_floor
 from compliant.models.dmp import DMP, StiffnessSystem
@@ -802,7 +802,7 @@ class _BodyLog:
             "stiffness_desired": self.desired,
             "tank_energy": self.tank_energy if tanked else None,
             "energy_excess": excess,
-            "energy_excess_max_J": float(excess.max()),
+            "energy_excess_max_J": largest_rise(excess),
             "tracking_error_rms_m": float(np.sqrt(np.mean(distance**2))),
             "inertia_max_kg": float(self.inertia.max()),
         }
@@ -822,7 +822,8 @@ def body_element(result: RolloutResult) -> dict:
         ``stiffness_applied`` and ``stiffness_desired`` (T + 1, 3) [N/m] (diagonals),
         ``tank_energy`` (T + 1,) [J] or None, ``energy_excess`` (T + 1,) [J]
         (:func:`~compliant.gains.passivity.impedance_energy_excess`, the tank's energy in the
-        storage); ``energy_excess_max_J``, ``tracking_error_rms_m`` (RMS of |p̃|) and
+        storage); ``energy_excess_max_J`` (the most it created over any interval,
+        :func:`~compliant.gains.passivity.largest_rise`), ``tracking_error_rms_m`` (RMS of |p̃|) and
         ``inertia_max_kg`` (:func:`_body_inertia`'s largest over the 10 ms samples).
     """
     if "body" not in result.traces:
@@ -844,7 +845,8 @@ def passivity_metrics(tank: bool, runs: dict) -> dict:
     -------
     dict
         ``tank``, ``element`` (:data:`BODY_ELEMENT`) and per run ``without_tank`` and
-        ``with_tank`` (``energy_excess_J``: the largest E of :func:`body_element` [J];
+        ``with_tank`` (``energy_excess_J``: the most energy the element created over any
+        interval [J];
         ``tracking_error_rms_m``; ``diverged``; with the tank, ``tank``:
         :meth:`EnergyTank.record`), ``tracking_cost_m`` (with minus without) and
         ``kronander_billard_fraction``: the fraction of the 1 ms ticks where the

@@ -29,7 +29,7 @@ from compliant.gains.minimal_intervention import (
     MIPlan,
     force_input_weight,
 )
-from compliant.gains.passivity import kronander_billard
+from compliant.gains.passivity import kronander_billard, largest_rise
 from compliant.models import TPGMM
 from compliant.policies.transport import (
     FIELDS,
@@ -357,19 +357,10 @@ def _element_numbers(element, log) -> dict:
     """One run's entry of the passivity block (without the tank's record)."""
     E = element.energy_excess()
     return {
-        "energy_excess_J": float(E.max()) if E.size else float("nan"),
+        "energy_excess_J": largest_rise(E),
         "tracking_error_rms_m": element.tracking_error_rms(),
         "diverged": bool(log.diverged),
     }
-
-
-def energy_rise(E: np.ndarray) -> float:
-    """The most energy the element created over any interval of the run [J]:
-    max_k (E_k − min_{j ≤ k} E_j) for E of
-    :func:`~compliant.gains.passivity.impedance_energy_excess` (the cumulative E's maximum
-    hides an injection that follows a larger dissipation)."""
-    E = np.asarray(E, dtype=float)
-    return float((E - np.minimum.accumulate(E)).max()) if E.size else float("nan")
 
 
 def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, dict, dict]:
@@ -388,8 +379,8 @@ def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, di
     scores : dict
         ``{"without_tank": ..., "with_tank": ...}``: :func:`run_transport_on_arm`'s scores.
     extra : dict
-        Per run and variant, numbers outside the block's shape: the largest energy rise over
-        an interval (:func:`energy_rise`) [J], the peak force on the partner's hand [N], the
+        Per run and variant, numbers outside the block's shape: the peak force on the
+        partner's hand [N], the
         tank's floor [1/s²] and the plan's largest ‖skew K^P‖ / ‖K^P‖ (Frobenius).
     """
     variants = {
@@ -418,11 +409,8 @@ def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, di
             "stiffness_floor_per_s2": mi_stiffness_floor(plan)[0],
             "skew_fraction_max": float((skew / np.linalg.norm(plan.KP, axis=(1, 2))).max()),
         }
-        for v, (e, lg) in pair.items():
-            extra[name][v] = {
-                "energy_rise_J": energy_rise(e.energy_excess()),
-                "partner_peak_force_N": _peak(lg.partner_force[: lg.steps]),
-            }
+        for v, (_, lg) in pair.items():
+            extra[name][v] = {"partner_peak_force_N": _peak(lg.partner_force[: lg.steps])}
     return block, {v: sc for v, (sc, _) in variants.items()}, extra
 
 
@@ -484,14 +472,14 @@ def grasp_safety(runs: list[dict]) -> dict:
     return out
 
 
-def tank_sentence(passivity: dict, extra: dict) -> str:
+def tank_sentence(passivity: dict) -> str:
     """One sentence: what the tank on the MI element did and what it cost on the arm."""
     runs = passivity["runs"]
     if not runs:
         return "The tank was not measured (no reproduction ran on the arm)."
 
-    def worst(key, variant):
-        return max(extra[n][variant][key] for n in runs)
+    def worst(variant):
+        return max(r[variant]["energy_excess_J"] for r in runs.values())
 
     refused = sum(r["with_tank"]["tank"]["refused_ticks"] for r in runs.values())
     withheld = sum(r["with_tank"]["tank"]["coriolis_withheld_ticks"] for r in runs.values())
@@ -503,10 +491,9 @@ def tank_sentence(passivity: dict, extra: dict) -> str:
         f"An energy tank on the MI element ({'on' if passivity['tank'] else 'off'} for the arm "
         f"claims; {len(runs)} reproduction(s) of MI as demonstrated run both ways): the most "
         "energy the element created over an interval fell from "
-        f"{worst('energy_rise_J', 'without_tank'):.3g} J/kg to "
-        f"{worst('energy_rise_J', 'with_tank'):.3g} J/kg; it refused {refused} stiffness "
-        f"changes and withheld the skew part of K^P at {withheld} ticks, at a tracking cost of "
-        f"at most {cost * 1e3:+.2f} mm RMS"
+        f"{worst('without_tank'):.3g} J/kg to {worst('with_tank'):.3g} J/kg; it refused "
+        f"{refused} stiffness changes and withheld the skew part of K^P at {withheld} ticks, "
+        f"at a tracking cost of at most {cost * 1e3:+.2f} mm RMS"
         + (f" (failed: {', '.join(failed)})" if failed else "")
         + "."
     )
@@ -551,8 +538,8 @@ def run_transport(
         partner's phase, with that partner), ``passivity`` (the element's energy excess,
         tracking error and the tank's record with and without the tank:
         :func:`arm_passivity`; ``arm.passivity_extra`` its numbers outside that shape: the
-        energy rise, the partner's hand's peak force, the tank's floor, how far K^P is from
-        symmetric), ``arm.tank`` (whether ``arm`` and ``arm.partner`` ran with the tank).
+        partner's hand's peak force, the tank's floor, how far K^P is from symmetric),
+        ``arm.tank`` (whether ``arm`` and ``arm.partner`` ran with the tank).
     """
     if not isinstance(tank, bool):
         raise ValueError(f"tank: expected True or False, got {tank!r}")
@@ -762,7 +749,7 @@ def run_transport(
         + f"; LWR4+ ({len(runs[: ARM_PARTNER_REPRODUCTIONS[quick]])} reproduction(s)): "
         + "; ".join(partner_row(arm["partner"], n) for n in PARTNER_VARIATIONS)
         + ". "
-        + tank_sentence(metrics["passivity"], extra)
+        + tank_sentence(metrics["passivity"])
     )
     return ExperimentResult(
         "transport",

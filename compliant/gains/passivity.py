@@ -244,9 +244,10 @@ def impedance_energy_excess(x_err, force, stiffness, tank_energy=None) -> np.nda
 
         E_k = Σ_{i<k} F_iᵀ (x̃_{i+1} − x̃_i) + S_k − S_0                      [J]
 
-    A passive element keeps ``E_k ≤ 0``: a constant spring returns what it stored (up to
-    the sampling's ``½ Δx̃ᵀ K Δx̃`` a step, a real property of a sampled spring, which the
-    damper's ``δt ẋ̃ᵀ D ẋ̃`` exceeds for ``D > K δt / 2``), the damper only takes. What makes
+    A passive element keeps ``E_k − E_j ≤ 0`` for every j ≤ k (:func:`largest_rise`): a
+    constant spring returns what it stored (up to the sampling's ``½ Δx̃ᵀ K Δx̃`` a step, a
+    real property of a sampled spring, which the damper's ``δt ẋ̃ᵀ D ẋ̃`` exceeds for
+    ``D > K δt / 2``), the damper only takes. What makes
     E grow is what is not a spring or damper: a stiffness raised while x̃ ≠ 0 (the jump
     ½ x̃ᵀ ΔK x̃ appears in S with no work done), a K that is not symmetric (its skew part
     does work that no potential stores), a negative damping. A tank that pays every
@@ -286,3 +287,17 @@ def impedance_energy_excess(x_err, force, stiffness, tank_energy=None) -> np.nda
         storage = storage + as_float_array("tank_energy", tank_energy, shape=(n,))
     work = np.concatenate([[0.0], np.cumsum(np.einsum("ti,ti->t", force, np.diff(x_err, axis=0)))])
     return work + storage - storage[0]
+
+
+def largest_rise(E) -> float:
+    """The most energy an element created over any interval of a run [J]:
+    ``max_k (E_k − min_{j ≤ k} E_j)`` for E of :func:`impedance_energy_excess`.
+
+    Passivity holds from every instant, not only from the start: a passive element has
+    ``E_k − E_j ≤ 0`` for all j ≤ k. The running E's own maximum would hide an injection
+    that follows a larger dissipation (measured on the transport's extrapolated
+    reproduction: E's maximum 0 J, an injection of 18.8 J/kg in 50 ms). 0 for a run whose E
+    never rises; NaN for an empty one.
+    """
+    E = as_float_array("E", E, ndim=1)
+    return float((E - np.minimum.accumulate(E)).max()) if E.size else float("nan")
