@@ -210,7 +210,9 @@ def contact_rows(results: Iterable[ExperimentResult]) -> list[dict]:
 def _cell(value) -> str:
     if value is None or isinstance(value, str):
         return "–" if value is None else value
-    return ("yes" if value else "no") if isinstance(value, bool) else f"{value:.3g}"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return str(value) if isinstance(value, int) else f"{value:.3g}"
 
 
 def _contact_cells(row: dict) -> list[str]:
@@ -234,7 +236,8 @@ PASSIVITY_COLUMNS = (
 PASSIVITY_NOTE = (
     "Passivity of each experiment's variable impedance element (compliant.gains.passivity): "
     "the energy excess is the most energy the sampled spring-damper created over any "
-    "interval of the run (0: it never gave out more than it stored and was given), without "
+    "interval of the run [J; J/kg for the transport's unit apparent mass] (0: it never gave "
+    "out more than it stored and was given), without "
     "and with an energy tank (Ferraguti et al. 2013); the tank's cost is the change of the "
     "tracking error's RMS; Kronander–Billard is the fraction of the schedule's steps where "
     "that sufficient stability condition holds (not necessary: failing it does not show "
