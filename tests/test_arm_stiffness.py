@@ -246,8 +246,10 @@ def test_passivity_reports_both_variants_and_the_claims_use_the_untanked_by_defa
     assert p["tank"] is False
     for name in ("variable", "variable, pushed"):
         r = p["runs"][name]
-        assert r["without_tank"]["energy_excess_J"] <= 0.0  # a passive element
-        assert r["with_tank"]["energy_excess_J"] <= 0.0
+        # Measured: K(x) rises while the flange lags its reference, 0.65 mJ over some interval
+        # without the tank; with it the element creates nothing (the sampling aside).
+        assert 1e-4 < r["without_tank"]["energy_excess_J"] < 0.01
+        assert r["with_tank"]["energy_excess_J"] <= 1e-6
         assert r["with_tank"]["tank"]["energy_final_J"] >= 0.01
         assert r["tracking_cost_m"] == pytest.approx(
             r["with_tank"]["tracking_error_rms_m"] - r["without_tank"]["tracking_error_rms_m"]

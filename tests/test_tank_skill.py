@@ -71,3 +71,13 @@ def test_simulate_passes_the_tank_option_to_the_seds_run(seds, argv, expected):
 def test_simulate_tank_takes_on_or_off(capsys):
     assert main(["simulate", "model.npz", "--tank", "yes"]) == 2
     assert "--tank" in capsys.readouterr().err
+
+
+def test_simulate_reports_the_impedance_elements_energy_excess(runs):
+    # Measured: without the tank K(x) rising while the flange lags creates < 1 mJ over some
+    # interval; with it the element creates nothing (the sampled spring aside).
+    off, on = runs
+    for m in (off.metrics, off.metrics["impulse"]):
+        assert 1e-5 < m["energy_excess_J"] < 0.01
+    for m in (on.metrics, on.metrics["impulse"]):
+        assert m["energy_excess_J"] <= 1e-6
