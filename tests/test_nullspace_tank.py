@@ -188,6 +188,7 @@ def test_run_with_tank_reports_both_variants_with_finite_numbers(tiny):
             "with_tank",
             "tracking_cost_m",
             "kronander_billard_fraction",
+            "kronander_billard_failing_s",
         }
         off, on = run["without_tank"], run["with_tank"]
         assert set(off) == {"energy_excess_J", "tracking_error_rms_m", "diverged"}

@@ -373,3 +373,17 @@ def test_largest_rise_sees_an_injection_after_a_larger_dissipation():
     E = np.array([0.0, -2.0, -1.5, -3.0, -0.5, -1.0])  # its maximum is the start's 0
     assert largest_rise(E) == pytest.approx(2.5)  # from −3 up to −0.5
     assert largest_rise(np.array([0.0, -1.0, -2.0])) == 0.0
+
+
+def test_certificate_failing_intervals_are_the_runs_of_failing_steps():
+    k = np.ones(40)
+    k[10:15] = np.linspace(1.0, 50.0, 5)  # fast rises: (ii) fails there
+    k[15:] = 50.0
+    k[25:28] = [50.0, 400.0, 3000.0]
+    k[28:] = 3000.0
+    cert = kronander_billard(k, np.full(40, 2.0), dt=0.01)
+    intervals = cert.failing_intervals(0.01)
+    bad = cert.failing_steps()
+    assert intervals and sum(round((b - a) / 0.01) + 1 for a, b in intervals) == bad.size
+    assert all(b >= a for a, b in intervals)
+    assert kronander_billard(np.ones(10), np.full(10, 2.0), dt=0.01).failing_intervals(0.01) == []

@@ -401,6 +401,9 @@ def _passivity(arm, claimed: dict, other: dict, tank: bool, x_d, policy, dt) -> 
             },
             "tracking_cost_m": rms[1] - rms[0],
             "kronander_billard_fraction": certificate.fraction if key == "free" else None,
+            "kronander_billard_failing_s": (
+                certificate.failing_intervals(dt) if key == "free" else None
+            ),
         }
     return out
 

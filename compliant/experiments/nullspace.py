@@ -884,6 +884,7 @@ def passivity_metrics(tank: bool, runs: dict) -> dict:
             "with_tank": with_tank,
             "tracking_cost_m": with_tank["tracking_error_rms_m"] - without["tracking_error_rms_m"],
             "kronander_billard_fraction": cert.fraction,
+            "kronander_billard_failing_s": cert.failing_intervals(b_off["dt"]),
         }
     return out
 

@@ -402,6 +402,7 @@ def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, di
         plan = runs[n]["plan"]
         cert = kronander_billard(_sym(plan.KP), _sym(plan.KV), scene.dt, mass=1.0)
         entry["kronander_billard_fraction"] = cert.fraction
+        entry["kronander_billard_failing_s"] = cert.failing_intervals(scene.dt)
         name = f"mi:rep{n}"
         block["runs"][name] = entry
         skew = np.linalg.norm(plan.KP - _sym(plan.KP), axis=(1, 2))

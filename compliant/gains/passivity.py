@@ -82,6 +82,18 @@ class Certificate:
         """Indices of the steps where they do not hold, (n,) int."""
         return np.flatnonzero(~self.holds)
 
+    def failing_intervals(self, dt: float) -> list[list[float]]:
+        """Where they do not hold, as ``[start, end]`` times [s] of runs of consecutive
+        failing steps (step i at ``i dt``; end is the last failing step's time)."""
+        dt = check_positive("dt", dt)
+        bad = np.flatnonzero(~self.holds)
+        if bad.size == 0:
+            return []
+        breaks = np.flatnonzero(np.diff(bad) > 1)
+        starts = np.concatenate([[bad[0]], bad[breaks + 1]])
+        ends = np.concatenate([bad[breaks], [bad[-1]]])
+        return [[float(a * dt), float(b * dt)] for a, b in zip(starts, ends, strict=True)]
+
 
 def kronander_billard(K, D, dt: float, mass=1.0, alpha: float | None = None) -> Certificate:
     """Check the sufficient stability condition of Kronander & Billard (2016) step by step.
