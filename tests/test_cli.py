@@ -109,3 +109,48 @@ def test_reproduce_stiffness_quick_writes_metrics_claims_and_the_run(tmp_path, c
     assert run["settings"]["quick"] is True and run["settings"]["experiment"] == "stiffness"
     assert run["id"] in (tmp_path / "report.md").read_text()
     assert "checks pass" in out.splitlines()[-1]
+
+
+@pytest.mark.parametrize(("argv", "expected"), [([], False), (["--tank", "on"], True)])
+def test_reproduce_passes_the_tank_option_to_every_arm_experiment(monkeypatch, argv, expected):
+    import compliant.experiments.nullspace as nullspace
+    import compliant.experiments.stiffness as stiffness
+    import compliant.experiments.transport as transport
+    from compliant.cli import _experiments, build_parser
+
+    seen = {}
+
+    def fake(name):
+        def run(**kwargs):
+            seen[name] = kwargs["tank"]
+
+        return run
+
+    monkeypatch.setattr(transport, "run_transport", fake("transport"))
+    monkeypatch.setattr(stiffness, "run_stiffness", fake("stiffness"))
+    monkeypatch.setattr(nullspace, "run_nullspace", fake("nullspace"))
+    args = build_parser().parse_args(["reproduce", "all", *argv])
+    for run, _ in _experiments().values():
+        run(True, 0, map, args.tank == "on")
+    assert seen == {"transport": expected, "stiffness": expected, "nullspace": expected}
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"), [([], False), (["--tank", "off"], False), (["--tank", "on"], True)]
+)
+def test_reproduce_tank_option_reaches_the_experiments(monkeypatch, tmp_path, argv, expected):
+    from compliant import cli
+    from compliant.results import Claim, ExperimentResult
+
+    seen = {}
+
+    def make(name):
+        def run(quick, seed, map_fn, tank):
+            seen[name] = tank
+            return ExperimentResult(name, {}, claims=[Claim("c", "m", True)], summary="s")
+
+        return run, lambda result: {}
+
+    monkeypatch.setattr(cli, "_experiments", lambda: {n: make(n) for n in cli.EXPERIMENTS})
+    assert main(["reproduce", "all", "--out", str(tmp_path / "out"), *argv]) == 0
+    assert seen == dict.fromkeys(cli.EXPERIMENTS, expected)
