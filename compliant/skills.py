@@ -1246,12 +1246,12 @@ def run_tpgmm_on_arm(
 
 def _tanked_transport(dt: float, follow: bool):
     """``make(plan)`` of a transport controller whose element is paid from a tank
-    (:func:`~compliant.policies.transport.tanked_controller`): time-driven or, with
+    (:class:`~compliant.policies.transport.MIElement`): time-driven or, with
     ``follow``, indexed by the partner's phase."""
-    from compliant.policies.transport import PartnerPhase, mi_tank, tanked_controller
+    from compliant.policies.transport import MIElement, PartnerPhase, mi_tank
 
     def make(plan):
-        return tanked_controller(plan, dt, mi_tank(plan, dt), PartnerPhase(dt) if follow else None)
+        return MIElement(plan, dt, mi_tank(plan, dt), PartnerPhase(dt) if follow else None)
 
     return make
 

@@ -13,12 +13,12 @@ from compliant.control.energy_tank import EnergyTank
 from compliant.gains.minimal_intervention import MIPlan
 from compliant.policies.transport import (
     MI_TANK_ENERGY,
+    MIElement,
     PartnerPhase,
     mi_controller,
     mi_stiffness_floor,
     mi_tank,
     partner_controller,
-    tanked_controller,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +73,7 @@ def run_unit_mass(control, T, x0, pushes=None):
 def test_tank_stays_within_its_bounds_on_a_random_gain_schedule(seed):
     rng = np.random.default_rng(seed)
     plan = random_plan(rng)
-    element = tanked_controller(plan, DT, mi_tank(plan, DT))
+    element = MIElement(plan, DT, mi_tank(plan, DT))
     pushes = rng.normal(scale=20.0, size=(len(plan.KP), 3))
     run_unit_mass(element, len(plan.KP), [0.02, -0.01, 0.0], pushes)
     energy = np.asarray(element.tank_energy)
@@ -85,7 +85,7 @@ def test_tank_stays_within_its_bounds_on_a_random_gain_schedule(seed):
 def held_off(KP, with_tank: bool):
     """The hand held 1 cm off a static reference at rest while K^P follows ``KP``."""
     plan = make_plan(KP, np.repeat((40 * np.eye(3))[None], len(KP), axis=0))
-    element = tanked_controller(plan, DT, mi_tank(plan, DT) if with_tank else None)
+    element = MIElement(plan, DT, mi_tank(plan, DT) if with_tank else None)
     x = np.array([0.01, 0.0, 0.0])
     for i in range(len(KP)):
         element(i, x, np.zeros(3), np.zeros(3))
@@ -111,7 +111,7 @@ def test_skew_stiffness_does_work_without_the_tank_and_is_withheld_with_it():
     plan = make_plan(KP, np.repeat((1.0 * np.eye(3))[None], T, axis=0))
     results = {}
     for with_tank in (False, True):
-        element = tanked_controller(plan, DT, mi_tank(plan, DT) if with_tank else None)
+        element = MIElement(plan, DT, mi_tank(plan, DT) if with_tank else None)
         for i in range(T):
             a = omega * i * DT
             x = r * np.array([np.cos(a), np.sin(a), 0.0])
@@ -128,10 +128,10 @@ def test_without_a_tank_the_element_runs_the_plain_mi_law_bit_for_bit():
     plan = random_plan(rng, T=200)
     plan.KF[:] = 0.3 * np.eye(3)
     plan.u_ff[:] = rng.normal(size=(200, 3))
-    plain, element = mi_controller(plan), tanked_controller(plan, DT)
+    plain, element = mi_controller(plan), MIElement(plan, DT)
     follow, follow_el = (
         partner_controller(plan, PartnerPhase(DT)),
-        tanked_controller(plan, DT, phase=PartnerPhase(DT)),
+        MIElement(plan, DT, phase=PartnerPhase(DT)),
     )
     for i in range(250):  # past the plan's end too
         x, dx, f = rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.1, rng.normal(size=3) * 5
@@ -149,7 +149,7 @@ def test_floor_is_the_smallest_stiffness_and_falls_back_when_one_is_not_definite
     plan = make_plan(KP, np.repeat(np.eye(3)[None], 10, axis=0))
     floor, clipped = mi_stiffness_floor(plan)
     assert floor == pytest.approx(120.0, rel=1e-5) and clipped == 1
-    element = tanked_controller(plan, DT, mi_tank(plan, DT))
+    element = MIElement(plan, DT, mi_tank(plan, DT))
     for i in range(10):  # the clipped step goes through the tank's check K ⪰ floor
         element(i, np.full(3, 0.01), np.zeros(3), np.zeros(3))
     assert element.n_clipped_steps == 1
@@ -161,9 +161,9 @@ def test_bad_plans_and_tanks_are_refused_naming_the_argument():
         mi_stiffness_floor(make_plan(KP, KP))
     KP = np.repeat(np.eye(3)[None], 5, axis=0)
     with pytest.raises(ValueError, match="plan: the symmetric part of K\\^V"):
-        tanked_controller(make_plan(KP, -KP), DT, mi_tank(make_plan(KP, KP), DT))
+        MIElement(make_plan(KP, -KP), DT, mi_tank(make_plan(KP, KP), DT))
     with pytest.raises(ValueError, match="tank: expected its dt"):
-        tanked_controller(make_plan(KP, KP), DT, EnergyTank(0.5, dt=2e-3))
+        MIElement(make_plan(KP, KP), DT, EnergyTank(0.5, dt=2e-3))
 
 
 def test_transport_and_the_tpgmm_skill_refuse_a_tank_that_is_not_a_bool():

@@ -34,6 +34,7 @@ from compliant.models import TPGMM
 from compliant.policies.transport import (
     FIELDS,
     MI_FLOORS,
+    MIElement,
     PartnerPhase,
     impedance_controller,
     mi_controller,
@@ -41,7 +42,6 @@ from compliant.policies.transport import (
     mi_tank,
     partner_controller,
     reference,
-    tanked_controller,
 )
 from compliant.progress import progress
 from compliant.results import Claim, ExperimentResult
@@ -302,15 +302,13 @@ def arm_partners(
     """Every partner variation on the LWR4+ for both controllers of
     :data:`PARTNER_CONTROLLERS`: ``{variation: {controller: scores}}`` (aggregates of
     :func:`run_transport_on_arm` over ``runs``). ``tank``: both controllers pay their
-    element's stiffness from a tank (:func:`~compliant.policies.transport.tanked_controller`,
+    element's stiffness from a tank (:class:`~compliant.policies.transport.MIElement`,
     :func:`~compliant.policies.transport.mi_tank`)."""
     dt = scene.dt
     if tank:
         controllers = {
-            "mi": lambda plan: tanked_controller(plan, dt, mi_tank(plan, dt)),
-            "timefree": lambda plan: tanked_controller(
-                plan, dt, mi_tank(plan, dt), PartnerPhase(dt)
-            ),
+            "mi": lambda plan: MIElement(plan, dt, mi_tank(plan, dt)),
+            "timefree": lambda plan: MIElement(plan, dt, mi_tank(plan, dt), PartnerPhase(dt)),
         }
     else:
         controllers = {
@@ -343,7 +341,7 @@ def _element_runs(model, scene, runs, quick: bool, r_v: float, tank: bool):
 
     def build(plan):
         tank_ = mi_tank(plan, scene.dt) if tank else None
-        made.append(tanked_controller(plan, scene.dt, tank_))
+        made.append(MIElement(plan, scene.dt, tank_))
         return made[-1]
 
     scores = run_transport_on_arm(

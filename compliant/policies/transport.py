@@ -227,7 +227,7 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     return control
 
 
-#: The tank on the MI element (:func:`tanked_controller`): bounds [J per kg of the unit
+#: The tank on the MI element (:class:`MIElement`): bounds [J per kg of the unit
 #: apparent mass], the defaults of :class:`~compliant.control.energy_tank.EnergyTank`; it
 #: starts at the lower bound and fills by the damping K^V's dissipation.
 MI_TANK_ENERGY = (0.01, 1.0)
@@ -242,7 +242,7 @@ def mi_stiffness_floor(plan: MIPlan) -> tuple[float, int]:
     k_c = (1 − :data:`MI_FLOOR_MARGIN`) min_t λ_min(sym K^P_t). If some sym(K^P_t) is not
     positive definite (not seen on the transport's plans: their λ_min is 180–310 1/s²), k_c
     comes from the smallest *positive* λ_min of the plan instead, and the steps below it are
-    counted: :func:`tanked_controller` raises their eigenvalues to k_c (a stiffening the plan
+    counted: :class:`MIElement` raises their eigenvalues to k_c (a stiffening the plan
     did not ask for, stated in its docstring) so that the tank's fallback stays below every
     desired stiffness.
 
@@ -463,15 +463,6 @@ class MIElement:
         if not self.x_err:
             return float("nan")
         return float(np.sqrt(np.mean(np.sum(np.square(self.x_err), axis=1))))
-
-
-def tanked_controller(
-    plan: MIPlan, dt: float, tank=None, phase: PartnerPhase | None = None
-) -> MIElement:
-    """The MI controller of ``plan`` (tick ``dt`` [s]) with its element's stiffness paid from
-    ``tank`` (:class:`MIElement`): time-driven, or indexed by the partner's ``phase``.
-    ``tank=None`` runs the plain law (recorded)."""
-    return MIElement(plan, dt, tank, phase)
 
 
 def impedance_controller(stiffness: float, zeta_bar: np.ndarray, dt: float):
