@@ -151,6 +151,7 @@ def seds_skill(seds: SEDS, start=None, smap: StiffnessMap | None = None) -> dict
             "stiffness": "N/m",
             "damping": "N s/m (eigenvalues 2√s: critical for a unit mass)",
             "sigma": "m (sigma_range); rescaled units (sigma_min, sigma_max)",
+            "energy": "J (energy_tank)",
         },
     )
     doc.update(
@@ -179,8 +180,25 @@ def seds_skill(seds: SEDS, start=None, smap: StiffnessMap | None = None) -> dict
                 "steps": len(reference) - 1,
             },
         },
+        energy_tank=_tank_parameters(smap.s_min),
     )
     return doc
+
+
+def _tank_parameters(floor: float) -> dict:
+    """What ``simulate --tank on`` runs: the :class:`~compliant.control.EnergyTank` in front
+    of the stiffness map (floor s_min I [N/m], bounds and start [J], fill fraction η, tick
+    [s]); a controller that wants the tank's guarantee runs it (``docs/skill_schema.md``)."""
+    from compliant.control.energy_tank import ENERGY_MAX, ENERGY_MIN, FILL_FRACTION
+
+    return {
+        "stiffness_floor": float(floor),
+        "energy_min": ENERGY_MIN,
+        "energy_max": ENERGY_MAX,
+        "energy_initial": ENERGY_MIN,
+        "fill_fraction": FILL_FRACTION,
+        "dt": DT,
+    }
 
 
 # ----------------------------------------------------------------------------- transport

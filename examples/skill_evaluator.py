@@ -8,6 +8,8 @@ Each class reads one kind of document and evaluates it as compliant does:
 
 * :class:`SedsSkill` — the reference velocity ẋ_d = f(x) of SEDS (Eq. 13–14) and the
   state-dependent stiffness K(x) and damping D(x) (Eq. 16–20, §2.3);
+* :class:`EnergyTank` — the tank ``simulate --tank on`` puts in front of that stiffness
+  (Ferraguti, Secchi and Fantuzzi 2013): a change it cannot pay is not applied;
 * :class:`TransportSkill` — the minimal-intervention gains at a tick and the command
   u = −K^P(x − x̄) − K^V(ẋ − x̄̇) − K^F(f − f̄) + u_ff (Eq. 7), indexed by the clock;
 * :class:`PartnerFollower` — the same table indexed by the phase the partner's force moves;
@@ -111,6 +113,49 @@ class SedsSkill:
         K = np.einsum("nij,nj,nkj->nik", E, s, E)
         D = np.einsum("nij,nj,nkj->nik", E, 2.0 * np.sqrt(s), E)
         return K, D
+
+
+class EnergyTank:
+    """The energy tank of a ``seds`` document's ``energy_tank``, one :meth:`step` a tick.
+
+    Fill by the damping's work over the error's displacement, pay every stiffness change
+    ½ x̃ᵀ (K − K_prev) x̃ while the energy stays ≥ ``energy_min``, else fall back to the floor,
+    cap at ``energy_max`` (``docs/skill_schema.md``). :meth:`pay` pays a term the controller
+    can leave out, e.g. its Coriolis compensation's energy δt q̇ᵀ (n(q, q̇) − g(q)).
+    """
+
+    def __init__(self, doc: dict):
+        t = doc["energy_tank"]
+        self.floor = t["stiffness_floor"] * np.eye(3)
+        self.e_min, self.e_max, self.eta = t["energy_min"], t["energy_max"], t["fill_fraction"]
+        self.energy = t["energy_initial"]
+        self.K = self.floor.copy()
+        self.last = None  # (x̃, ẋ̃, D) of the last tick
+
+    def step(self, x_err, v_err, K, D) -> np.ndarray:
+        """The stiffness (3, 3) [N/m] to apply this tick, for x̃ [m], ẋ̃ [m/s] and the
+        desired K [N/m] and D [N s/m] (D is applied as it is)."""
+        x_err, v_err = np.asarray(x_err, dtype=float), np.asarray(v_err, dtype=float)
+        energy = self.energy
+        if self.last is not None:
+            x0, v0, D0 = self.last
+            energy += self.eta * max(float((x_err - x0) @ D0 @ v0), 0.0)
+        cost = 0.5 * float(x_err @ (K - self.K) @ x_err)
+        applied = K
+        if energy - cost < self.e_min:
+            applied = self.floor
+            cost = 0.5 * float(x_err @ (applied - self.K) @ x_err)
+        self.energy = min(energy - cost, self.e_max)
+        self.K = np.array(applied, dtype=float)
+        self.last = (x_err.copy(), v_err.copy(), np.array(D, dtype=float))
+        return self.K.copy()
+
+    def pay(self, energy: float) -> bool:
+        """Apply a term of this tick's energy e [J] only if this returns True."""
+        if self.energy - energy < self.e_min and energy > 0.0:
+            return False
+        self.energy = min(self.energy - energy, self.e_max)
+        return True
 
 
 class TransportSkill:

@@ -290,3 +290,27 @@ def test_evaluator_refuses_another_schema_or_version(tmp_path):
     path.write_text(json.dumps({"schema": "other"}), encoding="utf-8")
     with pytest.raises(ValueError, match=r"not a compliant\.skill"):
         ev.load(path)
+
+
+def test_seds_export_carries_the_tank_and_the_evaluator_runs_it_as_the_library(
+    demos, tmp_path, rng
+):
+    from compliant.control.energy_tank import EnergyTank
+
+    seds = _seds(demos, "likelihood")
+    doc = _round_trip(export_skill(seds), tmp_path)
+    t = doc["energy_tank"]
+    assert t["stiffness_floor"] == doc["stiffness"]["s_min"] and t["dt"] == DT
+    ours = EnergyTank(t["stiffness_floor"], t["energy_min"], t["energy_max"], dt=t["dt"])
+    theirs = ev.EnergyTank(doc)
+    K, D = ev.SedsSkill(doc).gains(_points(demos, rng))
+    refused = 0
+    for k, d in zip(K, D, strict=True):
+        x_err, v_err = rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.3, 0.3, 3)
+        applied, _ = ours.step(x_err, v_err, k, d)
+        np.testing.assert_array_equal(theirs.step(x_err, v_err, k, d), applied)
+        e = float(rng.uniform(-0.01, 0.02))
+        assert theirs.pay(e) == ours.pay(e)
+        assert theirs.energy == ours.energy
+        refused += not np.array_equal(applied, k)
+    assert 0 < refused == ours.n_refused < len(K)  # both branches were taken
