@@ -568,3 +568,25 @@ def effective_mass(J, M, normal) -> float:
     y = linalg.solve_triangular(L, J.T @ (n / length), lower=True)
     inverse_mass = float(y @ y)  # nᵀ J M⁻¹ Jᵀ n = ‖L⁻¹ Jᵀ n‖²
     return math.inf if inverse_mass == 0.0 else 1.0 / inverse_mass
+
+
+def largest_inertia(J, M) -> float:
+    """The largest effective mass [kg] of a point over the directions the arm can move it:
+    the largest eigenvalue of Λ = (J M⁻¹ Jᵀ)⁺ on the range of J (:func:`effective_mass` is
+    Λ along one direction). A point with a rank-deficient J (the LWR4+'s elbow moves on a
+    sphere about the shoulder) has infinite inertia along the directions it cannot move;
+    those are left out.
+
+    Parameters
+    ----------
+    J : array_like, shape (3, n)
+        Translational Jacobian of the point [m/rad], base frame.
+    M : array_like, shape (n, n)
+        Joint-space inertia [kg m²], symmetric positive definite.
+    """
+    J = as_float_array("J", J, ndim=2)
+    if J.shape[0] != 3:
+        raise ValueError(f"J: expected shape (3, n), got {J.shape}")
+    M = as_float_array("M", M, shape=(J.shape[1], J.shape[1]))
+    w = np.linalg.eigvalsh(J @ np.linalg.solve(M, J.T))
+    return float(1.0 / w[w > 1e-9 * w[-1]][0])

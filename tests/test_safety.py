@@ -338,3 +338,18 @@ def test_effective_mass_on_the_lwr4_matches_operational_space_inertia_and_mj_sol
 def test_bad_input_is_refused_naming_the_argument(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_largest_inertia_is_the_largest_effective_mass_over_movable_directions(rng):
+    from compliant.safety import largest_inertia
+
+    A = rng.standard_normal((7, 7))
+    M = A @ A.T + 7 * np.eye(7)
+    J = rng.standard_normal((3, 7))
+    Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    assert largest_inertia(J, M) == pytest.approx(np.linalg.eigvalsh(Lam).max(), rel=1e-9)
+    # A point that cannot move along z: its inertia there is infinite and left out.
+    J2 = J.copy()
+    J2[2] = 0.0
+    Lam2 = np.linalg.inv(J2[:2] @ np.linalg.solve(M, J2[:2].T))
+    assert largest_inertia(J2, M) == pytest.approx(np.linalg.eigvalsh(Lam2).max(), rel=1e-9)

@@ -87,6 +87,7 @@ from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import StiffnessPolicy, acceleration, reference_trajectory
 from compliant.results import Claim, void_claims
+from compliant.safety import assess_contacts, largest_inertia
 from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, failure_reasons
 
 K_CONSTANT = 300.0  # N/m, the comparison K = diag(300, 300, 300)
@@ -352,7 +353,6 @@ def run_stiffness_on_arm(
     metrics["constant"]["energy_excess_J"] = largest_rise(runs["constant"]["free"]["energy_excess"])
     # New measurements, no claim: the skill against a human-limb stand-in (ISO/TS 15066), and
     # the Fig. 7 push as a person's hand pushing the flange (a prescribed force, not measured).
-    from compliant.safety import assess_contacts
     from compliant.sim.limb_scene import limb_safety
 
     push = np.zeros(n_steps + 1)
@@ -374,7 +374,7 @@ def _passivity(arm, claimed: dict, other: dict, tank: bool, x_d, policy, dt) -> 
     free = without["free"]
     _, K, D = policy.batch(x_d, free["x"])
     q = free["q"][:: max(1, len(free["q"]) // 200)]
-    mass = max(float(np.linalg.eigvalsh(_cartesian_inertia(arm, qi)).max()) for qi in q)
+    mass = max(largest_inertia(arm.jacobian(qi, FRAME)[:3], arm.mass_matrix(qi)) for qi in q)
     certificate = kronander_billard(K, D, dt, mass=mass)
     out = {
         "tank": bool(tank),
@@ -406,12 +406,6 @@ def _passivity(arm, claimed: dict, other: dict, tank: bool, x_d, policy, dt) -> 
             ),
         }
     return out
-
-
-def _cartesian_inertia(arm, q) -> np.ndarray:
-    """Λ = (J_v M⁻¹ J_vᵀ)⁻¹ at the flange, (3, 3) [kg]."""
-    J = arm.jacobian(q, FRAME)[:3]
-    return np.linalg.inv(J @ np.linalg.solve(arm.mass_matrix(q), J.T))
 
 
 def arm_claims(metrics: dict) -> list[Claim]:

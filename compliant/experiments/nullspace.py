@@ -93,7 +93,13 @@ from compliant.models.dmp import DMP, StiffnessSystem
 from compliant.policies.nullspace import NullspacePolicy
 from compliant.progress import progress
 from compliant.results import Claim, ExperimentResult
-from compliant.safety import assess_contacts, effective_mass, max_contact_speed, worst_contact
+from compliant.safety import (
+    assess_contacts,
+    effective_mass,
+    largest_inertia,
+    max_contact_speed,
+    worst_contact,
+)
 from compliant.sim.arm import MujocoArm, Obstacle
 from compliant.sim.failure import (
     DEFAULT_LIMITS,
@@ -739,17 +745,12 @@ BODY_ELEMENT = (
 
 
 def _body_inertia(arm: MujocoArm, body_point: str) -> float:
-    """The largest eigenvalue [kg] of the body point's Cartesian inertia, on the range of J_p.
-
-    ``Λ_p = (J_p M⁻¹ J_pᵀ)⁺``: the elbow of the LWR4+ moves on a sphere about the shoulder
-    (J_p has rank 2, Λ_p is infinite along the radius), so the inertia is taken over the
-    directions it can move. It is the free arm's, not the inertia the elbow shows with the
-    task held (larger: the null space leaves it one direction).
-    """
+    """The largest eigenvalue [kg] of the body point's Cartesian inertia, on the range of J_p
+    (:func:`~compliant.safety.largest_inertia`: the LWR4+'s elbow moves on a sphere about the
+    shoulder, J_p has rank 2). It is the free arm's, not the inertia the elbow shows with the
+    task held (larger: the null space leaves it one direction)."""
     q = arm.q
-    Jp = arm.jacobian(q, body_point)[:3]
-    w = np.linalg.eigvalsh(Jp @ np.linalg.solve(arm.mass_matrix(q), Jp.T))
-    return float(1.0 / w[w > 1e-9 * w[-1]][0])
+    return largest_inertia(arm.jacobian(q, body_point)[:3], arm.mass_matrix(q))
 
 
 class _BodyLog:
