@@ -150,7 +150,7 @@ def estimate_P(U, V, p_min: float = 0.05, mu: float = 1e-3) -> np.ndarray:
     """
     import cvxpy as cp
 
-    n, d = U.shape
+    d = U.shape[1]
     norms = np.linalg.norm(U, axis=1) * np.linalg.norm(V, axis=1)
     ok = norms > 0
     # ψ_i / norm_i = Σ_ab P_ab U_ia V_ib / norm_i: linear in vec(P).
@@ -552,7 +552,9 @@ class LPVDS:
             )
             ds._set_params(pri, mu, cov, A, P, target)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"path: {str(path)!r} holds invalid LPV-DS parameters ({exc})") from exc
+            raise ValueError(
+                f"path: {str(path)!r} holds invalid LPV-DS parameters ({exc})"
+            ) from exc
         ds.speed_scale_ = float(speed)
         ds.info = saved_info(meta, path)
         return ds
