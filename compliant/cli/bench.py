@@ -1,5 +1,5 @@
-"""``compliant bench``: the field's benchmarks (the LASA handwriting set) run into one output
-folder."""
+"""``compliant bench``: the field's benchmarks (the LASA handwriting set, with SEDS, LPV-DS or
+both) run into one output folder."""
 
 from __future__ import annotations
 
@@ -32,6 +32,13 @@ def add_parser(sub) -> None:
         "(default), or its minimum",
     )
     bench.add_argument(
+        "--model",
+        choices=["seds", "lpvds", "both"],
+        default="seds",
+        help="seds (default), lpvds (the LPV-DS of Figueroa & Billard 2018) or both, compared "
+        "shape by shape on the same demonstrations and seeds",
+    )
+    bench.add_argument(
         "--backend", choices=["local"], default="local", help="where shapes run: local processes"
     )
     bench.add_argument("--jobs", type=int, default=None, help="worker processes")
@@ -54,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
             random_state=args.seed,
             map_fn=map_fn,
             k_rule=args.k_rule,
+            model=args.model,
         )
         write_result(result, stage, lasa_plots.figures(result), run=command_record(args, args.seed))
     print(f"lasa: {time.perf_counter() - start:.1f} s, wrote {Path(args.out) / result.name}")

@@ -21,6 +21,11 @@ Protocol of the published SEDS evaluation on the 26 single-pattern shapes (no
 6. 10 repetitions with different seeds; per-shape values are the means over repetitions and
    the summary values the means over shapes.
 
+The same protocol runs the LPV-DS of Figueroa & Billard 2018 (:class:`~compliant.models.LPVDS`,
+``model="lpvds"``: K at the elbow of the BIC curve of its GMM over the positions, K = 1 … 15,
+the authors' EM option) or both (``model="both"``), which compares the two shape by shape:
+:func:`comparison_claims`.
+
 The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`; their mean K is
 :data:`PUBLISHED_MEAN_K`. :func:`published_claims` compares a run's means with them (the
 findings) and :func:`stability_checks` states what holds by construction (the checks). Four
@@ -40,6 +45,7 @@ from scipy.stats import spearmanr
 
 from compliant.checks import check_choice, check_int
 from compliant.data.lasa import SINGLE_PATTERN_SHAPES, load_lasa
+from compliant.models.lpvds import LPVDS
 from compliant.models.seds import (
     K_RULES,
     SEDS,
@@ -75,6 +81,16 @@ MAX_COMPONENTS = 15
 
 #: SEDS settings of the benchmark (the published evaluation used the MSE objective).
 SEDS_SETTINGS = {"objective": "mse", "eps": 1e-2, "reg": 1e-6, "init": "kbins", "max_iter": 500}
+#: LPV-DS settings of the benchmark: the same margin ε [1/s] and regularisation [mm²] as SEDS.
+LPVDS_SETTINGS = {"eps": 1e-2, "reg": 1e-6, "p_min": 0.05}
+#: What ``model=`` runs.
+MODELS = ("seds", "lpvds", "both")
+#: Each model's stability figure: the largest eigenvalue of A_k + A_kᵀ (SEDS, V = |x − x*|²)
+#: or of A_kᵀP + P A_k (LPV-DS, V = (x − x*)ᵀP(x − x*)) over the fits [1/s].
+STABILITY_KEYS = {"seds": "max_eig_sym_A", "lpvds": "max_eig_lyapunov"}
+_NAMES = {"seds": "SEDS", "lpvds": "LPV-DS"}
+#: ``model="both"``: LPV-DS's mean training DTWD must be at least this fraction below SEDS's.
+DTWD_TRAIN_GAIN = 0.2
 
 
 # ------------------------------------------------------------------------ metrics
@@ -210,6 +226,44 @@ def _choose_k(X, V, lengths, task, params) -> tuple[int, dict[str, Any]]:
     return (k_elbow if task["k_rule"] == "elbow" else k_min), info
 
 
+def _fit_seds(X, V, lengths, task, seed):
+    """SEDS of one repetition, its K selection, and the largest eigenvalue of A_k + A_kᵀ."""
+    params = {**task["seds"], "random_state": seed}
+    k, selection = _choose_k(X, V, lengths, task, params)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SEDSConvergenceWarning)
+        ds = SEDS(n_components=k, **params).fit(X, V, lengths)
+    sym = ds.A_ + np.swapaxes(ds.A_, 1, 2)
+    return ds, selection, float(np.linalg.eigvalsh(sym).max())
+
+
+def _fit_lpvds(X, V, lengths, task, seed):
+    """LPV-DS of one repetition (K from its position GMM's BIC curve unless fixed), its
+    selection, and the largest eigenvalue of A_kᵀP + P A_k (checked negative by the fit)."""
+    fixed = task["n_components"]
+    ds = LPVDS(
+        n_components="auto" if fixed is None else fixed,
+        k_rule=task["k_rule"],
+        max_components=MAX_COMPONENTS,
+        random_state=seed,
+        **task["lpvds"],
+    ).fit(X, V, lengths)
+    selection = {}
+    if ds.bic_ is not None:
+        k_elbow, k_line, k_peak = bic_elbow(ds.bic_)
+        selection = {
+            "bic": ds.bic_.tolist(),
+            "k_minimum": int(np.argmin(ds.bic_)) + 1,
+            "k_elbow": k_elbow,
+            "k_elbow_line": k_line,
+            "k_elbow_second_difference": k_peak,
+        }
+    return ds, selection, float(ds.lyapunov_eigenvalues_.max())
+
+
+_FITS = {"seds": _fit_seds, "lpvds": _fit_lpvds}
+
+
 def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     """Run every repetition of one shape (the work item that ``map_fn`` distributes).
 
@@ -218,15 +272,17 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     task : dict
         ``shape`` (str), ``repetitions`` (int), ``n_components`` (int or None), ``k_rule``
         (``"elbow"`` or ``"minimum"``, used when ``n_components`` is None), ``seeds`` (list of
-        int, one per repetition) and ``seds`` (SEDS keyword arguments).
+        int, one per repetition), ``model`` (``"seds"``, the default, or ``"lpvds"``) and
+        ``seds`` / ``lpvds`` (the model's keyword arguments).
 
     Returns
     -------
     dict
-        ``shape``, per-repetition lists of the metrics, ``fit_time_s``, ``k``,
-        ``max_eig_sym_A``, ``converged``; ``selection`` (the first repetition's BIC curve and
-        the K of each rule, empty for a fixed K); for the first repetition the fitted ``model``
-        and the training/test positions and reproductions for the figures.
+        ``shape``, ``model_name``, per-repetition lists of the metrics, ``fit_time_s``, ``k``,
+        the stability figure (:data:`STABILITY_KEYS`), ``converged``; ``selection`` (the
+        first repetition's BIC curve and the K of each rule, empty for a fixed K); for the
+        first repetition the fitted ``model`` and the training/test positions and
+        reproductions for the figures.
     """
     shape = task["shape"]
     train, test = shape_split(shape)
@@ -234,21 +290,19 @@ def evaluate_shape(task: dict[str, Any]) -> dict[str, Any]:
     V = np.vstack([v for _, v in train])
     lengths = [len(x) for x, _ in train]
     out: dict[str, Any] = {m: [] for m in METRICS}
-    out.update(shape=shape, fit_time_s=[], k=[], max_eig_sym_A=[], converged=[])
+    out.update(shape=shape, model_name=task.get("model", "seds"), fit_time_s=[], k=[], converged=[])
     ends = np.array([x[-1] for x, _ in train]).mean(axis=0)
     out["regression_mm"] = float(np.mean([regression_from_target(x, ends) for x, _ in train]))
+    model = task.get("model", "seds")
+    key = STABILITY_KEYS[model]
+    out[key] = []
     for j, seed in enumerate(task["seeds"]):
-        params = {**task["seds"], "random_state": int(seed)}
         start = time.perf_counter()
-        k, selection = _choose_k(X, V, lengths, task, params)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SEDSConvergenceWarning)
-            ds = SEDS(n_components=k, **params).fit(X, V, lengths)
+        ds, selection, stability = _FITS[model](X, V, lengths, task, int(seed))
         out["fit_time_s"].append(time.perf_counter() - start)
-        out["k"].append(int(k))
-        out["converged"].append(bool(ds.converged_))
-        sym = ds.A_ + np.swapaxes(ds.A_, 1, 2)
-        out["max_eig_sym_A"].append(float(np.linalg.eigvalsh(sym).max()))
+        out["k"].append(int(ds.A_.shape[0]))
+        out["converged"].append(bool(getattr(ds, "converged_", True)))
+        out[key].append(stability)
         scores = {"train": score_set(ds, train), "test": score_set(ds, test)}
         for part in ("train", "test"):
             for name in ("rmse", "edot", "dtwd"):
@@ -309,28 +363,34 @@ _LABELS = {
 }
 
 
-def stability_checks(metrics: dict[str, Any]) -> list[Claim]:
-    """What holds by construction of SEDS and of the scores (checks, not findings).
+def stability_checks(metrics: dict[str, Any], model: str = "seds") -> list[Claim]:
+    """What holds by construction of SEDS (or by LPV-DS's check after its solve) and of the
+    scores (checks, not findings).
 
     Parameters
     ----------
     metrics : dict
-        ``max_eig_sym_A`` [1/s] and ``per_shape`` (shape → metric name → value).
+        The stability figure of :data:`STABILITY_KEYS` [1/s] and ``per_shape`` (shape →
+        metric name → value).
+    model : {"seds", "lpvds"}
 
     Returns
     -------
     list of Claim
-        Every fit's ``A_k + A_kᵀ`` negative definite (SEDS's parametrisation guarantees it);
-        every score finite (a NaN or an infinite score would mean a failed fit or
-        reproduction).
+        Every fit stable: ``A_k + A_kᵀ`` negative definite (SEDS's parametrisation guarantees
+        it) or ``A_kᵀP + P A_k`` negative definite (LPV-DS checks it after every solve and
+        raises otherwise); every score finite (a NaN or an infinite score would mean a failed
+        fit or reproduction).
     """
-    max_eig = float(metrics["max_eig_sym_A"])
+    key = STABILITY_KEYS[model]
+    max_eig = float(metrics[key])
     bad = sorted(
         s for s, e in metrics["per_shape"].items() if not all(np.isfinite(e[m]) for m in METRICS)
     )
+    matrix = "A_k + A_kᵀ" if model == "seds" else "A_kᵀP + P A_k"
     return [
         Claim(
-            "every fit stable: largest eigenvalue of A_k + A_kᵀ < 0",
+            f"every fit stable: largest eigenvalue of {matrix} < 0",
             f"{max_eig:.3g} 1/s",
             bool(np.isfinite(max_eig) and max_eig < 0),
         ),
@@ -342,6 +402,47 @@ def stability_checks(metrics: dict[str, Any]) -> list[Claim]:
     ]
 
 
+def comparison_claims(seds: dict[str, Any], lpvds: dict[str, Any]) -> list[Claim]:
+    """The findings of ``model="both"``: LPV-DS below this SEDS on the five means of
+    :data:`PUBLISHED_SEDS`, and its training DTWD at least :data:`DTWD_TRAIN_GAIN` below.
+
+    Both models run on the same shapes, demonstrations and seeds, so the comparison is like
+    for like on any set of shapes (unlike :func:`published_claims`).
+
+    Parameters
+    ----------
+    seds, lpvds : dict
+        Each model's metrics (``mean``: metric name → mean over shapes).
+
+    Returns
+    -------
+    list of Claim
+        Six claims; a non-finite mean holds none.
+    """
+    claims = []
+    for m in PUBLISHED_SEDS:
+        ref, value = float(seds["mean"][m]), float(lpvds["mean"][m])
+        unit = f" {UNITS[m.split('_')[0]]}".rstrip()
+        claims.append(
+            Claim(
+                f"LPV-DS mean {_LABELS[m]} below this SEDS's {ref:.4g}{unit}",
+                f"{value:.4g}{unit}",
+                bool(np.isfinite(value) and np.isfinite(ref) and value < ref),
+            )
+        )
+    ref, value = float(seds["mean"]["dtwd_train"]), float(lpvds["mean"]["dtwd_train"])
+    gain = 1.0 - value / ref if ref > 0 else float("nan")
+    claims.append(
+        Claim(
+            f"LPV-DS mean training DTWD at least {DTWD_TRAIN_GAIN:.0%} below this SEDS's "
+            f"({ref:.4g} mm)",
+            f"{value:.4g} mm, {gain:.1%} below",
+            bool(np.isfinite(gain) and gain >= DTWD_TRAIN_GAIN),
+        )
+    )
+    return claims
+
+
 def run_lasa(
     shapes=None,
     repetitions: int = 10,
@@ -349,8 +450,10 @@ def run_lasa(
     random_state: int = 0,
     map_fn=map,
     k_rule: str = "elbow",
+    model: str = "seds",
 ) -> ExperimentResult:
-    """SEDS on the LASA handwriting shapes with the published protocol (module docstring).
+    """SEDS, LPV-DS or both on the LASA handwriting shapes with the published protocol
+    (module docstring).
 
     Parameters
     ----------
@@ -361,27 +464,34 @@ def run_lasa(
     n_components : int, optional
         Fixed K; ``None`` selects K from the BIC curve up to 15 in every repetition.
     random_state : int
-        Seed from which the repetitions' seeds derive.
+        Seed from which the repetitions' seeds derive (both models get the same seeds).
     map_fn : callable
         ``map``-like; ``compliant.parallel.map_function()`` runs the shapes in processes.
     k_rule : {"elbow", "minimum"}
         How K is read off the BIC curve when ``n_components`` is None: at its elbow, as the
         published evaluation does (:func:`~compliant.models.seds.bic_elbow`), or at its
         minimum.
+    model : {"seds", "lpvds", "both"}
+        The model(s) fitted (:data:`MODELS`).
 
     Returns
     -------
     ExperimentResult
-        ``name="lasa"``; metrics ``mean.<metric>``, ``per_shape.<shape>.<metric>``,
+        ``name="lasa"``. One model: metrics ``mean.<metric>``, ``per_shape.<shape>.<metric>``,
         ``per_shape.<shape>.n_components``, ``mean_n_components``, ``fit_time_s_median``,
-        ``max_eig_sym_A``, ``published_seds``, ``protocol``, ``checks``. Claims:
-        :func:`published_claims`; checks: :func:`stability_checks`.
+        the stability figure (:data:`STABILITY_KEYS`), ``published_seds``, ``protocol``,
+        ``checks``; claims :func:`published_claims`; checks :func:`stability_checks`.
+        ``"both"``: ``models.<model>.`` each of those, ``comparison`` (per shape and mean
+        differences SEDS − LPV-DS, retreat); claims :func:`comparison_claims`; checks both
+        models' stability checks.
     """
     shapes = _check_shapes(shapes)
     repetitions = check_int("repetitions", repetitions)
     if n_components is not None:
         n_components = check_int("n_components", n_components)
     k_rule = check_choice("k_rule", k_rule, K_RULES)
+    model = check_choice("model", model, MODELS)
+    names = ["seds", "lpvds"] if model == "both" else [model]
     seeds = np.random.SeedSequence(random_state).generate_state(len(shapes) * repetitions)
     seeds = seeds.reshape(len(shapes), repetitions)
     tasks = [
@@ -391,27 +501,79 @@ def run_lasa(
             "n_components": n_components,
             "k_rule": k_rule,
             "seeds": [int(x) for x in seeds[i]],
+            "model": name,
             "seds": dict(SEDS_SETTINGS),
+            "lpvds": dict(LPVDS_SETTINGS),
         }
+        for name in names
         for i, s in enumerate(shapes)
     ]
     results = list(progress(map_fn(evaluate_shape, tasks), "LASA fits", total=len(tasks)))
-    metrics = _metrics(results, shapes, repetitions, n_components, k_rule)
-    claims = published_claims(metrics)
-    checks = stability_checks(metrics)
-    metrics["checks"] = [{"text": c.text, "measured": c.measured, "holds": c.holds} for c in checks]
-    summary = _summary(shapes, repetitions, n_components, k_rule, metrics)
-    data = {
-        "shapes": {
-            r["shape"]: {
-                key: r[key]
-                for key in ("model", "train", "test", "repro_train", "repro_test")
-                if key in r
-            }
-            for r in results
-        }
+    runs = {}
+    for name in names:
+        mine = [r for r in results if r["model_name"] == name]
+        metrics = _metrics(mine, shapes, repetitions, n_components, k_rule, name)
+        checks = stability_checks(metrics, name)
+        metrics["checks"] = [_claim_record(c) for c in checks]
+        runs[name] = (metrics, checks, _figure_data(mine))
+    if model != "both":
+        metrics, checks, data = runs[model]
+        summary = _summary(shapes, repetitions, n_components, k_rule, metrics, model)
+        return ExperimentResult("lasa", metrics, published_claims(metrics), checks, data, summary)
+    (seds, seds_checks, seds_data), (lpv, lpv_checks, lpv_data) = runs["seds"], runs["lpvds"]
+    claims = comparison_claims(seds, lpv)
+    checks = [
+        Claim(f"{_NAMES[n]}: {c.text}", c.measured, c.holds)
+        for n, cs in (("seds", seds_checks), ("lpvds", lpv_checks))
+        for c in cs
+    ]
+    metrics = {
+        "models": {"seds": seds, "lpvds": lpv},
+        "comparison": _comparison(seds, lpv, shapes),
+        "n_shapes": len(shapes),
+        "repetitions": repetitions,
+        "checks": [_claim_record(c) for c in checks],
     }
+    summary = _both_summary(shapes, repetitions, n_components, k_rule, metrics)
+    data = {"models": {"seds": seds_data, "lpvds": lpv_data}}
     return ExperimentResult("lasa", metrics, claims, checks, data, summary)
+
+
+def _claim_record(c: Claim) -> dict[str, Any]:
+    return {"text": c.text, "measured": c.measured, "holds": c.holds}
+
+
+def _figure_data(results) -> dict[str, Any]:
+    """The first repetition's model, demonstrations and reproductions of every shape."""
+    keys = ("model", "train", "test", "repro_train", "repro_test")
+    return {"shapes": {r["shape"]: {k: r[k] for k in keys if k in r} for r in results}}
+
+
+def _comparison(seds, lpv, shapes) -> dict[str, Any]:
+    """Per shape: SEDS − LPV-DS of every metric (positive: LPV-DS lower) and the retreat."""
+    per_shape = {
+        s: {
+            **{m: seds["per_shape"][s][m] - lpv["per_shape"][s][m] for m in METRICS},
+            "regression_mm": seds["per_shape"][s]["regression_mm"],
+        }
+        for s in shapes
+    }
+    gain = [per_shape[s]["dtwd_train"] for s in shapes]
+    retreat = [per_shape[s]["regression_mm"] for s in shapes]
+    return {
+        "mean_seds_minus_lpvds": {m: seds["mean"][m] - lpv["mean"][m] for m in METRICS},
+        "per_shape_seds_minus_lpvds": per_shape,
+        # Where the gain comes from: rank correlation over shapes of the training-DTWD gain
+        # with the retreat SEDS cannot follow.
+        "dtwd_train_gain_vs_regression_spearman": (
+            float(spearmanr(gain, retreat).statistic) if len(shapes) > 2 else float("nan")
+        ),
+        "dtwd_train_relative_gain": (
+            1.0 - lpv["mean"]["dtwd_train"] / seds["mean"]["dtwd_train"]
+            if seds["mean"]["dtwd_train"] > 0
+            else float("nan")
+        ),
+    }
 
 
 def _check_shapes(shapes) -> list[str]:
@@ -430,19 +592,20 @@ def _check_shapes(shapes) -> list[str]:
     return shapes
 
 
-def _per_shape(r: dict[str, Any]) -> dict[str, Any]:
+def _per_shape(r: dict[str, Any], key: str) -> dict[str, Any]:
     entry: dict[str, Any] = {m: float(np.mean(r[m])) for m in METRICS}
     # Mean over the repetitions (they agree: the kbins initialisation is deterministic).
     entry["n_components"] = float(np.mean(r["k"]))
     entry["fit_time_s"] = float(np.median(r["fit_time_s"]))
-    entry["max_eig_sym_A"] = float(np.max(r["max_eig_sym_A"]))
+    entry[key] = float(np.max(r[key]))
     entry["regression_mm"] = r["regression_mm"]
     entry.update(r.get("selection", {}))
     return entry
 
 
-def _metrics(results, shapes, repetitions, n_components, k_rule) -> dict[str, Any]:
-    per_shape = {r["shape"]: _per_shape(r) for r in results}
+def _metrics(results, shapes, repetitions, n_components, k_rule, model) -> dict[str, Any]:
+    key = STABILITY_KEYS[model]
+    per_shape = {r["shape"]: _per_shape(r, key) for r in results}
     mean = {m: float(np.mean([per_shape[s][m] for s in shapes])) for m in METRICS}
     fit_times = np.concatenate([r["fit_time_s"] for r in results])
     # Where SEDS fails: rank correlation over shapes of the training DTWD with how far the
@@ -465,7 +628,7 @@ def _metrics(results, shapes, repetitions, n_components, k_rule) -> dict[str, An
         "dtwd_train_vs_regression_spearman": dtwd_vs_regression,
         "fit_time_s_median": float(np.median(fit_times)),
         "fit_time_s_max": float(np.max(fit_times)),
-        "max_eig_sym_A": float(np.max([r["max_eig_sym_A"] for r in results])),
+        key: float(np.max([r[key] for r in results])),
         "published_seds": dict(PUBLISHED_SEDS),
         "n_shapes": len(shapes),
         "repetitions": repetitions,
@@ -474,13 +637,14 @@ def _metrics(results, shapes, repetitions, n_components, k_rule) -> dict[str, An
             "subsample": SUBSAMPLE,
             "train_demos": [1, 2, 3, 4],
             "test_demos": [5, 6, 7],
-            "k": _k_protocol(n_components, k_rule),
+            "model": model,
+            "k": _k_protocol(n_components, k_rule, model),
             "start_point": START_INDEX + 1,
             "dt_s": DT,
             "max_steps": MAX_STEPS,
             "stop_speed_mm_s": STOP_SPEED,
             "stop_steps": STOP_STEPS,
-            "seds": dict(SEDS_SETTINGS),
+            model: dict(SEDS_SETTINGS if model == "seds" else LPVDS_SETTINGS),
         },
     }
     if n_components is None:
@@ -492,38 +656,66 @@ def _metrics(results, shapes, repetitions, n_components, k_rule) -> dict[str, An
     return metrics
 
 
-def _k_protocol(n_components, k_rule) -> str | int:
+def _k_protocol(n_components, k_rule, model="seds") -> str | int:
     if n_components is not None:
         return int(n_components)
+    on = " of a GMM on x" if model == "lpvds" else ""
     if k_rule == "elbow":
-        return f"elbow of the BIC curve, K = 1 … {MAX_COMPONENTS} (Figueroa & Billard 2018)"
-    return f"BIC minimum, K = 1 … {MAX_COMPONENTS}"
+        return f"elbow of the BIC curve{on}, K = 1 … {MAX_COMPONENTS} (Figueroa & Billard 2018)"
+    return f"BIC minimum{on}, K = 1 … {MAX_COMPONENTS}"
 
 
-def _summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
+def _k_text(n_components, k_rule, model) -> str:
     if n_components is not None:
-        k = f"K = {n_components}"
-    else:
-        k = f"K from the BIC of a GMM on [x, ẋ], K = 1 … {MAX_COMPONENTS}, " + (
-            "at the curve's elbow as in the published evaluation"
-            if k_rule == "elbow"
-            else "at its minimum"
+        return f"K = {n_components}"
+    on = "x" if model == "lpvds" else "[x, ẋ]"
+    return f"K from the BIC of a GMM on {on}, K = 1 … {MAX_COMPONENTS}, " + (
+        "at the curve's elbow as in the published evaluation"
+        if k_rule == "elbow"
+        else "at its minimum"
+    )
+
+
+def _model_text(model, k) -> str:
+    if model == "seds":
+        return (
+            f"SEDS (objective {SEDS_SETTINGS['objective']}, ε = {SEDS_SETTINGS['eps']:g} 1/s, {k})"
         )
-    mean = metrics["mean"]
-    lines = [
-        f"SEDS (objective {SEDS_SETTINGS['objective']}, ε = {SEDS_SETTINGS['eps']:g} 1/s, "
-        f"{k}) on {len(shapes)} LASA shape(s), {repetitions} repetition(s), with the published "
+    return (
+        f"LPV-DS (Figueroa & Billard 2018: P by a convex program, the A_k by an SDP with "
+        f"A_kᵀP + P A_k ≼ −2εP, ε = {LPVDS_SETTINGS['eps']:g} 1/s, {k})"
+    )
+
+
+def _protocol_text(shapes, repetitions) -> str:
+    return (
+        f"on {len(shapes)} LASA shape(s), {repetitions} repetition(s), with the published "
         "SEDS protocol: every 2nd sample; demonstrations 1–4 train, 5–7 test; velocity RMSE "
         "[mm/s] and ė on the samples; DTWD [mm] between the demonstration and the Euler "
         "simulation (dt 0.01 s, ≤ 3000 steps, stop once |ẋ| < 0.1 mm/s for 4 steps) from its "
         "20th point. The initialisation (kbins) is deterministic, so repetitions with "
-        "different seeds reproduce the same fit.",
+        "different seeds reproduce the same fit."
+    )
+
+
+def _summary(shapes, repetitions, n_components, k_rule, metrics, model="seds") -> str:
+    k = _k_text(n_components, k_rule, model)
+    mean = metrics["mean"]
+    name = "SEDS" if model == "seds" else _NAMES[model]
+    checked = (
+        "Stability and finite scores hold by construction: they are checks, listed apart."
+        if model == "seds"
+        else "Stability (A_kᵀP + P A_k negative definite, checked after every solve: a fit "
+        "that fails it raises) and finite scores are checks, listed apart."
+    )
+    lines = [
+        f"{_model_text(model, k)} {_protocol_text(shapes, repetitions)}",
         "",
         f"Mean K {metrics['mean_n_components']:.2f} (published SEDS: {PUBLISHED_MEAN_K:g}).",
         "",
         "| | RMSE train | RMSE test | ė train | ė test | DTWD train | DTWD test |",
         "|---|---|---|---|---|---|---|",
-        "| this SEDS | " + " | ".join(f"{mean[m]:.4g}" for m in METRICS) + " |",
+        f"| this {name} | " + " | ".join(f"{mean[m]:.4g}" for m in METRICS) + " |",
         "| published SEDS (26 shapes) | {rmse_train:g} | {rmse_test:g} | – | {edot_test:g} | "
         "{dtwd_train:g} | {dtwd_test:g} |".format(**PUBLISHED_SEDS),
         "",
@@ -539,12 +731,19 @@ def _summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
         ),
         f"Median fit time {metrics['fit_time_s_median']:.2f} s per shape (K selection "
         "included; a speed goal, measured in benchmarks/bench_lasa.py, not a finding). "
-        "Stability and finite scores hold by construction: they are checks, listed apart.",
+        f"{checked}",
         "",
         "Retreat [mm]: how far the training demonstrations move away from the target "
         "(mean over them), which no SEDS can follow; Spearman ρ(DTWD train, retreat) over the "
         f"shapes = {metrics['dtwd_train_vs_regression_spearman']:.2f}.",
         "",
+        *_shape_table(shapes, metrics),
+    ]
+    return "\n".join(lines)
+
+
+def _shape_table(shapes, metrics) -> list[str]:
+    lines = [
         "| shape | K | RMSE train | RMSE test | ė test | DTWD train | DTWD test | retreat "
         "[mm] | fit [s] |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -555,5 +754,46 @@ def _summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
             f"| {s} | {e['n_components']:.3g} | {e['rmse_train']:.3g} | {e['rmse_test']:.3g} | "
             f"{e['edot_test']:.3f} | {e['dtwd_train']:.0f} | {e['dtwd_test']:.0f} | "
             f"{e['regression_mm']:.1f} | {e['fit_time_s']:.2f} |"
+        )
+    return lines
+
+
+def _both_summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
+    seds, lpv = metrics["models"]["seds"], metrics["models"]["lpvds"]
+    comp = metrics["comparison"]
+    lines = [
+        f"{_model_text('seds', _k_text(n_components, k_rule, 'seds'))} and "
+        f"{_model_text('lpvds', _k_text(n_components, k_rule, 'lpvds'))}, both "
+        f"{_protocol_text(shapes, repetitions)} Both models see the same shapes, "
+        "demonstrations and seeds: the comparison is like for like on any set of shapes.",
+        "",
+        "| | K | RMSE train | RMSE test | ė train | ė test | DTWD train | DTWD test | "
+        "median fit [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *(
+            f"| {label} | {m['mean_n_components']:.2f} | "
+            + " | ".join(f"{m['mean'][k]:.4g}" for k in METRICS)
+            + f" | {m['fit_time_s_median']:.2f} |"
+            for label, m in (("this SEDS", seds), ("LPV-DS", lpv))
+        ),
+        "| published SEDS (26 shapes) | 5.67 | {rmse_train:g} | {rmse_test:g} | – | "
+        "{edot_test:g} | {dtwd_train:g} | {dtwd_test:g} | – |".format(**PUBLISHED_SEDS),
+        "",
+        f"LPV-DS's mean training DTWD is {comp['dtwd_train_relative_gain']:.1%} below SEDS's "
+        f"(the goal: at least {DTWD_TRAIN_GAIN:.0%}). Where the gain comes from: Spearman "
+        "ρ(training-DTWD gain SEDS − LPV-DS, retreat from the target) over the shapes = "
+        f"{comp['dtwd_train_gain_vs_regression_spearman']:.2f} (figure retreat_gain.png).",
+        "",
+        "| shape | retreat [mm] | K SEDS / LPV-DS | DTWD train SEDS / LPV-DS | DTWD test "
+        "SEDS / LPV-DS | RMSE test SEDS / LPV-DS | fit [s] SEDS / LPV-DS |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in shapes:
+        a, b = seds["per_shape"][s], lpv["per_shape"][s]
+        lines.append(
+            f"| {s} | {a['regression_mm']:.1f} | {a['n_components']:.3g} / "
+            f"{b['n_components']:.3g} | {a['dtwd_train']:.0f} / {b['dtwd_train']:.0f} | "
+            f"{a['dtwd_test']:.0f} / {b['dtwd_test']:.0f} | {a['rmse_test']:.3g} / "
+            f"{b['rmse_test']:.3g} | {a['fit_time_s']:.2f} / {b['fit_time_s']:.2f} |"
         )
     return "\n".join(lines)

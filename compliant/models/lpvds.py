@@ -52,6 +52,7 @@ from compliant import gaussian
 from compliant.checks import (
     as_float_array,
     as_generator,
+    check_choice,
     check_int,
     check_lengths,
     check_positive,
@@ -63,7 +64,7 @@ from compliant.models.guards import (
     check_scale,
     check_velocity_directions,
 )
-from compliant.models.seds import SEDS, _check_target, bic_elbow
+from compliant.models.seds import K_RULES, SEDS, _check_target, bic_elbow
 
 _VERSION = 1
 #: The solver of both convex programs (open source, interior point, handles the PSD cone).
@@ -256,6 +257,9 @@ class LPVDS:
         Smallest eigenvalue of P, whose trace is d (dimensionless; see :func:`estimate_P`).
     max_components : int
         Largest K of the BIC curve for ``n_components="auto"``.
+    k_rule : {"elbow", "minimum"}
+        How ``"auto"`` reads K off the BIC curve: at its elbow
+        (:func:`~compliant.models.seds.bic_elbow`, the published rule) or at its minimum.
     random_state : None, int or numpy.random.Generator
         Seed of the GMM's EM (its ``kbins`` initialisation is deterministic).
 
@@ -301,6 +305,7 @@ class LPVDS:
         reg: float = 1e-6,
         p_min: float = 0.05,
         max_components: int = 15,
+        k_rule: str = "elbow",
         random_state=0,
     ):
         self.n_components = n_components
@@ -309,6 +314,7 @@ class LPVDS:
         self.reg = reg
         self.p_min = p_min
         self.max_components = max_components
+        self.k_rule = k_rule
         self.random_state = random_state
 
     # ---------------------------------------------------------------------- fitting
@@ -351,6 +357,7 @@ class LPVDS:
         if not p_min < 1:
             raise ValueError(f"p_min: expected a value in (0, 1) (trace P = d), got {p_min!r}")
         top = check_int("max_components", self.max_components)
+        check_choice("k_rule", self.k_rule, K_RULES)
         k = self._requested_components()
         rng = as_generator(self.random_state)
         check_scale("X", X)
@@ -380,7 +387,9 @@ class LPVDS:
         s_v = float(np.sqrt(np.mean(speed**2) / d))
         U, Vn = U / s_x, dX / s_v
 
-        gmm, self.bic_ = self._fit_gate(U, lengths, k, min(top, limit), reg / s_x**2, rng)
+        gmm, self.bic_ = self._fit_gate(
+            U, lengths, k, min(top, limit), reg / s_x**2, rng, self.k_rule
+        )
         P = estimate_P(U, Vn, p_min=p_min)
         check_stability(np.zeros((0, d, d)), P, "LPV-DS fit")  # P itself
         h = gaussian.Gate(gmm.priors_, gmm.means_, gmm.covariances_).responsibilities(U)
@@ -405,7 +414,7 @@ class LPVDS:
         return check_int("n_components", self.n_components)
 
     @staticmethod
-    def _fit_gate(U, lengths, k, top, reg, rng):
+    def _fit_gate(U, lengths, k, top, reg, rng, rule):
         """The position GMM of step 1 and, for K = "auto", its BIC curve."""
         if k != "auto":
             return GMM(n_components=k, reg=reg, init="kbins", random_state=rng).fit(
@@ -416,7 +425,8 @@ class LPVDS:
             g = GMM(n_components=j, reg=reg, init="kbins", random_state=rng).fit(U, lengths)
             fits.append(g)
             bic[j - 1] = g.bic(U)
-        return fits[bic_elbow(bic)[0] - 1], bic
+        best = bic_elbow(bic)[0] if rule == "elbow" else int(np.argmin(bic)) + 1
+        return fits[best - 1], bic
 
     def _set_params(self, priors, means, covariances, A, P, target):
         k, d = means.shape

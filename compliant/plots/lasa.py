@@ -14,12 +14,20 @@ from compliant.results import ExperimentResult
 #: Unit of each LASA metric by its prefix (those of ``compliant.experiments.lasa``, which the
 #: front layer may not import beyond its entry point).
 _UNITS = {"rmse": "mm/s", "edot": "dimensionless", "dtwd": "mm", "K": "components"}
+_NAMES = {"seds": "SEDS", "lpvds": "LPV-DS"}
+_MEANS = ("rmse_train", "rmse_test", "edot_test", "dtwd_train", "dtwd_test")
 
 
-def shapes_grid(result: ExperimentResult, n_grid: int = 40):
+def shapes_grid(result: ExperimentResult, n_grid: int = 40, model: str | None = None):
     """Every shape: streamlines of the learned system, training (black) and test (blue)
-    demonstrations, reproductions from their 20th points (red)."""
-    shapes = result.data["shapes"]
+    demonstrations, reproductions from their 20th points (red). ``model`` ("seds" or
+    "lpvds") picks one of a two-model run."""
+    if model is None:
+        shapes = result.data["shapes"]
+        model = result.metrics.get("protocol", {}).get("model", "seds")
+    else:
+        shapes = result.data["models"][model]["shapes"]
+    name = _NAMES[model]
     n = len(shapes)
     cols = min(n, 6)
     rows = math.ceil(n / cols)
@@ -58,7 +66,7 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40):
         ax.set_xlabel("x [mm]", fontsize=7, labelpad=1)
         ax.set_ylabel("y [mm]", fontsize=7, labelpad=1)
         ax.set_title(f"{name} (K={ds.A_.shape[0]})", fontsize=9)
-    fig.suptitle("SEDS on LASA: train (black), test (blue), reproductions (red)")
+    fig.suptitle(f"{name} on LASA: train (black), test (blue), reproductions (red)")
     fig.tight_layout()
     handles = [
         Line2D([], [], color="k", lw=1, label="training demonstrations"),
@@ -70,7 +78,7 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40):
     fig.subplots_adjust(bottom=max(0.06, 0.25 / rows))
     return captioned(
         fig,
-        f"Each of the {n} LASA shapes learnt by SEDS (K components in its title): streamlines "
+        f"Each of the {n} LASA shapes learnt by {name} (K components in its title): streamlines "
         "of the learnt system, the training (black) and test (blue) demonstrations and the "
         "reproductions from their 20th points (red); positions in mm, target starred.",
     )
@@ -88,7 +96,8 @@ def metrics_bars(result: ExperimentResult):
         ax.bar(["this run", "published"], [mean[key], ref[key]], color=["tab:red", "0.6"])
         ax.set_title("mean K" if key == "K" else key)
         ax.set_ylabel(f"{'K' if key == 'K' else key} [{_UNITS[key.split('_')[0]]}]")
-    fig.suptitle("SEDS on LASA: means over shapes (lower is better, except K)")
+    name = _NAMES[m.get("protocol", {}).get("model", "seds")]
+    fig.suptitle(f"{name} on LASA: means over shapes (lower is better, except K)")
     fig.tight_layout()
     return captioned(
         fig,
@@ -98,6 +107,62 @@ def metrics_bars(result: ExperimentResult):
     )
 
 
+def comparison_bars(result: ExperimentResult):
+    """The five means of SEDS and LPV-DS side by side with the published SEDS values."""
+    models = result.metrics["models"]
+    ref = models["seds"]["published_seds"]
+    fig, axes = plt.subplots(1, len(_MEANS), figsize=(3 * len(_MEANS), 3))
+    for ax, key in zip(axes, _MEANS, strict=True):
+        ax.bar(
+            ["SEDS", "LPV-DS", "published\nSEDS"],
+            [models["seds"]["mean"][key], models["lpvds"]["mean"][key], ref[key]],
+            color=["tab:red", "tab:green", "0.6"],
+        )
+        ax.set_title(key)
+        ax.set_ylabel(f"{key} [{_UNITS[key.split('_')[0]]}]")
+    fig.suptitle("SEDS and LPV-DS on LASA: means over shapes (lower is better)")
+    fig.tight_layout()
+    return captioned(
+        fig,
+        "Means over the shapes of the velocity RMSE, velocity-direction error and DTW "
+        "distance of this SEDS (red) and LPV-DS (green), same demonstrations and seeds, "
+        "next to the published SEDS values (grey).",
+    )
+
+
+def retreat_gain(result: ExperimentResult):
+    """Per shape: how far its training demonstrations retreat from the target, against the
+    training DTWD that LPV-DS gains over SEDS."""
+    comp = result.metrics["comparison"]["per_shape_seds_minus_lpvds"]
+    names = list(comp)
+    retreat = np.array([comp[s]["regression_mm"] for s in names])
+    gain = np.array([comp[s]["dtwd_train"] for s in names])
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.scatter(retreat, gain, color="tab:green", s=18)
+    for s, x, y in zip(names, retreat, gain, strict=True):
+        ax.annotate(s, (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
+    ax.set_xlabel("retreat of the training demonstrations from the target [mm]")
+    ax.set_ylabel("training DTWD, SEDS − LPV-DS [mm]")
+    rho = result.metrics["comparison"]["dtwd_train_gain_vs_regression_spearman"]
+    ax.set_title(f"Where LPV-DS gains over SEDS (Spearman ρ = {rho:.2f})")
+    fig.tight_layout()
+    return captioned(
+        fig,
+        "Each shape's retreat (how far its training demonstrations move away from the "
+        "target, mean over them; no SEDS can follow it) against the training DTWD of SEDS "
+        "minus that of LPV-DS (above 0: LPV-DS reproduces the shape better).",
+    )
+
+
 def figures(result: ExperimentResult) -> dict:
-    """``{"shapes": …, "metrics": …}``: matplotlib Figures of a LASA result."""
+    """Matplotlib Figures of a LASA result: ``{"shapes": …, "metrics": …}`` for one model;
+    ``{"shapes_seds", "shapes_lpvds", "metrics", "retreat_gain"}`` for both."""
+    if "models" in result.metrics:
+        return {
+            "shapes_seds": shapes_grid(result, model="seds"),
+            "shapes_lpvds": shapes_grid(result, model="lpvds"),
+            "metrics": comparison_bars(result),
+            "retreat_gain": retreat_gain(result),
+        }
     return {"shapes": shapes_grid(result), "metrics": metrics_bars(result)}
