@@ -33,7 +33,8 @@ The fit has the three steps of the paper:
    arbitrary) and ``P ≽ p_min I`` (a bounded condition number).
 3. **A_k by a semidefinite program** (:func:`estimate_A`): minimise the mean squared velocity
    error on the demonstrations subject to the K LMIs above (``cvxpy`` with the open
-   interior-point solver Clarabel), ``b_k = −A_k x*``.
+   interior-point solver Clarabel), ``b_k = −A_k x*`` — for P̂ and two blends of it with I,
+   keeping the best fit (:class:`LPVDS`, Notes).
 
 Stability is **checked** after the solve — the eigenvalues of ``A_kᵀP + P A_k`` for every k
 (:func:`lyapunov_eigenvalues`) must be negative, and the achieved rate is reported — never
@@ -217,6 +218,25 @@ def estimate_A(G, V, P, eps: float, ridge: float = 1e-6) -> np.ndarray:
     return np.swapaxes(Wv.reshape(k, d, d), 1, 2)
 
 
+#: The Lyapunov matrices tried, ``(1 − α) I + α P̂`` for these α (see :class:`LPVDS`, Notes).
+P_BLENDS = (1.0, 0.5, 0.0)
+
+
+def _best_lyapunov(G, V, P_hat, eps):
+    """The ``(α, P, A)`` of :data:`P_BLENDS` whose A_k (:func:`estimate_A`) fit the velocities
+    best (mean squared error); the first (α = 1, the estimated P) wins ties."""
+    d = P_hat.shape[0]
+    best = None
+    for alpha in P_BLENDS:
+        P = (1.0 - alpha) * np.eye(d) + alpha * P_hat
+        A = estimate_A(G, V, P, eps)
+        W = np.swapaxes(A, 1, 2).reshape(-1, d)
+        err = float(np.mean((G @ W - V) ** 2))
+        if best is None or err < best[0]:
+            best = (err, alpha, P, A)
+    return best[1], best[2], best[3]
+
+
 def _solve(problem, what: str) -> None:
     import cvxpy as cp
 
@@ -277,6 +297,10 @@ class LPVDS:
     P_ : ndarray, shape (d, d)
         Symmetric positive definite, trace d (dimensionless: V = (x − x*)ᵀP(x − x*)
         [position units²]).
+    P_estimated_ : ndarray, shape (d, d)
+        P̂ of step 2 (:func:`estimate_P`).
+    p_blend_ : float
+        The α of ``P_ = (1 − α) I + α P̂`` (Notes).
     target_ : ndarray, shape (d,)
     lyapunov_eigenvalues_ : ndarray, shape (K, d)
         Eigenvalues of ``A_kᵀP + P A_k`` [1/s], all negative (checked).
@@ -292,7 +316,14 @@ class LPVDS:
 
     Notes
     -----
-    The programs run on ``u = (x − x*)/s_x`` and ``v = ẋ/s_v`` with the scalars
+    *The Lyapunov matrix used.* Step 2's P̂ is convex to find but blind to what the A_k can
+    then fit; the A-step is therefore solved for ``P = (1 − α) I + α P̂`` with α in
+    :data:`P_BLENDS` (P̂ itself, the midpoint, and SEDS's isotropic V) and the P whose A_k fit
+    the demonstrated velocities best is kept (``p_blend_`` records α). Every candidate is
+    symmetric positive definite with trace d, so the guarantee and the check are the same
+    for all three; this selection is ours, not the paper's (which uses P̂).
+
+    *Units.* The programs run on ``u = (x − x*)/s_x`` and ``v = ẋ/s_v`` with the scalars
     ``s_x = RMS|x − x*|/√d`` and ``s_v = RMS|ẋ|/√d``: a scalar scaling maps A to
     ``A s_x / s_v``, keeps P and the LMIs, and ε is converted accordingly.
     """
@@ -390,11 +421,12 @@ class LPVDS:
         gmm, self.bic_ = self._fit_gate(
             U, lengths, k, min(top, limit), reg / s_x**2, rng, self.k_rule
         )
-        P = estimate_P(U, Vn, p_min=p_min)
-        check_stability(np.zeros((0, d, d)), P, "LPV-DS fit")  # P itself
+        self.P_estimated_ = estimate_P(U, Vn, p_min=p_min)
+        check_stability(np.zeros((0, d, d)), self.P_estimated_, "LPV-DS fit")  # P itself
         h = gaussian.Gate(gmm.priors_, gmm.means_, gmm.covariances_).responsibilities(U)
         G = (h[:, :, None] * U[:, None, :]).reshape(n, -1)
-        A = estimate_A(G, Vn, P, eps * s_x / s_v) * (s_v / s_x)
+        self.p_blend_, P, A = _best_lyapunov(G, Vn, self.P_estimated_, eps * s_x / s_v)
+        A = A * (s_v / s_x)
         check_finite_parameters("LPV-DS fit", A=A, P=P, covariances=gmm.covariances_)
         self._set_params(
             gmm.priors_, target + s_x * gmm.means_, gmm.covariances_ * s_x**2, A, P, target
