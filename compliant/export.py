@@ -11,6 +11,10 @@ numbers the library's own per-tick code reads, so that a plain evaluator
   the σ range :class:`~compliant.policies.stiffness.StiffnessPolicy` is calibrated with along
   the reference, as ``compliant simulate`` does; :class:`StiffnessPolicy` (per tick and
   batched) is what the evaluator reproduces, to 1e-12 at the map's saturations too.
+* **LPV-DS + stiffness** (Figueroa & Billard 2018, :class:`~compliant.models.LPVDS`): the
+  same velocity law and stiffness map from its position GMM (``priors``, ``means``,
+  ``covariances``: the gate and the Σ_x^k of Eq. 16), ``A``, ``b``, ``target`` and its Lyapunov
+  matrix ``P``; kind ``lpvds``, new within version 2.
 * **A transport skill** (TP-GMM on t, x, ẋ, f in 2 frames, report §1.2, Eq. 1–9): the
   minimal-intervention plan for the demonstrated (or given) object poses as a gain schedule —
   ζ̄_t and K^P_t, K^V_t, K^F_t, u_ff,t on the 1 kHz grid — and the constants of the phase law
@@ -52,7 +56,7 @@ import numpy as np
 from compliant import __version__
 from compliant.data.io import atomic_open
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
+from compliant.models import DMP, GMM, LPVDS, SEDS, TPGMM, TPHSMM, QuaternionDMP
 from compliant.skills import (
     DEFAULT_STIFFNESS,
     check_transport_model,
@@ -75,13 +79,13 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
 
     Parameters
     ----------
-    model : SEDS, TPGMM or DMP
+    model : SEDS, LPVDS, TPGMM or DMP
         As :func:`compliant.skills.load_model` returns it.
     start : array_like, shape (3,), optional
-        SEDS: where the reference that calibrates the σ range starts [m]; default the first
+        SEDS, LPVDS: where the reference that calibrates the σ range starts [m]; default the first
         demonstration's start recorded in the model file.
     smap : StiffnessMap, optional
-        SEDS: Eq. 19–20 with σ in rescaled units; default ``StiffnessMap(50, 300, 1, 4)``.
+        SEDS, LPVDS: Eq. 19–20 with σ in rescaled units; default ``StiffnessMap(50, 300, 1, 4)``.
     poses : (Pose or None, Pose or None), optional
         Transport: the object's initial and target poses; default the first demonstration's.
 
@@ -93,6 +97,8 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
     """
     if isinstance(model, SEDS):
         return seds_skill(model, start=start, smap=smap)
+    if isinstance(model, LPVDS):
+        return lpvds_skill(model, start=start, smap=smap)
     if isinstance(model, TPHSMM):
         raise ValueError(
             "MODEL: a TPHSMM has no 1 kHz skill to export: its activation does not follow a "
@@ -112,7 +118,8 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
             "export a SEDS, a TP-GMM transport skill or a DMP"
         )
     raise ValueError(
-        "MODEL: export writes a SEDS, TP-GMM transport, DMP or QuaternionDMP skill; got a "
+        "MODEL: export writes a SEDS, LPV-DS, TP-GMM transport, DMP or QuaternionDMP skill; "
+        "got a "
         f"{type(model).__name__}"
     )
 
@@ -143,12 +150,58 @@ def seds_skill(seds: SEDS, start=None, smap: StiffnessMap | None = None) -> dict
     :func:`~compliant.skills.seds_reference` at 1 kHz: what ``simulate`` without ``--quick``,
     ``--duration`` or ``--impulse`` runs.
     """
+    doc = _stiffness_skill("seds", seds, start, smap)
+    doc.update(
+        objective=str(seds.objective),
+        priors=_floats(seds.priors_),
+        means=_floats(seds.means_),
+        covariances=_floats(seds.covariances_),
+        A=_floats(seds.A_),
+        b=_floats(seds.b_),
+        target=_floats(seds.target_),
+        position_covariances=_floats(seds.position_covariances_),
+    )
+    return _stiffness_last(doc)
+
+
+def lpvds_skill(ds: LPVDS, start=None, smap: StiffnessMap | None = None) -> dict:
+    """LPV-DS + stiffness as a skill document (kind ``lpvds``, ``docs/skill_schema.md``): the
+    position GMM (``priors``, ``means`` (K, d), ``covariances`` (K, d, d), the gate and the
+    Σ_x^k of Eq. 16), ``A``, ``b``, ``target``, the Lyapunov matrix ``P`` and the stiffness
+    map calibrated as for :func:`seds_skill`; the same velocity law ẋ = Σ_k h_k A_k (x − x*).
+    """
+    doc = _stiffness_skill("lpvds", ds, start, smap)
+    doc["units"]["P"] = "dimensionless (trace d; V = (x − x*)ᵀP(x − x*) in m²)"
+    doc.update(
+        priors=_floats(ds.priors_),
+        means=_floats(ds.means_),
+        covariances=_floats(ds.covariances_),
+        A=_floats(ds.A_),
+        b=_floats(ds.b_),
+        target=_floats(ds.target_),
+        P=_floats(ds.P_),
+        position_covariances=_floats(ds.position_covariances_),
+    )
+    return _stiffness_last(doc)
+
+
+def _stiffness_last(doc: dict) -> dict:
+    """The stiffness map and the tank after the model's numbers (the documents' order)."""
+    for key in ("stiffness", "energy_tank"):
+        doc[key] = doc.pop(key)
+    return doc
+
+
+def _stiffness_skill(kind: str, seds, start, smap) -> dict:
+    """The header, dimension, stiffness map (σ range calibrated along the reference that
+    ``simulate`` runs) and energy tank of a ``seds`` or ``lpvds`` document."""
     from compliant.policies.stiffness import StiffnessPolicy
 
     d = seds.n_features_in_
+    name = "SEDS" if kind == "seds" else "LPV-DS"
     if d != 3:
         raise ValueError(
-            f"MODEL: a SEDS stiffness skill is Cartesian (3-D flange positions [m]); this "
+            f"MODEL: a {name} stiffness skill is Cartesian (3-D flange positions [m]); this "
             f"model is {d}-D"
         )
     smap = StiffnessMap(*DEFAULT_STIFFNESS) if smap is None else smap
@@ -156,7 +209,7 @@ def seds_skill(seds: SEDS, start=None, smap: StiffnessMap | None = None) -> dict
     reference, _ = seds_reference(seds, smap, start, DT)
     policy = StiffnessPolicy.calibrate(seds, smap, reference)
     doc = _header(
-        "seds",
+        kind,
         seds,
         {
             "position": "m",
@@ -170,14 +223,6 @@ def seds_skill(seds: SEDS, start=None, smap: StiffnessMap | None = None) -> dict
     )
     doc.update(
         dimension=d,
-        objective=str(seds.objective),
-        priors=_floats(seds.priors_),
-        means=_floats(seds.means_),
-        covariances=_floats(seds.covariances_),
-        A=_floats(seds.A_),
-        b=_floats(seds.b_),
-        target=_floats(seds.target_),
-        position_covariances=_floats(seds.position_covariances_),
         stiffness={
             "s_min": float(smap.s_min),
             "s_max": float(smap.s_max),

@@ -43,7 +43,7 @@ from compliant.checks import as_float_array, check_int, check_positive
 from compliant.data import DemoSet, load_npz, read_csv
 from compliant.gains.passivity import impedance_energy_excess, largest_rise
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
+from compliant.models import DMP, GMM, LPVDS, SEDS, STABLE_DS, TPGMM, TPHSMM, QuaternionDMP
 from compliant.models.guards import DemonstrationDirectionWarning, mean_cosine
 from compliant.models.seds import SEDSConvergenceWarning, select_components
 from compliant.results import Claim, ExperimentResult
@@ -54,6 +54,7 @@ KINDS = {
     "TPGMM": TPGMM,
     "TPHSMM": TPHSMM,
     "SEDS": SEDS,
+    "LPVDS": LPVDS,
     "DMP": DMP,
     "QuaternionDMP": QuaternionDMP,
     "DemoSet": DemoSet,
@@ -352,6 +353,81 @@ def fit_seds(
             f"cosine {agreement:.3f}): the model does not imitate these demonstrations"
         )
     for sentence in away:  # in the report (not warned again: SEDS.fit's warning is caught)
+        info.setdefault("warnings", []).append(sentence)
+        lines.append(f"warning: {sentence}")
+    return FitReport(model, info, lines)
+
+
+def fit_lpvds(
+    demos: DemoSet,
+    n_components: int | str = "auto",
+    target=None,
+    reg: float = 1e-6,
+    max_components: int = 15,
+    random_state=0,
+    source: str | os.PathLike = "",
+    velocities: str = "file",
+) -> FitReport:
+    """Fit :class:`~compliant.models.LPVDS` on the positions x and velocities ẋ of ``demos``
+    (K ``"auto"``: the elbow of the BIC curve of a GMM on x, K = 1 … ``max_components``);
+    arguments and report as :func:`fit_seds`.
+
+    Raises
+    ------
+    ValueError
+        As :meth:`LPVDS.fit` (a failed solve or stability check included).
+    """
+    X, lengths = demos.stack(("x",))
+    dX, _ = demos.stack(("dx",))
+    d = demos.n_dims
+    model = LPVDS(
+        n_components=n_components,
+        target=target,
+        reg=reg,
+        max_components=max_components,
+        random_state=random_state,
+    ).fit(X, dX, lengths)
+    k = len(model.priors_)
+    info: dict[str, Any] = {
+        "fields": ["x", "dx"],
+        "dims": [f"x_{i}" for i in range(d)] + [f"dx_{i}" for i in range(d)],
+        "units": "positions [m], velocities [m/s]",
+        "components": (
+            {"selected_by": "user"}
+            if model.bic_ is None
+            else {"selected_by": "BIC elbow of a GMM on x", "bic": model.bic_.tolist()}
+        ),
+    }
+    info.update(demo_info(demos, source))
+    info["velocities"] = str(velocities)
+    info["target_m"] = model.target_.tolist()
+    lines = []
+    if model.bic_ is not None:
+        lines.append(
+            f"K = {k} at the elbow of the BIC curve (candidates 1–{len(model.bic_)}: GMM on x)"
+        )
+    lines.append(
+        f"fitted LPV-DS with K={k} on {len(demos)} demonstrations, {len(X)} samples, d={d}; "
+        f"velocities from the {info['velocities']}; {model.fit_time_:.2f} s"
+    )
+    lines.append(
+        f"target {np.array2string(model.target_, precision=4)} m; stable with respect to "
+        f"V = (x − x*)ᵀP(x − x*), P eigenvalues "
+        f"{np.array2string(np.linalg.eigvalsh(model.P_), precision=3)} (α = {model.p_blend_:g} "
+        f"of the estimated P): max eig(A_kᵀP + P A_k) = "
+        f"{model.lyapunov_eigenvalues_.max():.3g} 1/s, rate {model.stability_rate_:.3g} 1/s"
+    )
+    agreement = mean_cosine(model.predict(X), dX)
+    info["velocity_agreement_cosine"] = agreement
+    lines.append(
+        f"the fitted velocities at the demonstrated positions point as the demonstrated ones "
+        f"with mean cosine {agreement:.3f} (1: the same directions, −1: opposite)"
+    )
+    if agreement < 0:
+        sentence = (
+            f"the fitted velocities point against the demonstrated ones on average (mean "
+            f"cosine {agreement:.3f}): the model does not imitate these demonstrations"
+        )
         info.setdefault("warnings", []).append(sentence)
         lines.append(f"warning: {sentence}")
     return FitReport(model, info, lines)
@@ -681,8 +757,8 @@ def run_seds_on_arm(
     from compliant.policies.stiffness import StiffnessPolicy, acceleration
     from compliant.results import void_claims
 
-    if not isinstance(seds, SEDS) or not hasattr(seds, "A_"):
-        raise ValueError(f"seds: expected a fitted SEDS, got {seds!r}")
+    if not isinstance(seds, STABLE_DS) or not hasattr(seds, "A_"):
+        raise ValueError(f"seds: expected a fitted SEDS or LPVDS, got {seds!r}")
     d = seds.n_features_in_
     if d != 3:
         raise ValueError(
@@ -857,7 +933,8 @@ def run_seds_on_arm(
             f"{m['free']['refused_ticks']} of {n_steps} ticks of the free run."
         )
     summary = (
-        f"A SEDS + stiffness skill (K = {len(seds.priors_)}) on the simulated {robot_name} at "
+        f"A {'LPV-DS' if isinstance(seds, LPVDS) else 'SEDS'} + stiffness skill "
+        f"(K = {len(seds.priors_)}) on the simulated {robot_name} at "
         f"{_rate(dt)} from {np.round(start, 3).tolist()} m ({start_from}) to the target "
         f"{np.round(target, 3).tolist()} m, tool held {held.removeprefix('with the tool ')}; "
         f"K(x) from Σ̂_x at the measured flange position through {smap!r} (σ rescaled along "

@@ -14,7 +14,7 @@ from compliant.cli import MAX_SIMULATE_DURATION, build_parser, main
 from compliant.data import two_frame_transport, write_csv
 from compliant.data.synthetic import point_to_point_3d
 from compliant.models import GMM, TPGMM
-from compliant.skills import fit_dmp, fit_seds
+from compliant.skills import fit_dmp, fit_lpvds, fit_seds
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,6 +30,8 @@ def files(tmp_path_factory):
     write_csv(framed, d / "framed.csv")
     report = fit_seds(demos, n_components=2, max_iter=20)
     report.model.save(d / "seds.npz", info=report.info)
+    lpv = fit_lpvds(demos, n_components=2)
+    lpv.model.save(d / "lpvds.npz", info=lpv.info)
     dmp = fit_dmp(demos)
     dmp.model.save(d / "dmp.npz", info=dmp.info)
     X, lengths = framed.stack(("x",))
@@ -132,6 +134,16 @@ CASES = [
     ("fit gmm {demos.csv} -k 2 -o {out} --seed x", "--seed"),
     ("fit tpgmm {demos.csv} -k 2 -o {out}", "DATA"),
     ("fit seds {demos.csv} -o {out} --target 1,2", "--target"),
+    ("fit lpvds {demos.csv} -o {out} --target 1,2", "--target"),
+    ("fit lpvds {demos.csv} -o {out} --target 5,5,5", "--target", "do not converge to it"),
+    ("fit lpvds {demos.csv} -o {out} --max-components 0", "--max-components"),
+    ("fit lpvds {demos.csv} -k 500 -o {out}", "--components", "at most"),
+    ("fit lpvds {demos.csv} -k x -o {out}", "--components"),
+    ("fit lpvds {demos.csv} -o {out} --reg -1", "--reg"),
+    ("fit lpvds {demos.csv} -o {out} --objective mse", "--objective", "not an option of fit lpvds"),
+    ("fit lpvds {demos.csv} -o {out} --init kmeans", "--init", "not an option of fit lpvds"),
+    ("fit lpvds {demos.csv} -o {out} --max-iter 5", "--max-iter", "not an option of fit lpvds"),
+    ("fit lpvds {two.csv} -o {out}", "DATA", "too few for LPV-DS"),
     ("fit seds {demos.csv} -o {out} --objective x", "--objective"),
     ("fit seds {demos.csv} -o {out} --max-components 0", "--max-components"),
     ("fit seds {demos.csv} -k 500 -o {out}", "--components"),
@@ -166,6 +178,7 @@ CASES = [
     ("plot {seds.npz} -o nowhere/f.png", "--out"),
     ("plot {seds.npz} -o /proc/f.png", "--out"),
     ("plot {seds.npz} -o {out}.png --start 1,2", "--start"),
+    ("plot {lpvds.npz} -o {out}.png --start 1,2", "--start"),
     ("plot {gmm.npz} -o {out}.png --start 1,2,3", "--start"),
     ("plot {gmm.npz} -o {out}.png --no-stiffness", "--no-stiffness"),
     ("plot missing.npz -o {out}.png", "MODEL"),
@@ -183,6 +196,8 @@ CASES = [
     ("simulate {seds.npz} --out {out} --impulse-duration 0.1", "--impulse-duration"),
     ("simulate {seds.npz} --out {out} --stiffness 5,1", "--stiffness"),
     ("simulate {seds.npz} --out {out} --start 1,2", "--start"),
+    ("simulate {lpvds.npz} --out {out} --start 1,2", "--start"),
+    ("simulate {lpvds.npz} --out {out} --partner pace=1.4", "--partner", "not of SEDS"),
     ("simulate {seds.npz} --out {out} --robot nope", "--robot"),
     ("simulate {seds.npz} --out {out} --robot nope.xml", "--robot"),
     ("simulate {seds.npz} --out {out} --robot {arm_dir.xml}", "--robot", "is a folder, not a"),
@@ -219,6 +234,7 @@ CASES = [
     ("bench lasa --out {out} --jobs 0", "--jobs"),
     ("bench lasa --out {out} --k-rule x", "--k-rule"),
     ("bench lasa --out {out} --backend ray", "--backend"),
+    ("bench lasa --out {out} --model sedz", "--model"),
     ("bench nope", "benchmark"),
     # export
     ("export {seds.npz} -o {out}.txt", "--out"),
@@ -226,6 +242,8 @@ CASES = [
     ("export {seds.npz} -o /proc/s.json", "--out"),
     ("export {seds.npz} -o {folder}", "--out"),
     ("export {seds.npz} -o {out}.json --stiffness 1", "--stiffness"),
+    ("export {lpvds.npz} -o {out}.json --stiffness 1", "--stiffness"),
+    ("export {lpvds.npz} -o {out}.json --start 1,2", "--start"),
     ("export {seds.npz} -o {out}.json --stiffness 5,1", "--stiffness"),
     ("export {seds.npz} -o {out}.json --start 1,2", "--start"),
     ("export {seds.npz} -o {out}.json --start-pose 1,2,3", "--start-pose"),

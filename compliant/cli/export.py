@@ -22,12 +22,12 @@ from compliant.cli.arguments import (
 def add_parser(sub) -> None:
     exp = sub.add_parser("export", help="write a skill as JSON for your own 1 kHz controller")
     add_model_argument(
-        exp, "a SEDS, TPGMM (transport), DMP or QuaternionDMP .npz written by compliant"
+        exp, "a SEDS, LPVDS, TPGMM (transport), DMP or QuaternionDMP .npz written by compliant"
     )
     add_output_file(exp, "skill document to write (.json)")
     exp.add_argument(
         "--start",
-        help="seds: start x,y,z [m] of the reference the σ range is calibrated along "
+        help="seds, lpvds: start x,y,z [m] of the reference the σ range is calibrated along "
         "(default: first demonstration's, as simulate)",
     )
     add_stiffness_option(exp)
@@ -61,10 +61,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_kind_options(args: argparse.Namespace, model) -> None:
     """Refuse a SEDS option for another model, a transport option for another model."""
-    from compliant.models import SEDS, TPGMM
+    from compliant.models import STABLE_DS, TPGMM
 
     for options, kind, model_type in (
-        (("start", "stiffness"), "SEDS", SEDS),
+        (("start", "stiffness"), "SEDS or LPV-DS", STABLE_DS),
         (("start_pose", "goal_pose"), "TP-GMM transport", TPGMM),
     ):
         for option in options:
@@ -78,7 +78,7 @@ def _check_kind_options(args: argparse.Namespace, model) -> None:
 def _summary(doc: dict, poses: list) -> list[str]:
     """What was exported: the kind and schema, and the stiffness map or the gain schedule."""
     lines = [f"exported a {doc['kind']} skill (schema {doc['schema']} v{doc['version']})"]
-    if doc["kind"] == "seds":
+    if doc["kind"] in ("seds", "lpvds"):
         st = doc["stiffness"]
         (lo, hi), along = st["sigma_range"], st["calibrated_along"]
         lines.append(

@@ -1,5 +1,6 @@
 """``compliant fit``: a model fitted to a demonstration file and saved (the mixtures in
-:mod:`compliant.cli.fit_mixtures`, SEDS and the DMP through :mod:`compliant.skills`)."""
+:mod:`compliant.cli.fit_mixtures`, LPV-DS in :mod:`compliant.cli.fit_lpvds`, SEDS and the DMP
+through :mod:`compliant.skills`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from compliant.cli.arguments import (
     renamed,
     vector,
 )
+from compliant.cli.fit_lpvds import fit_lpvds
 from compliant.cli.fit_mixtures import fit_mixture, fit_tphsmm
 from compliant.data import FIELD_NAMES, DemoSet
 
@@ -28,11 +30,11 @@ OBJECTIVES = ("likelihood", "mse")
 _FIT_OPTIONS = {
     "fields": ("--fields", ("gmm", "tpgmm", "tphsmm")),
     "objective": ("--objective", ("seds",)),
-    "target": ("--target", ("seds",)),
-    "max_components": ("--max-components", ("seds",)),
+    "target": ("--target", ("seds", "lpvds")),
+    "max_components": ("--max-components", ("seds", "lpvds")),
     "basis": ("--basis", ("dmp",)),
     "demo": ("--demo", ("dmp",)),
-    "reg": ("--reg", ("gmm", "tpgmm", "tphsmm", "seds")),
+    "reg": ("--reg", ("gmm", "tpgmm", "tphsmm", "seds", "lpvds")),
     "init": ("--init", ("gmm", "tpgmm", "seds")),
     "max_iter": ("--max-iter", ("gmm", "tpgmm", "tphsmm", "seds")),
     "dt": ("--dt", ("tphsmm",)),
@@ -54,7 +56,9 @@ _SEDS_OPTIONS = {
 def add_parser(sub) -> None:
     fit = sub.add_parser("fit", help="fit a model to a demonstration file")
     fit.add_argument(
-        "model", choices=["gmm", "tpgmm", "tphsmm", "seds", "dmp"], help="model to fit"
+        "model",
+        choices=["gmm", "tpgmm", "tphsmm", "seds", "lpvds", "dmp"],
+        help="model to fit (lpvds: the LPV-DS of Figueroa & Billard 2018)",
     )
     fit.add_argument(
         "data", metavar="DATA", help="demonstrations: .csv (see README) or .npz (DemoSet.save)"
@@ -64,7 +68,8 @@ def add_parser(sub) -> None:
         "-k",
         help="number K or 'auto' (gmm, tpgmm: required, 'auto' = the BIC minimum over "
         "K = 1..15; tphsmm: required, 'auto' = the TP-GMM's BIC minimum over K = 2..15; seds: "
-        "'auto' = by BIC, the default)",
+        "'auto' = by BIC, the default; lpvds: 'auto' = the BIC elbow of a GMM on x, the "
+        "default)",
     )
     add_output_file(fit, "model file to write (.npz)", never="an input")
     _add_model_options(fit)
@@ -91,10 +96,13 @@ def _add_model_options(fit: argparse.ArgumentParser) -> None:
     )
     fit.add_argument("--objective", choices=OBJECTIVES, help="seds: objective (default likelihood)")
     fit.add_argument(
-        "--target", help="seds: attractor x,y,z [m] (default: mean end of the demonstrations)"
+        "--target",
+        help="seds, lpvds: attractor x,y,z [m] (default: mean end of the demonstrations)",
     )
     fit.add_argument(
-        "--max-components", type=int, help="seds: largest K tried by --components auto (15)"
+        "--max-components",
+        type=int,
+        help="seds, lpvds: largest K tried by --components auto (15)",
     )
     fit.add_argument(
         "--dt",
@@ -118,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
     _check_data_scale(demos)
     if args.model == "seds":
         return _fit_seds(args, demos, components)
+    if args.model == "lpvds":
+        return fit_lpvds(args, demos, components)
     if args.model == "dmp":
         return _fit_dmp(args, demos)
     if args.model == "tphsmm":
@@ -137,7 +147,7 @@ def _check_fit_options(args: argparse.Namespace) -> None:
 
 def _components(text: str | None, model: str) -> int | str:
     if text is None:
-        if model == "seds":
+        if model in ("seds", "lpvds"):
             return "auto"
         raise ValueError(f"--components: required for fit {model} (the number K or 'auto')")
     if text == "auto":

@@ -18,16 +18,19 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 def add_parser(sub) -> None:
     plot = sub.add_parser("plot", help="draw a saved model or demonstration file")
-    add_model_argument(plot, "a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, DMP, DemoSet)")
+    add_model_argument(
+        plot, "a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, LPVDS, DMP, DemoSet)"
+    )
     add_output_file(plot, "figure to write (.png, .pdf, .svg)")
     plot.add_argument(
         "--stiffness",
         action=argparse.BooleanOptionalAction,
         default=True,
-        help="seds: stiffness eigenvalues along the motion (default on)",
+        help="seds, lpvds: stiffness eigenvalues along the motion (default on)",
     )
     plot.add_argument(
-        "--start", help="seds: start of the drawn motion (default: first demonstration's start)"
+        "--start",
+        help="seds, lpvds: start of the drawn motion (default: first demonstration's start)",
     )
     plot.set_defaults(func=run)
 
@@ -56,18 +59,19 @@ def run(args: argparse.Namespace) -> int:
 def _start(args: argparse.Namespace, model):
     """``--start`` of a SEDS motion (None without it), after checking that ``--start`` and
     ``--no-stiffness`` are options of the model's figure."""
-    from compliant.models import SEDS
+    from compliant.models import STABLE_DS
 
     start = None
     if args.start is not None:
-        if not isinstance(model, SEDS):
+        if not isinstance(model, STABLE_DS):
             raise ValueError(
-                f"--start: only a SEDS model has a motion to start, got a {type(model).__name__}"
+                f"--start: only a SEDS or LPVDS model has a motion to start, got a "
+                f"{type(model).__name__}"
             )
         start = vector("--start", args.start, model.n_features_in_)
-    if not args.stiffness and not isinstance(model, SEDS):
+    if not args.stiffness and not isinstance(model, STABLE_DS):
         raise ValueError(
-            f"--no-stiffness: only a SEDS figure has a stiffness panel, got a "
+            f"--no-stiffness: only a SEDS or LPVDS figure has a stiffness panel, got a "
             f"{type(model).__name__}"
         )
     return start

@@ -12,7 +12,7 @@ from compliant.cli.arguments import loaded
 from compliant.data import DemoSet
 
 if TYPE_CHECKING:
-    from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
+    from compliant.models import DMP, GMM, LPVDS, SEDS, TPGMM, TPHSMM, QuaternionDMP
 
 
 def add_parser(sub) -> None:
@@ -22,12 +22,13 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
+    from compliant.models import DMP, GMM, LPVDS, SEDS, TPGMM, TPHSMM, QuaternionDMP
     from compliant.skills import load_model
 
     model = loaded("FILE", load_model, args.path)
     describe = {
         SEDS: describe_seds,
+        LPVDS: describe_lpvds,
         DMP: describe_dmp,
         QuaternionDMP: describe_quaternion_dmp,
         TPGMM: describe_tpgmm,
@@ -105,6 +106,31 @@ def describe_seds(ds: SEDS) -> str:
         lines.append(
             f"  k={k}  prior {ds.priors_[k]:.3f}  position std [{sd.min():.3g}, {sd.max():.3g}]"
             f"  mean x {_array(ds.means_[k, :d])}  Re eig(A_k) [{rates.min():.3g}, "
+            f"{rates.max():.3g}] 1/s"
+        )
+    return "\n".join(lines)
+
+
+def describe_lpvds(ds: LPVDS) -> str:
+    """Summary of an LPV-DS model: its Lyapunov matrix, the stability check, components."""
+    d = ds.n_features_in_
+    info = getattr(ds, "info", None) or {}
+    lines = [f"LPVDS: K={len(ds.priors_)} components, d={d} dimensions", *_info_lines(ds)]
+    if info.get("velocities"):
+        lines.append(f"velocities: from the {info['velocities']}")
+    lines.append(
+        f"target x* {_array(ds.target_, 4)}; globally asymptotically stable with respect to "
+        f"V = (x − x*)ᵀP(x − x*): max eig(A_kᵀP + P A_k) = "
+        f"{ds.lyapunov_eigenvalues_.max():.3g} 1/s, rate {ds.stability_rate_:.3g} 1/s "
+        f"(eps {ds.eps:g}, reg {ds.reg:g})"
+    )
+    lines.append(f"P (trace {d}) eigenvalues {_array(np.linalg.eigvalsh(ds.P_))}")
+    for k in range(len(ds.priors_)):
+        sd = np.sqrt(np.linalg.eigvalsh(ds.covariances_[k]))
+        rates = np.linalg.eigvals(ds.A_[k]).real
+        lines.append(
+            f"  k={k}  prior {ds.priors_[k]:.3f}  position std [{sd.min():.3g}, {sd.max():.3g}]"
+            f"  mean x {_array(ds.means_[k])}  Re eig(A_k) [{rates.min():.3g}, "
             f"{rates.max():.3g}] 1/s"
         )
     return "\n".join(lines)

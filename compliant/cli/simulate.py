@@ -56,12 +56,12 @@ PARTNER_KEYS = {
 
 def add_parser(sub) -> None:
     sim = sub.add_parser("simulate", help="run a learned skill on the simulated arm")
-    add_model_argument(sim, "a SEDS or TPGMM .npz written by compliant fit")
+    add_model_argument(sim, "a SEDS, LPVDS or TPGMM .npz written by compliant fit")
     sim.add_argument(
         "--robot",
         default="lwr4",
-        help="lwr4: the built-in KUKA LWR4+ (default); for seds also wam (the Barrett WAM) or "
-        "ARM.xml, your own MJCF arm (a site named 'flange', a torque motor and limits on every "
+        help="lwr4: the built-in KUKA LWR4+ (default); for seds and lpvds also wam (the Barrett "
+        "WAM) or ARM.xml, your own MJCF arm (a site named 'flange', a torque motor and limits on every "
         "joint, home: the keyframe 'home', else qpos0)",
     )
     sim.add_argument("--out", default="out", help="output folder (default: out)")
@@ -151,8 +151,8 @@ def _simulate_figures(result) -> dict:
 
 def _simulation(args: argparse.Namespace, model):
     """The simulation ``simulate`` runs, as a function of no argument, after checking every
-    option against the model's kind (SEDS or TP-GMM)."""
-    from compliant.models import SEDS, TPGMM, TPHSMM
+    option against the model's kind (SEDS or LPV-DS, or TP-GMM)."""
+    from compliant.models import STABLE_DS, TPGMM, TPHSMM
 
     if isinstance(model, TPHSMM):
         # The HSMM's activation does not follow a partner in closed loop (TransportSkill).
@@ -161,18 +161,20 @@ def _simulation(args: argparse.Namespace, model):
             "in closed loop, so it is not runnable on the simulator; fit tpgmm instead: its "
             "simulate runs the time-driven MI and the skill that follows its partner"
         )
-    if isinstance(model, SEDS):
+    if isinstance(model, STABLE_DS):
         return _seds_job(args, model)
     if isinstance(model, TPGMM):
         return _transport_job(args, model)
     raise ValueError(
-        f"MODEL: simulate runs a SEDS (+ stiffness) or a TP-GMM skill; {args.path!r} holds "
+        f"MODEL: simulate runs a SEDS or LPV-DS (+ stiffness) or a TP-GMM skill; {args.path!r} "
+        "holds "
         f"a {type(model).__name__}"
     )
 
 
 def _seds_job(args: argparse.Namespace, model):
-    """``skills.run_seds_on_arm`` with simulate's SEDS options, checked."""
+    """``skills.run_seds_on_arm`` with simulate's SEDS options, checked (an LPV-DS runs the
+    same skill: the same gate, A_k, target and Eq. 16 covariances)."""
     from compliant import skills
     from compliant.sim.user_arm import TASK_DOF, load_arm
 

@@ -18,7 +18,7 @@ from matplotlib.patches import Ellipse
 
 from compliant.data import DemoSet
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
+from compliant.models import DMP, GMM, LPVDS, SEDS, STABLE_DS, TPGMM, TPHSMM
 from compliant.plots import captioned
 from compliant.results import ExperimentResult
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
@@ -167,6 +167,7 @@ def seds_figure(seds: SEDS, start=None, stiffness: bool = True) -> Figure:
     mean x_2 (the target's without recorded demonstrations); d = 1 draws f(x) against x.
     """
     d = seds.n_features_in_
+    name = "LPV-DS" if isinstance(seds, LPVDS) else "SEDS"
     x0, why = seds_start(seds, start)
     n_steps = int(MOTION_MAX / MOTION_DT)
     motion = seds.simulate(x0[None], dt=MOTION_DT, n_steps=n_steps)[0]
@@ -183,7 +184,7 @@ def seds_figure(seds: SEDS, start=None, stiffness: bool = True) -> Figure:
         ax.plot(x[:, 0], seds.predict(x)[:, 0], "k")
         ax.axhline(0.0, color="0.7", lw=1)
         ax.plot(seds.target_[0], 0.0, "r*", ms=12)
-        ax.set(xlabel="x_0 [m]", ylabel="f(x) [m/s]", title="SEDS velocity field")
+        ax.set(xlabel="x_0 [m]", ylabel="f(x) [m/s]", title=f"{name} velocity field")
     else:
         pts = [motion[:, :2], seds.means_[:, :2], seds.target_[None, :2]]
         pts += [p[:, :2] for p in paths]
@@ -226,7 +227,7 @@ def seds_figure(seds: SEDS, start=None, stiffness: bool = True) -> Figure:
         ax.set(
             xlabel="x_0 [m]",
             ylabel="x_1 [m]",
-            title=f"SEDS, K = {len(seds.priors_)}: streamlines{plane}, Σ_x^k (1σ)",
+            title=f"{name}, K = {len(seds.priors_)}: streamlines{plane}, Σ_x^k (1σ)",
             xlim=(gx.min(), gx.max()),
             ylim=(gy.min(), gy.max()),
         )
@@ -314,17 +315,17 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
 
     Parameters
     ----------
-    model : GMM, TPGMM, TPHSMM, SEDS, DMP or DemoSet
+    model : GMM, TPGMM, TPHSMM, SEDS, LPVDS, DMP or DemoSet
     start : array_like, shape (d,), optional
-        SEDS only: start of the drawn motion [m].
+        SEDS and LPVDS only: start of the drawn motion [m].
     stiffness : bool
-        SEDS only: add the stiffness eigenvalues along the motion.
+        SEDS and LPVDS only: add the stiffness eigenvalues along the motion.
     """
-    if isinstance(model, SEDS):
+    if isinstance(model, STABLE_DS):
         return seds_figure(model, start, stiffness)
     if start is not None:
         raise ValueError(
-            f"start: only a SEDS model has a motion to start, got {type(model).__name__}"
+            f"start: only a SEDS or LPVDS model has a motion to start, got {type(model).__name__}"
         )
     if isinstance(model, TPGMM):
         return tpgmm_figure(model)

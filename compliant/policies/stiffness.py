@@ -33,6 +33,7 @@ import numpy as np
 from compliant.checks import check_positive
 from compliant.data.synthetic import point_to_point_3d
 from compliant.gains.stiffness import StiffnessMap
+from compliant.models import STABLE_DS
 from compliant.models.seds import SEDS, SEDSConvergenceWarning
 
 #: Settings of the Fig. 5 fit, the same as ``compliant.experiments.stiffness`` (K = 2,
@@ -110,7 +111,7 @@ class StiffnessPolicy:
 
     Parameters
     ----------
-    seds : SEDS
+    seds : SEDS or LPVDS
         Fitted, d = 3 [m, m/s].
     smap : StiffnessMap
         Eq. 19–20; its ``sigma_min``, ``sigma_max`` are in rescaled units if
@@ -134,8 +135,8 @@ class StiffnessPolicy:
     """
 
     def __init__(self, seds: SEDS, smap: StiffnessMap, sigma_range=None):
-        if not isinstance(seds, SEDS) or not hasattr(seds, "A_"):
-            raise ValueError(f"seds: expected a fitted SEDS, got {seds!r}")
+        if not isinstance(seds, STABLE_DS) or not hasattr(seds, "A_"):
+            raise ValueError(f"seds: expected a fitted SEDS or LPVDS, got {seds!r}")
         if not isinstance(smap, StiffnessMap):
             raise TypeError(f"smap: expected a StiffnessMap, got {type(smap).__name__}")
         d = seds.n_features_in_
