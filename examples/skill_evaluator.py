@@ -15,6 +15,8 @@ Each class reads one kind of document and evaluates it as compliant does:
 
 * :class:`SedsSkill` — the reference velocity ẋ_d = f(x) of SEDS (Eq. 13–14) and the
   state-dependent stiffness K(x) and damping D(x) (Eq. 16–20, §2.3);
+* :class:`LpvdsSkill` — the same for an LPV-DS (Figueroa & Billard 2018), with its Lyapunov
+  function V(x) = (x − x*)ᵀP(x − x*);
 * :class:`EnergyTank` — the tank ``simulate --tank on`` puts in front of that stiffness
   (Ferraguti, Secchi and Fantuzzi 2013): a change it cannot pay is not applied;
 * :class:`TransportSkill` — the minimal-intervention gains at a tick and the command
@@ -66,6 +68,7 @@ def skill(doc: dict):
     """The evaluator of a document's ``kind``."""
     kinds = {
         "seds": SedsSkill,
+        "lpvds": LpvdsSkill,
         "transport": TransportSkill,
         "dmp": DmpSkill,
         "quaternion_dmp": QuaternionDmpSkill,
@@ -163,6 +166,21 @@ class SedsSkill:
         K = np.einsum("nij,nj,nkj->nik", E, s, E)
         D = np.einsum("nij,nj,nkj->nik", E, 2.0 * np.sqrt(s), E)
         return K, D
+
+
+class LpvdsSkill(SedsSkill):
+    """LPV-DS + state-dependent stiffness (Figueroa & Billard 2018): the same velocity law
+    and map as :class:`SedsSkill` from a GMM over the positions (``means`` (K, d),
+    ``covariances`` (K, d, d)), with its Lyapunov matrix ``P``."""
+
+    def __init__(self, doc: dict):
+        super().__init__(doc)
+        self.lyapunov_matrix = np.array(doc["P"])
+
+    def lyapunov(self, X) -> np.ndarray:
+        """V(x) = (x − x*)ᵀ P (x − x*), (N,) [m²]; it decreases along every motion."""
+        U = np.atleast_2d(np.asarray(X, dtype=float)) - self.target
+        return np.einsum("ni,ij,nj->n", U, self.lyapunov_matrix, U)
 
 
 def _log_sinh(a):

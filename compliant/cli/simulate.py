@@ -61,8 +61,8 @@ def add_parser(sub) -> None:
         "--robot",
         default="lwr4",
         help="lwr4: the built-in KUKA LWR4+ (default); for seds and lpvds also wam (the Barrett "
-        "WAM) or ARM.xml, your own MJCF arm (a site named 'flange', a torque motor and limits on every "
-        "joint, home: the keyframe 'home', else qpos0)",
+        "WAM) or ARM.xml, your own MJCF arm (a site named 'flange', a torque motor and limits "
+        "on every joint, home: the keyframe 'home', else qpos0)",
     )
     sim.add_argument("--out", default="out", help="output folder (default: out)")
     sim.add_argument("--quick", action="store_true", help="shorter run")
