@@ -6,7 +6,12 @@ Prints, per shape, K, the time of the BIC selection and of the fit, and the medi
 next to the goal of 2 s; the reference measured in the same run is one evaluation of the SEDS
 objective and its gradient (the unit of work of the optimiser).
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_lasa.py [--k-rule elbow|minimum] [SHAPE ...]
+With ``--lpvds`` it also times the LPV-DS fit (:class:`compliant.models.LPVDS` with the
+benchmark's settings, K at the BIC elbow of its position GMM: selection, the convex program
+for P and the three SDPs included) on the same shapes, its median next to its goal of 5 s and
+as a ratio to SEDS's median in the same run (the machine's load moves both).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_lasa.py [--k-rule RULE] [--lpvds] [SHAPE ...]
 
 (``compliant bench lasa`` runs its workers with one BLAS thread each; small products are
 slower with more.)
@@ -23,11 +28,12 @@ import numpy as np
 
 from compliant.data.lasa import SINGLE_PATTERN_SHAPES
 from compliant.experiments.lasa import MAX_COMPONENTS, SEDS_SETTINGS, shape_split
+from compliant.models import LPVDS
 from compliant.models.seds import SEDS, SEDSConvergenceWarning, _Problem, select_components
 
 
-def main(shapes, k_rule: str = "elbow") -> None:
-    rows = []
+def main(shapes, k_rule: str = "elbow", lpvds: bool = False) -> None:
+    rows, lpv_times = [], []
     for shape in shapes:
         train, _ = shape_split(shape)
         X = np.vstack([x for x, _ in train])
@@ -53,17 +59,33 @@ def main(shapes, k_rule: str = "elbow") -> None:
             f"at {unit * 1e3:.2f} ms)",
             flush=True,
         )
+        if lpvds:
+            t0 = time.perf_counter()
+            lpv = LPVDS(max_components=MAX_COMPONENTS, k_rule=k_rule).fit(X, V, lengths)
+            lpv_times.append(time.perf_counter() - t0)
+            print(
+                f"{'':18s} LPV-DS K={len(lpv.priors_):2d} fit {lpv_times[-1]:5.2f} s "
+                f"(selection included; P blend α = {lpv.p_blend_:g})",
+                flush=True,
+            )
     total = np.array([r[2] + r[3] for r in rows])
     print(
         f"K by the {k_rule} rule: mean {np.mean([r[1] for r in rows]):.2f}; median fit time "
         f"(selection + fit) {np.median(total):.2f} s per shape; goal ≤ 2 s "
         f"(ratio {np.median(total) / 2.0:.2f})"
     )
+    if lpvds:
+        med = float(np.median(lpv_times))
+        print(
+            f"LPV-DS: median fit time {med:.2f} s per shape; goal ≤ 5 s (ratio {med / 5.0:.2f}); "
+            f"{med / np.median(total):.2f}× SEDS's median (selection + fit) in this run"
+        )
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("shapes", nargs="*", help="LASA shapes (default: the 26 single ones)")
     parser.add_argument("--k-rule", choices=["elbow", "minimum"], default="elbow")
+    parser.add_argument("--lpvds", action="store_true", help="time the LPV-DS fit too")
     args = parser.parse_args()
-    main(args.shapes or list(SINGLE_PATTERN_SHAPES), args.k_rule)
+    main(args.shapes or list(SINGLE_PATTERN_SHAPES), args.k_rule, args.lpvds)
