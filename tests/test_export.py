@@ -338,8 +338,8 @@ def test_models_without_a_per_tick_skill_are_refused_naming_model(rng):
         (not_transport, "MODEL: the arm runs a TP-GMM learned on the transport layout"),
         (
             demos,
-            "MODEL: export writes a SEDS, TP-GMM transport, DMP or QuaternionDMP skill; got a "
-            "DemoSet",
+            "MODEL: export writes a SEDS, LPV-DS, TP-GMM transport, DMP or QuaternionDMP skill; "
+            "got a DemoSet",
         ),
     ]:
         with pytest.raises(ValueError, match=re.escape(message)):
@@ -371,7 +371,7 @@ def test_cli_export_writes_a_skill_the_evaluator_reads_and_keeps_an_existing_fil
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--stiffness", "10,20"], "--stiffness: an option of a SEDS skill"),
+        (["--stiffness", "10,20"], "--stiffness: an option of a SEDS or LPV-DS skill"),
         (["--start-pose", "0,0,0"], "--start-pose: an option of a TP-GMM"),
     ],
 )
