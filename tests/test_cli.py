@@ -225,3 +225,31 @@ def test_reproduce_tank_option_reaches_the_experiments(monkeypatch, tmp_path, ar
     )
     assert main(["reproduce", "all", "--out", str(tmp_path / "out"), *argv]) == 0
     assert seen == dict.fromkeys(reproduce.EXPERIMENTS, expected)
+
+
+def test_reproduce_model_option_reaches_the_stiffness_experiment_only(monkeypatch, tmp_path):
+    from compliant.cli import reproduce
+    from compliant.results import Claim, ExperimentResult
+
+    seen = {}
+
+    def make(name):
+        def run(quick, seed, map_fn, tank, **extra):
+            seen[name] = extra
+            return ExperimentResult(name, {}, claims=[Claim("c", "m", True)], summary="s")
+
+        return run, lambda result: {}
+
+    monkeypatch.setattr(
+        reproduce, "_experiments", lambda: {n: make(n) for n in reproduce.EXPERIMENTS}
+    )
+    assert main(["reproduce", "all", "--out", str(tmp_path / "out"), "--model", "lpvds"]) == 0
+    assert seen == {"transport": {}, "stiffness": {"model": "lpvds"}, "nullspace": {}}
+    # The real stiffness entry takes the model on to run_stiffness.
+    monkeypatch.undo()
+    from compliant.experiments import stiffness
+
+    got = {}
+    monkeypatch.setattr(stiffness, "run_stiffness", lambda **kw: got.update(kw))
+    reproduce._experiments()["stiffness"][0](True, 0, map, False, model="lpvds")
+    assert got == {"quick": True, "random_state": 0, "tank": False, "model": "lpvds"}

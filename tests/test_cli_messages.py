@@ -223,6 +223,8 @@ CASES = [
     ("reproduce transport --out {out} --backend nope", "--backend"),
     ("reproduce transport --out {out} --address auto", "--address"),
     ("reproduce transport --out {out} --tank yes", "--tank"),
+    ("reproduce stiffness --out {out} --model sedz", "--model"),
+    ("reproduce transport --out {out} --model lpvds", "--model", "only the stiffness experiment"),
     ("reproduce nope --out {out}", "experiment"),
     ("reproduce transport --out /proc/o", "--out"),
     ("reproduce transport --out {demos.csv}", "--out"),

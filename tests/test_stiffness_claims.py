@@ -64,3 +64,14 @@ def test_stability_is_a_check_that_fails_for_an_unstable_system():
     assert learning_check(good, good).holds
     assert not learning_check({**good, "max_eig_sym_A": 0.01}, good).holds
     assert not learning_check(good, {**good, "target_error_m": 0.01}).holds
+
+
+def test_lpvds_meets_the_fig4_and_fig5_claims_and_its_lmi_is_the_check():
+    # The stiffness of Eq. 16–20 from LPV-DS's position GMM: the same findings as SEDS's.
+    m4, _ = _fig4(True, 0, model="lpvds")
+    m5, _ = _fig5(True, 0, model="lpvds")
+    assert fig4_claim(m4).holds and fig5_claim(m5).holds
+    assert "max_eig_sym_A" not in m4 and m4["max_eig_lyapunov"] < 0
+    check = learning_check(m4, m5)
+    assert check.holds and "A_kᵀP + P A_k" in check.text
+    assert not learning_check({**m4, "max_eig_lyapunov": 0.01}, m5).holds

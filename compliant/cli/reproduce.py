@@ -50,6 +50,13 @@ def add_parser(sub) -> None:
         "setting and reports passivity and the tank's cost",
     )
     rep.add_argument(
+        "--model",
+        choices=("seds", "lpvds"),
+        default="seds",
+        help="stiffness: the stable dynamical system learned, SEDS (default, the report's) or "
+        "the LPV-DS of Figueroa & Billard 2018",
+    )
+    rep.add_argument(
         "--video",
         action="store_true",
         help="GIFs of the arm rendered offscreen (needs EGL or OSMesa)",
@@ -88,8 +95,8 @@ def _experiments() -> dict:
             transport_plots.figures,
         ),
         "stiffness": (
-            lambda quick, seed, map_fn, tank: run_stiffness(
-                quick=quick, random_state=seed, tank=tank
+            lambda quick, seed, map_fn, tank, model="seds": run_stiffness(
+                quick=quick, random_state=seed, tank=tank, model=model
             ),
             stiffness_plots.figures,
         ),
@@ -112,6 +119,11 @@ def run(args: argparse.Namespace) -> int:
 
     # Every argument is checked before the first experiment starts.
     check_seed(args.seed)
+    if args.model != "seds" and args.experiment in ("transport", "nullspace"):
+        raise ValueError(
+            f"--model: only the stiffness experiment learns a stable dynamical system; "
+            f"{args.experiment} has none to choose"
+        )
     map_fn = map_function(args)
     experiments = _experiments()
     names = list(experiments) if args.experiment == "all" else [args.experiment]
@@ -124,7 +136,10 @@ def run(args: argparse.Namespace) -> int:
         for name in names:
             run_experiment, figures = experiments[name]
             start = time.perf_counter()
-            result = run_experiment(args.quick, args.seed, map_fn, args.tank == "on")
+            # Only a non-default model is passed: the experiments' interface stays
+            # (quick, seed, map_fn, tank) for the others.
+            extra = {"model": args.model} if name == "stiffness" and args.model != "seds" else {}
+            result = run_experiment(args.quick, args.seed, map_fn, args.tank == "on", **extra)
             folder = write_result(result, stage, figures(result), run=record)
             if args.video:
                 _videos(result, folder, Path(args.out) / name)

@@ -24,6 +24,11 @@ where the three paths coincide exactly, collapse onto lines that stretch along t
 the ends come out as compliant as the middle. Fig. 5 uses the default ``reg`` (1e-6 m²); with
 1e-4 m² its goal component stretches along the path instead. Both sensitivities are
 properties of the likelihood optimum of Eq. 15 on so few demonstrations, reported as found.
+
+``model="lpvds"`` runs the same figures, claims and arm half on the LPV-DS of Figueroa &
+Billard 2018 (:class:`~compliant.models.LPVDS`, the same K and variance floors): its position
+GMM gives the Σ_x^k of Eq. 16, and its stability is that of V = (x − x*)ᵀP(x − x*), checked by
+the eigenvalues of A_kᵀP + P A_k (``max_eig_lyapunov``).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import spearmanr
 
+from compliant.checks import check_choice
 from compliant.data.synthetic import (
     POINT_TO_POINT_START,
     constrained_ends_2d,
@@ -43,6 +49,7 @@ from compliant.experiments.arm_stiffness import (
     tank_claim,
 )
 from compliant.gains.stiffness import StiffnessMap
+from compliant.models.lpvds import LPVDS
 from compliant.models.seds import SEDS
 from compliant.policies.stiffness import arm_stiffness_map, fit_seds
 from compliant.results import Claim, ExperimentResult
@@ -54,6 +61,27 @@ DT = 0.01  # s
 FIG3_K0 = (50.0, 100.0, 200.0, 400.0, 1000.0)
 FIG4_MIN_RATIO = 2.0
 FIG5_MIN_CORRELATION = 0.8
+#: The stable dynamical systems the experiment learns (``model=``).
+MODELS = ("seds", "lpvds")
+
+
+def _fit(model: str, demos, k: int, max_iter: int, random_state, reg: float):
+    """SEDS (likelihood objective, :func:`~compliant.policies.stiffness.fit_seds`) or LPV-DS
+    with K components and the variance floor ``reg`` [m²]."""
+    if model == "seds":
+        return fit_seds(demos, k, max_iter, random_state, reg)
+    X, lengths = demos.stack(["x"])
+    dX, _ = demos.stack(["dx"])
+    return LPVDS(n_components=k, reg=reg, random_state=random_state).fit(X, dX, lengths)
+
+
+def _stability(ds) -> dict:
+    """The largest eigenvalue of A_k + A_kᵀ (SEDS) or of A_kᵀP + P A_k (LPV-DS) [1/s], and
+    SEDS's optimiser iterations."""
+    if isinstance(ds, LPVDS):
+        return {"max_eig_lyapunov": float(ds.lyapunov_eigenvalues_.max())}
+    eig_sym = np.linalg.eigvalsh(ds.A_ + np.swapaxes(ds.A_, 1, 2)).max()
+    return {"max_eig_sym_A": float(eig_sym), "n_iter": ds.n_iter_}
 
 
 def _reproduce(ds: SEDS, x0, n_steps: int) -> np.ndarray:
@@ -73,11 +101,11 @@ def _fig3() -> dict:
     return {"sigma": sigma, "curves": curves, "printed": printed, "s_min": 50.0, "s_max": 300.0}
 
 
-def _fig4(quick: bool, random_state, demos=None) -> tuple[dict, dict]:
+def _fig4(quick: bool, random_state, demos=None, model: str = "seds") -> tuple[dict, dict]:
     """Fig. 4 on ``demos`` (default :func:`constrained_ends_2d`): fit, reproduce from the
     mean start, stiffness along the reproduction, ends / middle ratio."""
     demos = constrained_ends_2d(random_state=random_state) if demos is None else demos
-    ds = fit_seds(demos, 3, 200 if quick else 500, random_state, REG_FIG4)
+    ds = _fit(model, demos, 3, 200 if quick else 500, random_state, REG_FIG4)
     x0 = np.mean([d.x[0] for d in demos], axis=0)
     traj = _reproduce(ds, x0, 2000)
     cov = ds.position_covariance(traj)
@@ -90,14 +118,12 @@ def _fig4(quick: bool, random_state, demos=None) -> tuple[dict, dict]:
         s_low = np.linalg.eigvalsh(K)[:, 0]
         ratios[centre] = float(min(s_low[0], s_low[-1]) / s_low[mid])
         stiff[centre] = K
-    eig_sym = np.linalg.eigvalsh(ds.A_ + np.swapaxes(ds.A_, 1, 2)).max()
     metrics = {
         "stiffness_ends_over_middle": ratios["report"],
         "stiffness_ends_over_middle_midpoint_centre": ratios["midpoint"],
         "component_sigma_max": np.sqrt(np.linalg.eigvalsh(ds.position_covariances_)[:, -1]),
         "target_error_m": float(np.linalg.norm(traj[-1] - ds.target_)),
-        "max_eig_sym_A": float(eig_sym),
-        "n_iter": ds.n_iter_,
+        **_stability(ds),
     }
     data = {
         "demos": [d.x for d in demos],
@@ -110,25 +136,25 @@ def _fig4(quick: bool, random_state, demos=None) -> tuple[dict, dict]:
     return metrics, data
 
 
-def _fig5(quick: bool, random_state, demos=None, start=POINT_TO_POINT_START) -> tuple[dict, dict]:
+def _fig5(
+    quick: bool, random_state, demos=None, start=POINT_TO_POINT_START, model: str = "seds"
+) -> tuple[dict, dict]:
     """Fig. 5 on ``demos`` (default :func:`point_to_point_3d`): fit, reproduce from
     ``start``, normalised stiffness along the motion, ρ(time, smallest eigenvalue)."""
     demos = point_to_point_3d(random_state=random_state) if demos is None else demos
-    ds = fit_seds(demos, 2, 200 if quick else 500, random_state, REG_FIG5)
+    ds = _fit(model, demos, 2, 200 if quick else 500, random_state, REG_FIG5)
     traj = _reproduce(ds, start, 3000)
     t = DT * np.arange(len(traj))
     cov = ds.position_covariance(traj)
     smap = StiffnessMap(0.0, 1.0, 1.0, 4.0)
     _, sigma, s = smap.decompose(cov, rescale=True)
     rho = float(spearmanr(t, s.min(axis=1)).statistic)
-    eig_sym = np.linalg.eigvalsh(ds.A_ + np.swapaxes(ds.A_, 1, 2)).max()
     metrics = {
         "stiffness_time_correlation": rho,
         "covariance_eigenvalues_start": sigma[0] ** 2,
         "covariance_eigenvalues_end": sigma[-1] ** 2,
         "target_error_m": float(np.linalg.norm(traj[-1] - ds.target_)),
-        "max_eig_sym_A": float(eig_sym),
-        "n_iter": ds.n_iter_,
+        **_stability(ds),
         "duration_s": float(t[-1]),
     }
     data = {
@@ -170,23 +196,26 @@ def fig5_claim(m5: dict) -> Claim:
 
 
 def learning_check(m4: dict, m5: dict) -> Claim:
-    """A check, not a finding: SEDS is stable by construction (A_k + A_kᵀ ≺ 0, Eq. 15), so
-    its reproductions converge to the target; this confirms the code keeps that promise."""
+    """A check, not a finding: SEDS is stable by construction (A_k + A_kᵀ ≺ 0, Eq. 15), and
+    LPV-DS by its checked LMIs (A_kᵀP + P A_k ≺ 0), so their reproductions converge to the
+    target; this confirms the code keeps that promise."""
+    key, text = (
+        ("max_eig_sym_A", "A_k + A_kᵀ")
+        if "max_eig_sym_A" in m4
+        else ("max_eig_lyapunov", "A_kᵀP + P A_k")
+    )
+    top = max(m4[key], m5[key])
     return Claim(
-        "Fig. 4–5: the learned systems are stable (max eig(A_k + A_kᵀ) < 0) and their "
+        f"Fig. 4–5: the learned systems are stable (max eig({text}) < 0) and their "
         "reproductions end within 1 mm of the target",
-        f"max eig(A+Aᵀ) {max(m4['max_eig_sym_A'], m5['max_eig_sym_A']):.3g} 1/s; target "
+        f"max eig({text}) {top:.3g} 1/s; target "
         f"errors {m4['target_error_m']:.1e} m, {m5['target_error_m']:.1e} m",
-        bool(
-            max(m4["max_eig_sym_A"], m5["max_eig_sym_A"]) < 0
-            and m4["target_error_m"] < 1e-3
-            and m5["target_error_m"] < 1e-3
-        ),
+        bool(top < 0 and m4["target_error_m"] < 1e-3 and m5["target_error_m"] < 1e-3),
     )
 
 
 def run_stiffness(
-    quick: bool = False, random_state: int = 0, tank: bool = False
+    quick: bool = False, random_state: int = 0, tank: bool = False, model: str = "seds"
 ) -> ExperimentResult:
     """The learning half of report §2.4: Fig. 3, 4 and 5 analogues (module docstring).
 
@@ -199,6 +228,8 @@ def run_stiffness(
     tank : bool
         The arm's variable stiffness pays every change from an energy tank in the runs the
         claims are judged on (:func:`run_stiffness_on_arm`); the other setting is run too.
+    model : {"seds", "lpvds"}
+        The stable dynamical system learned (module docstring).
 
     Returns
     -------
@@ -206,20 +237,27 @@ def run_stiffness(
         ``name="stiffness"``; metrics ``fig4.stiffness_ends_over_middle``,
         ``fig5.stiffness_time_correlation`` and more; data for ``compliant.plots.stiffness``.
     """
-    m4, d4 = _fig4(quick, random_state)
-    m5, d5 = _fig5(quick, random_state)
+    model = check_choice("model", model, MODELS)
+    m4, d4 = _fig4(quick, random_state, model=model)
+    m5, d5 = _fig5(quick, random_state, model=model)
     metrics = {"fig4": m4, "fig5": m5, "fig3": {"k0": list(FIG3_K0)}, "quick": bool(quick)}
+    metrics["model"] = model
     claims = [fig4_claim(m4), fig5_claim(m5)]
     checks = [learning_check(m4, m5)]
+    learned = (
+        "SEDS (likelihood objective, Eq. 15)"
+        if model == "seds"
+        else "LPV-DS (Figueroa & Billard 2018: position GMM, P by a convex program, A_k by an SDP)"
+    )
     summary = (
-        "SEDS (likelihood objective, Eq. 15) learned from synthetic demonstrations; Σ̂_x of "
+        f"{learned} learned from synthetic demonstrations; Σ̂_x of "
         "Eq. 16 along the reproduced motion mapped to stiffness by Eq. 17–20 (report's tanh "
         "centre (σ_max − σ_min)/2; the midpoint is reported too) with σ rescaled into [1, 4] "
         "along the motion. Fig. 4: three planar paths constrained at both ends, K = 3 — the "
         "robot is stiff at the ends and compliant in the middle. Fig. 5: a 3-D point-to-point "
         "motion, variable at the start and converging at the goal, K = 2 — the stiffness "
         "eigenvalues grow along the motion. Fig. 3: s(σ) for several k0."
-        + (" Quick run: 200 optimiser iterations." if quick else "")
+        + (" Quick run: 200 optimiser iterations." if quick and model == "seds" else "")
     )
     data = {"fig3": _fig3(), "fig4": d4, "fig5": d5}
     # The arm half (report §2.3–2.4, Fig. 6–7): the Fig. 5 model drives the simulated LWR4+.
