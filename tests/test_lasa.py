@@ -216,6 +216,8 @@ def test_both_models_run_on_the_same_shape_and_compare(tmp_path, monkeypatch):
     assert all(c.holds for c in result.checks)
     figs = figures(result)
     assert set(figs) == {"shapes_seds", "shapes_lpvds", "metrics", "retreat_gain"}
+    for key, name in (("shapes_seds", "SEDS"), ("shapes_lpvds", "LPV-DS")):
+        assert any(t.get_text().startswith(f"{name} on LASA") for t in figs[key].texts)
     assert {k: figure_problems(f) for k, f in figs.items()} == {k: [] for k in figs}
     folder = write_result(result, tmp_path, figs)
     assert (folder / "retreat_gain.png").stat().st_size > 0

@@ -27,7 +27,7 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40, model: str | None = 
         model = result.metrics.get("protocol", {}).get("model", "seds")
     else:
         shapes = result.data["models"][model]["shapes"]
-    name = _NAMES[model]
+    label = _NAMES[model]
     n = len(shapes)
     cols = min(n, 6)
     rows = math.ceil(n / cols)
@@ -66,7 +66,7 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40, model: str | None = 
         ax.set_xlabel("x [mm]", fontsize=7, labelpad=1)
         ax.set_ylabel("y [mm]", fontsize=7, labelpad=1)
         ax.set_title(f"{name} (K={ds.A_.shape[0]})", fontsize=9)
-    fig.suptitle(f"{name} on LASA: train (black), test (blue), reproductions (red)")
+    fig.suptitle(f"{label} on LASA: train (black), test (blue), reproductions (red)")
     fig.tight_layout()
     handles = [
         Line2D([], [], color="k", lw=1, label="training demonstrations"),
@@ -78,7 +78,7 @@ def shapes_grid(result: ExperimentResult, n_grid: int = 40, model: str | None = 
     fig.subplots_adjust(bottom=max(0.06, 0.25 / rows))
     return captioned(
         fig,
-        f"Each of the {n} LASA shapes learnt by {name} (K components in its title): streamlines "
+        f"Each of the {n} LASA shapes learnt by {label} (K components in its title): streamlines "
         "of the learnt system, the training (black) and test (blue) demonstrations and the "
         "reproductions from their 20th points (red); positions in mm, target starred.",
     )
