@@ -23,6 +23,7 @@ _HOMES = {
     "DMP": "compliant.models",
     "GMM": "compliant.models",
     "GMR": "compliant.models",
+    "LPVDS": "compliant.models",
     "QuaternionDMP": "compliant.models",
     "SEDS": "compliant.models",
     "TPGMM": "compliant.models",
