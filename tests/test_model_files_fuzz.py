@@ -1,4 +1,5 @@
-"""Every saved kind (GMM, TP-GMM, TP-HSMM, SEDS, DMP, DemoSet) survives damaged and hostile files.
+"""Every saved kind (GMM, TP-GMM, TP-HSMM, SEDS, LPV-DS, DMP, DemoSet) survives damaged and
+hostile files.
 
 Two fuzzers, both with hypothesis: byte mutations plus truncation of a valid file (mostly caught
 by the zip layer's CRCs and headers), and structural mutations that rewrite a *valid* archive
@@ -19,16 +20,17 @@ from hypothesis import strategies as st
 from compliant.cli import main
 from compliant.data import DemoSet, load_npz, save_npz, two_frame_transport
 from compliant.data.synthetic import point_to_point_3d
-from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
+from compliant.models import DMP, GMM, LPVDS, SEDS, TPGMM, TPHSMM
 from compliant.models.seds import SEDSConvergenceWarning
 from compliant.skills import load_model
 
-KINDS = ("GMM", "TPGMM", "TPHSMM", "SEDS", "DMP", "DemoSet")
+KINDS = ("GMM", "TPGMM", "TPHSMM", "SEDS", "LPVDS", "DMP", "DemoSet")
 CLASSES = {
     "GMM": GMM,
     "TPGMM": TPGMM,
     "TPHSMM": TPHSMM,
     "SEDS": SEDS,
+    "LPVDS": LPVDS,
     "DMP": DMP,
     "DemoSet": DemoSet,
 }
@@ -78,6 +80,7 @@ def valid_files(tmp_path_factory):
         "TPGMM": TPGMM(n_components=2, random_state=0).fit(X, A, b, lengths),
         "TPHSMM": TPHSMM(n_components=2, random_state=0).fit(Xh, Ah, bh, lengths),
         "SEDS": seds,
+        "LPVDS": LPVDS(n_components=2).fit(Xr, dXr, lr),
         "DMP": DMP(n_dims=3, n_basis=8).imitate(reach[0].t, reach[0].x),
         "DemoSet": transport,
     }
@@ -119,6 +122,10 @@ def check_valid(kind: str, obj) -> None:
             d = obj.n_features_in_
             assert np.all(np.isfinite(obj.predict(obj.means_[:, :d])))
             assert np.all(np.isfinite(obj.position_covariance(obj.means_[:, :d])))
+        elif kind == "LPVDS":
+            assert np.all(obj.lyapunov_eigenvalues_ < 0)
+            assert np.all(np.isfinite(obj.predict(obj.means_)))
+            assert np.all(np.isfinite(obj.position_covariance(obj.means_)))
         elif kind == "DMP":
             # A fixed short horizon: a mutated duration must not make the check itself huge.
             _, Y, _, _ = obj.rollout(dt=0.05, duration=1.0, horizon=1.0)
