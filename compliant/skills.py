@@ -377,14 +377,7 @@ def fit_dmp(
         Recorded in the info.
     """
     n_basis = check_int("n_basis", n_basis)
-    if isinstance(demo, bool) or not isinstance(demo, int | np.integer):
-        raise ValueError(f"demo: expected an integer index, got {demo!r}")
-    if not 0 <= demo < len(demos):
-        raise ValueError(
-            f"demo: index {demo} is out of range for {len(demos)} demonstrations; expected "
-            f"0 … {len(demos) - 1} (a negative index is not counted from the end)"
-        )
-    index = int(demo)
+    index = _demo_index(demo, len(demos))
     one = demos[index]
     model = DMP(n_dims=one.n_dims, n_basis=n_basis).imitate(one.t, one.x)
     info: dict[str, Any] = {
@@ -404,6 +397,91 @@ def fit_dmp(
         f"{len(demos)} ({one.n_steps} samples, d={one.n_dims}, duration "
         f"{model.duration_:.3g} s); the other demonstrations are not used",
         f"reproduction RMSE per dimension {np.array2string(model.rmse_, precision=3)} m",
+    ]
+    return FitReport(model, info, lines)
+
+
+def _demo_index(demo, n_demos: int) -> int:
+    """``demo`` as an index 0 … n_demos − 1 (a negative one refused: ``--demo -1`` silently
+    taking the last demonstration hid typing errors)."""
+    if isinstance(demo, bool) or not isinstance(demo, int | np.integer):
+        raise ValueError(f"demo: expected an integer index, got {demo!r}")
+    if not 0 <= demo < n_demos:
+        raise ValueError(
+            f"demo: index {demo} is out of range for {n_demos} demonstrations; expected "
+            f"0 … {n_demos - 1} (a negative index is not counted from the end)"
+        )
+    return int(demo)
+
+
+def fit_quaternion_dmp(
+    demos: DemoSet, n_basis: int = 20, demo: int = 0, source: str | os.PathLike = ""
+) -> FitReport:
+    """Fit one :class:`~compliant.models.QuaternionDMP` (Koutras–Doulgeri, the default
+    formulation) to the orientations of demonstration ``demo``.
+
+    Like :func:`fit_dmp` it imitates one demonstration (the first by default); the other
+    demonstrations are not used. The quaternions are the data layer's, their signs already made
+    continuous (:class:`~compliant.data.Demonstration`); the angular velocities are the
+    demonstration's ``omega`` (given in the file or differenced from the quaternions).
+
+    Parameters
+    ----------
+    demos : DemoSet
+        With orientation (``quat``).
+    n_basis : int
+        Basis functions per axis.
+    demo : int
+        Index of the demonstration to imitate, 0 … n_demos − 1.
+    source : path-like
+        Recorded in the info.
+
+    Returns
+    -------
+    FitReport
+        The DMP, its info (layout ``quat``, the demonstration's times and quaternions resampled
+        for figures, the reproduction's RMS angle [deg]) and printable lines.
+
+    Raises
+    ------
+    ValueError
+        ``demos``: no orientation, or the demonstration turns 2π or more from its goal;
+        ``demo``, ``n_basis`` as :func:`fit_dmp`.
+    """
+    n_basis = check_int("n_basis", n_basis)
+    if not demos.has_quat:
+        raise ValueError("demos: the demonstrations have no orientation (quat) to imitate")
+    index = _demo_index(demo, len(demos))
+    one = demos[index]
+    try:
+        model = QuaternionDMP(n_basis=n_basis).imitate(one.t, one.quat, omega=one.omega)
+    except ValueError as exc:
+        if not str(exc).startswith(("Q:", "omega:")):
+            raise
+        _, _, what = str(exc).partition(": ")
+        raise ValueError(f"demos: demonstration {index}'s orientation: {what}") from exc
+    turn = float(np.degrees(np.linalg.norm(model.e0_)))
+    rmse = float(np.degrees(model.rmse_))
+    info: dict[str, Any] = {
+        "fields": ["quat"],
+        "dims": ["quat_w", "quat_x", "quat_y", "quat_z"],
+        "units": "orientations: unit quaternions [w, x, y, z] in the base frame; time [s]",
+        "source": str(source),
+        "n_demos": len(demos),
+        "demo": index,
+        "n_samples": one.n_steps,
+        "demo_t": _resample(one.t[:, None] - one.t[0], INFO_MAX_POINTS)[:, 0].tolist(),
+        "demo_quat": _resample(one.quat, INFO_MAX_POINTS).tolist(),
+        "rmse_deg": rmse,
+        "quat_sign_changes": one.quat_sign_changes,
+    }
+    lines = [
+        f"fitted QuaternionDMP ({model.formulation}) with {n_basis} basis functions per axis "
+        f"to demonstration {index} of {len(demos)} ({one.n_steps} samples, duration "
+        f"{model.duration_:.3g} s, a turn of {turn:.1f}° from start to goal); the other "
+        "demonstrations are not used",
+        f"reproduction RMS angle {rmse:.3g}° (rollout from the demonstration's start, goal and "
+        "angular velocity)",
     ]
     return FitReport(model, info, lines)
 

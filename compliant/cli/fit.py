@@ -26,7 +26,7 @@ OBJECTIVES = ("likelihood", "mse")
 
 #: Options of ``fit`` that only some models take, and which.
 _FIT_OPTIONS = {
-    "fields": ("--fields", ("gmm", "tpgmm", "tphsmm")),
+    "fields": ("--fields", ("gmm", "tpgmm", "tphsmm", "dmp")),
     "objective": ("--objective", ("seds",)),
     "target": ("--target", ("seds",)),
     "max_components": ("--max-components", ("seds",)),
@@ -78,7 +78,8 @@ def _add_model_options(fit: argparse.ArgumentParser) -> None:
         "--fields",
         help=f"gmm, tpgmm: comma-separated layout, subset of {','.join(FIELD_NAMES)} "
         "(default: t,x,dx and f when the data has force; torque, quat and omega only when "
-        "named); tphsmm: subset of x,dx,f,torque,quat,omega (default x,dx,f, no t)",
+        "named; with quat the fit is on R^d × S³); tphsmm: subset of x,dx,f,torque,quat,omega "
+        "(default x,dx,f, no t); dmp: x (positions, the default) or quat (a QuaternionDMP)",
     )
     fit.add_argument(
         "--reg",
@@ -148,12 +149,22 @@ def _components(text: str | None, model: str) -> int | str:
         raise ValueError(f"--components: expected an integer or 'auto', got {text!r}") from None
 
 
+#: What a column's values are measured in, for the error on values too large to fit.
+_UNITS_HINT = {
+    "x": "positions in m, velocities in m/s, forces in N",
+    "torque": "torques in N m",
+    "omega": "angular velocities in rad/s",
+}
+
+
 def _check_data_scale(demos: DemoSet) -> None:
     """Refuse, naming the column, values whose squares overflow every fit (the models check
     it too, in their own argument names)."""
     from compliant.models.guards import MAX_MAGNITUDE
 
-    for field in ("t", "x", "dx", "f") if demos.has_force else ("t", "x", "dx"):
+    # Every field but the quaternions (unit, checked on reading).
+    optional = [f for f in demos.optional_fields if f != "quat"]
+    for field in ("t", "x", "dx", *optional):
         values = np.abs(demos.stack((field,))[0])
         if values.size and values.max() > MAX_MAGNITUDE:
             i = int(np.argmax(values.max(axis=0)))
@@ -161,7 +172,7 @@ def _check_data_scale(demos: DemoSet) -> None:
             raise ValueError(
                 f"DATA: column {column} holds values up to {values.max():.3g}; beyond "
                 f"{MAX_MAGNITUDE:.0e} the squares a fit sums overflow float64 (are the units "
-                "right? positions in m, velocities in m/s, forces in N)"
+                f"right? {_UNITS_HINT.get(field, _UNITS_HINT['x'])})"
             )
     if demos.has_frames:  # frame origins are positions too (frame{j}_p_{i})
         _, b = demos.stack_frames(("x",))
@@ -197,18 +208,40 @@ def _fit_seds(args: argparse.Namespace, demos: DemoSet, components: int | str) -
 
 
 def _fit_dmp(args: argparse.Namespace, demos: DemoSet) -> int:
-    from compliant.skills import fit_dmp
+    """``fit dmp``: a position DMP on x, or with ``--fields quat`` a QuaternionDMP on the
+    orientations (one field per file: a DMP file holds one of them)."""
+    from compliant.skills import fit_dmp, fit_quaternion_dmp
 
+    fit = fit_quaternion_dmp if _dmp_field(args.fields, demos) == "quat" else fit_dmp
     try:
-        report = fit_dmp(
+        report = fit(
             demos,
             n_basis=20 if args.basis is None else args.basis,
             demo=0 if args.demo is None else args.demo,
             source=args.data,
         )
     except ValueError as exc:
-        raise renamed(exc, {"n_basis": "--basis", "demo": "--demo"}) from exc
+        raise renamed(exc, {"n_basis": "--basis", "demo": "--demo", "demos": "DATA"}) from exc
     return _saved(report, args.out)
+
+
+def _dmp_field(spec: str | None, demos: DemoSet) -> str:
+    """``fit dmp --fields``: ``x`` (the default) or ``quat`` (which the data must have)."""
+    if spec is None:
+        return "x"
+    fields = [s.strip() for s in spec.split(",") if s.strip()]
+    field = fields[0] if len(fields) == 1 else None
+    if field not in ("x", "quat"):
+        raise ValueError(
+            f"--fields: fit dmp imitates one field, x (positions: a DMP) or quat (orientations: "
+            f"a QuaternionDMP), got {spec!r}; fit x and quat into two files"
+        )
+    if field == "quat" and not demos.has_quat:
+        raise ValueError(
+            f"--fields: names 'quat', but DATA has no orientation (its fields: "
+            f"{','.join(('t', 'x', 'dx', *demos.optional_fields))})"
+        )
+    return field
 
 
 def _saved(report, out: str) -> int:

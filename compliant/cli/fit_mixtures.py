@@ -23,7 +23,8 @@ _MIXTURE_OPTIONS = {"n_components": "--components", "reg": "--reg", "max_iter": 
 
 
 def fit_mixture(args: argparse.Namespace, demos: DemoSet, components: int | str) -> int:
-    """``fit gmm|tpgmm``: fit, save with its layout and provenance, print what was fitted."""
+    """``fit gmm|tpgmm``: fit, save with its layout and provenance, print what was fitted.
+    A layout with ``quat`` is fitted on its manifold (:func:`layout_manifold`)."""
     fields = _fields(args.fields, demos)
     X, lengths = demos.stack(fields)
     kwargs = dict(
@@ -32,6 +33,7 @@ def fit_mixture(args: argparse.Namespace, demos: DemoSet, components: int | str)
         init=args.init or "kbins",
         max_iter=100 if args.max_iter is None else args.max_iter,
         random_state=args.seed,
+        manifold=layout_manifold(fields, demos),
     )
     start = time.perf_counter()
     try:
@@ -54,7 +56,8 @@ def fit_mixture(args: argparse.Namespace, demos: DemoSet, components: int | str)
 def _mixture_lines(model, what: str, demos, fields, X, bic, selection, elapsed: float) -> list:
     lines = [
         f"fitted {type(model).__name__} with K={len(model.priors_)} on {len(demos)} "
-        f"demonstrations, {len(X)} samples, layout {'+'.join(fields)} (D={X.shape[1]})"
+        f"demonstrations, {len(X)} samples, layout {'+'.join(fields)} (D={X.shape[1]}"
+        f"{_on_manifold(model.manifold)})"
     ]
     took = f"in {elapsed:.2f} s"
     if selection is not None:
@@ -82,7 +85,8 @@ def _fit_mixture(args, demos: DemoSet, fields, X, lengths, kwargs: dict):
                 f"{lengths.min()} samples (--init kbins cuts every demonstration into K pieces)"
             )
         return (*fit(k), None)
-    d = X.shape[1]
+    # A component's free parameters count the tangent dimension (a quaternion mean has 3).
+    d = X.shape[1] if kwargs["manifold"] is None else kwargs["manifold"].tangent_dim
     top = min(MIXTURE_MAX_COMPONENTS, len(X) // (1 + d + d * (d + 1) // 2))
     if kwargs["init"] == "kbins":
         top = min(top, int(lengths.min()))
@@ -148,6 +152,9 @@ def _fields(spec: str | None, demos: DemoSet) -> tuple[str, ...]:
         raise ValueError(
             f"--fields: expected a comma-separated subset of {list(FIELD_NAMES)}, got {spec!r}"
         )
+    repeated = sorted({f for f in fields if fields.count(f) > 1})
+    if repeated:
+        raise ValueError(f"--fields: names {', '.join(repeated)} more than once in {spec!r}")
     absent = [f for f in fields if f in OPTIONAL_FIELDS and f not in demos.optional_fields]
     if absent:
         what = {"f": "force", "quat": "orientation", "omega": "orientation"}.get(absent[0])
@@ -156,6 +163,36 @@ def _fields(spec: str | None, demos: DemoSet) -> tuple[str, ...]:
             f"{','.join(('t', 'x', 'dx', *demos.optional_fields))})"
         )
     return fields
+
+
+def layout_manifold(fields, demos: DemoSet):
+    """The manifold of a layout's columns: ``None`` (R^D, the Euclidean fit) without ``quat``;
+    with it a :class:`~compliant.manifolds.Product` of one factor per field in column order,
+    ``Euclidean(width)`` for every field but ``quat``, ``UnitQuaternion()`` for it (``t,x,quat``:
+    R¹ × R³ × S³, D = 8 columns, 7 tangent coordinates)."""
+    if "quat" not in fields:
+        return None
+    from compliant.manifolds import Euclidean, Product, UnitQuaternion
+
+    first = demos[0]
+    return Product(
+        *(
+            UnitQuaternion() if f == "quat" else Euclidean(first.fields((f,)).shape[1])
+            for f in fields
+        )
+    )
+
+
+def _on_manifold(manifold) -> str:
+    """``"; on R1 × R3 × S3, 7 tangent coordinates"`` for a model on a manifold, else ``""``."""
+    if manifold is None:
+        return ""
+    from compliant.manifolds import manifold_spec
+
+    return (
+        f"; on {' × '.join(manifold_spec(manifold))}, {manifold.tangent_dim} tangent "
+        "coordinates: orientations as base-frame rotation vectors"
+    )
 
 
 def _dim_names(fields, demos: DemoSet) -> list[str]:
@@ -197,6 +234,7 @@ def fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str) 
 
     _require_frames(args.data, demos, "a TP-HSMM")
     fields = _time_free_fields(args.fields, demos)
+    manifold = layout_manifold(fields, demos)
     X, lengths = demos.stack(fields)
     A, b = demos.stack_frames(fields)
     periods = _sample_periods(demos)
@@ -207,8 +245,12 @@ def fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str) 
     max_iter = 100 if args.max_iter is None else args.max_iter
     start = time.perf_counter()
     try:
-        k, selection = _tphsmm_components(components, args.seed, X, A, b, lengths, reg, max_iter)
-        model = TPHSMM(k, dt=dt, reg=reg, max_iter=max_iter, random_state=args.seed)
+        k, selection = _tphsmm_components(
+            components, args.seed, X, A, b, lengths, reg, max_iter, manifold
+        )
+        model = TPHSMM(
+            k, dt=dt, reg=reg, max_iter=max_iter, random_state=args.seed, manifold=manifold
+        )
         model.fit(X, A, b, lengths)
     except ValueError as exc:
         raise renamed(exc, {**_MIXTURE_OPTIONS, "lengths": "--components"}) from exc
@@ -231,7 +273,7 @@ def _time_free_fields(spec: str | None, demos: DemoSet) -> tuple[str, ...]:
     if "t" in fields:
         raise ValueError(
             f"--fields: got {spec!r}; a TP-HSMM is time-free — a time column would make its "
-            "phase a clock. Expected a subset of x,dx,f"
+            "phase a clock. Expected a subset of x,dx,f,torque,quat,omega"
         )
     return fields
 
@@ -244,7 +286,9 @@ def _sample_periods(demos: DemoSet) -> np.ndarray:
     return np.array([np.median(steps), steps.min(), steps.max()])
 
 
-def _tphsmm_components(components, seed, X, A, b, lengths, reg: float, max_iter: int):
+def _tphsmm_components(
+    components, seed, X, A, b, lengths, reg: float, max_iter: int, manifold=None
+):
     """K of ``fit tphsmm``: the given number, or the BIC minimum over K = 2 … 15 of the
     TP-GMM the states come from (at most the shortest demonstration's length). Returns K and
     the selection record for the file's info (None for a given K)."""
@@ -257,7 +301,9 @@ def _tphsmm_components(components, seed, X, A, b, lengths, reg: float, max_iter:
         raise ValueError("DATA: a demonstration has fewer than 2 samples; no states to split")
     ks = list(range(2, top + 1))
     bic = [
-        TPGMM(k, reg, "kbins", max_iter, random_state=seed).fit(X, A, b, lengths).bic(X, A, b)
+        TPGMM(k, reg, "kbins", max_iter, random_state=seed, manifold=manifold)
+        .fit(X, A, b, lengths)
+        .bic(X, A, b)
         for k in ks
     ]
     return _bic_minimum(ks, bic, "TP-GMM")
@@ -280,7 +326,8 @@ def _tphsmm_lines(model, demos, fields, X, selection, periods, given_dt) -> list
     k = len(model.priors_)
     lines = [
         f"fitted TPHSMM with K={k} states on {len(demos)} demonstrations, {len(X)} samples, "
-        f"layout {'+'.join(fields)} (D={X.shape[1]}), P={model.n_frames_} frames"
+        f"layout {'+'.join(fields)} (D={X.shape[1]}{_on_manifold(model.manifold)}), "
+        f"P={model.n_frames_} frames"
     ]
     if selection is not None:
         lines.append(_selection_line(selection, "TP-GMM"))

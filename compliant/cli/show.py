@@ -63,7 +63,15 @@ def _header(model, extra: str) -> list[str]:
         f"{type(model).__name__}: K={len(model.priors_)} components, "
         f"D={model.n_features_in_} dimensions{extra}"
     ]
+    lines += _manifold_lines(model)
     return lines + _info_lines(model) + _selection_info(getattr(model, "info", None) or {})
+
+
+def _manifold_lines(model) -> list[str]:
+    """The manifold of a mixture fitted on R^d × S³ (none for a Euclidean one)."""
+    from compliant.cli import show_orientation
+
+    return [show_orientation.manifold_line(model)] if show_orientation.has_orientation(model) else []
 
 
 def _selection_info(info: dict) -> list[str]:
@@ -111,17 +119,27 @@ def describe_seds(ds: SEDS) -> str:
 
 
 def describe_quaternion_dmp(dmp: QuaternionDMP) -> str:
-    """Summary of an orientation DMP: formulation, size, duration, start, goal, its turn."""
+    """Summary of an orientation DMP: formulation, size, duration, start, goal, its turn and,
+    from ``fit dmp --fields quat``, the demonstration it imitates."""
     turn = float(np.degrees(np.linalg.norm(dmp.e0_)))
-    return "\n".join(
-        [
-            f"QuaternionDMP ({dmp.formulation}): {dmp.n_basis} basis functions per axis, "
-            f"duration {dmp.duration_:.4g} s (alpha {dmp.alpha_:g}, beta {dmp.beta_:g}, "
-            f"scaling {dmp.scaling})",
-            f"start q0 {_array(dmp.q0_, 4)}, goal {_array(dmp.goal_, 4)} [w, x, y, z]: "
-            f"a turn of {turn:.1f} deg",
-        ]
-    )
+    info = getattr(dmp, "info", None) or {}
+    lines = [
+        f"QuaternionDMP ({dmp.formulation}): {dmp.n_basis} basis functions per axis, "
+        f"duration {dmp.duration_:.4g} s (alpha {dmp.alpha_:g}, beta {dmp.beta_:g}, "
+        f"scaling {dmp.scaling})",
+        f"start q0 {_array(dmp.q0_, 4)}, goal {_array(dmp.goal_, 4)} [w, x, y, z]: "
+        f"a turn of {turn:.1f} deg",
+        *_layout_line(info.get("dims")),
+    ]
+    if info.get("source"):
+        lines.append(
+            f"fitted on: {info['source']} (demonstration {info.get('demo', '?')} of "
+            f"{info.get('n_demos', '?')}, {info.get('n_samples', '?')} samples)"
+        )
+    rmse = info.get("rmse_deg")
+    if type(rmse) in (int, float):
+        lines.append(f"reproduction RMS angle: {rmse:.3g} deg")
+    return "\n".join(lines)
 
 
 def describe_dmp(dmp: DMP) -> str:
@@ -147,7 +165,11 @@ def describe_dmp(dmp: DMP) -> str:
     return "\n".join(lines)
 
 
-def _component_rows(priors, means, covs) -> list[str]:
+def _component_rows(priors, means, covs, model=None, label: str = "prior") -> list[str]:
+    from compliant.cli import show_orientation
+
+    if show_orientation.has_orientation(model):
+        return show_orientation.component_rows(model, priors, means, covs, label)
     rows = []
     for k, (p, m, c) in enumerate(zip(priors, means, covs, strict=True)):
         sd = np.sqrt(np.linalg.eigvalsh(c))
@@ -158,7 +180,7 @@ def _component_rows(priors, means, covs) -> list[str]:
 
 def describe_gmm(gmm: GMM) -> str:
     lines = _header(gmm, "")
-    lines += _component_rows(gmm.priors_, gmm.means_, gmm.covariances_)
+    lines += _component_rows(gmm.priors_, gmm.means_, gmm.covariances_, gmm)
     return "\n".join(lines)
 
 
@@ -171,9 +193,18 @@ def describe_tpgmm(tp: TPGMM) -> str:
             "of compliant simulate"
         )
     for j in range(tp.n_frames_):
-        lines.append(f"frame {j}:")
-        lines += _component_rows(tp.priors_, tp.means_[j], tp.covariances_[j])
+        lines.append(f"frame {j}:{_local_note(tp)}")
+        lines += _component_rows(tp.priors_, tp.means_[j], tp.covariances_[j], tp)
     return "\n".join(lines)
+
+
+def _local_note(model) -> str:
+    """What a frame's means are on a manifold: orientations relative to the frame's."""
+    from compliant.cli import show_orientation
+
+    if not show_orientation.has_orientation(model):
+        return ""
+    return " (means in its coordinates: orientations relative to the frame's rotation)"
 
 
 def describe_tphsmm(hsmm: TPHSMM) -> str:
@@ -185,6 +216,7 @@ def describe_tphsmm(hsmm: TPHSMM) -> str:
         f"TPHSMM: K={k} states, P={hsmm.n_frames_} frames, D={hsmm.n_features_in_} dimensions, "
         f"dt={dt:.6g} s, D_max={d_max} samples ({d_max * dt:.4g} s), emission weight "
         f"{hsmm.emission_weight:g}",
+        *_manifold_lines(hsmm),
         *_info_lines(hsmm),
     ]
     if isinstance(info.get("dt_source"), str):
@@ -200,6 +232,12 @@ def describe_tphsmm(hsmm: TPHSMM) -> str:
             f"{hsmm.duration_stds_[s]:.3g} s  → {_successor(hsmm.transition_[s], s)}  "
             f"end {hsmm.end_[s]:.3f}"
         )
+    if _manifold_lines(hsmm):  # the states' poses: what a Euclidean summary leaves out
+        for j in range(hsmm.n_frames_):
+            lines.append(f"states in frame {j}:{_local_note(hsmm)}")
+            lines += _component_rows(
+                hsmm.weights_, hsmm.means_[j], hsmm.covariances_[j], hsmm, "weight"
+            )
     return "\n".join(lines)
 
 

@@ -18,7 +18,7 @@ from matplotlib.patches import Ellipse
 
 from compliant.data import DemoSet
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM
+from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
 from compliant.plots import captioned
 from compliant.results import ExperimentResult
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
@@ -94,7 +94,12 @@ def _density_1d(ax, priors, means, covs, name: str):
 
 
 def gmm_figure(gmm: GMM) -> Figure:
-    """Component ellipses (1σ) of a GMM in its first two position dimensions."""
+    """Component ellipses (1σ) of a GMM in its first two position dimensions; on R^d × S³
+    also its orientation (:func:`compliant.plots.orientation.pose_mixture_figure`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(gmm):
+        return orientation.pose_mixture_figure(gmm)
     names = _dim_names(gmm, gmm.n_features_in_)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     if gmm.n_features_in_ == 1:
@@ -110,14 +115,24 @@ def gmm_figure(gmm: GMM) -> Figure:
 
 
 def tpgmm_figure(tp: TPGMM) -> Figure:
-    """Component ellipses (1σ) of a TP-GMM in each frame's own coordinates."""
+    """Component ellipses (1σ) of a TP-GMM in each frame's own coordinates; on R^d × S³ also
+    its orientation in the first demonstration's frames (:mod:`compliant.plots.orientation`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(tp):
+        return orientation.pose_mixture_figure(tp)
     title = f"TP-GMM, K = {len(tp.priors_)}, P = {tp.n_frames_}: components (1σ) per frame"
     return _per_frame_figure(tp, tp.priors_, title)
 
 
 def tphsmm_figure(hsmm: TPHSMM) -> Figure:
     """State ellipses (1σ) of a TP-HSMM in each frame's own coordinates, labelled with each
-    state's share of the samples (its TP-GMM weight)."""
+    state's share of the samples (its TP-GMM weight); on R^d × S³ also the states' orientations
+    in the first demonstration's frames (:mod:`compliant.plots.orientation`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(hsmm):
+        return orientation.pose_mixture_figure(hsmm)
     title = (
         f"TP-HSMM, K = {len(hsmm.priors_)}, P = {hsmm.n_frames_}: states (1σ) per frame "
         "(label: share of samples)"
@@ -314,7 +329,7 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
 
     Parameters
     ----------
-    model : GMM, TPGMM, TPHSMM, SEDS, DMP or DemoSet
+    model : GMM, TPGMM, TPHSMM, SEDS, DMP, QuaternionDMP or DemoSet
     start : array_like, shape (d,), optional
         SEDS only: start of the drawn motion [m].
     stiffness : bool
@@ -334,6 +349,10 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
         return gmm_figure(model)
     if isinstance(model, DMP):
         return dmp_figure(model)
+    if isinstance(model, QuaternionDMP):
+        from compliant.plots.orientation import quaternion_dmp_figure
+
+        return quaternion_dmp_figure(model)
     if isinstance(model, DemoSet):
         return demos_figure(model)
     raise ValueError(f"model: no figure for a {type(model).__name__}")
