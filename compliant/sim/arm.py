@@ -8,8 +8,13 @@ The control loop is kept thin: MuJoCo's ``mj_step`` is split into ``mj_step1`` (
 velocities: kinematics, mass matrix, bias forces, collisions) and ``mj_step2`` (forces,
 accelerations, integration). After every :meth:`reset` and :meth:`step` the state is "ready":
 ``mj_step1`` has run, so the model queries at the current state (``arm.q``, ``arm.qd``) read
-MuJoCo's results instead of recomputing them. Queries at any other configuration use a second
-``MjData`` and leave the simulation untouched.
+MuJoCo's results instead of recomputing them; :meth:`MujocoArm.dynamics` hands a compiled law
+everything it reads in one call (the site's pose, ``mj_jacSite`` and ``mj_fullM`` into
+preallocated arrays once a step, ``qfrc_bias``). Queries at any other configuration use a
+second ``MjData`` and leave the simulation untouched. The step's check of the command against
+the torque limits is compiled (:mod:`compliant.sim.arm_kernel`); what a run is judged by
+(saturation, refused commands, contacts, the joint-limit excess, MuJoCo's warning counters,
+read by :meth:`MujocoArm.report`) is kept as before.
 
 Rendering is optional: only :meth:`MujocoArm.render` touches OpenGL, nothing at import.
 """
@@ -20,7 +25,6 @@ import itertools
 import os
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -28,6 +32,7 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_positive
 from compliant.control.robot import check_rotation, orientation_error
+from compliant.sim.arm_model import Contact, Obstacle, _base_bodies, _compile, _name
 from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, mujoco_warnings
 from compliant.sim.failure import failure_reasons as _failure_reasons
 
@@ -46,59 +51,6 @@ TOOL_DOWN = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
 # accelerations gains (ω = 10 rad/s, critically damped), so it holds any model equally well.
 _HOLD_KP = 100.0  # 1/s²
 _HOLD_KD = 20.0  # 1/s
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A static object added to the scene (collides with the arm's links).
-
-    Parameters
-    ----------
-    name : str
-    shape : {"box", "sphere", "capsule", "cylinder"}
-    size : sequence of float
-        MuJoCo geom sizes [m]: box half-extents (3,), sphere radius (1,), capsule or cylinder
-        radius and half-length (2,).
-    position : sequence of float, shape (3,)
-        Centre in the base frame [m].
-    quaternion : sequence of float, shape (4,)
-        Orientation (w, x, y, z); capsules and cylinders lie along their local z.
-    """
-
-    name: str
-    shape: str
-    size: tuple[float, ...]
-    position: tuple[float, float, float]
-    quaternion: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class Contact:
-    """One active contact of the last completed step.
-
-    Attributes
-    ----------
-    body1, body2 : str
-        Bodies of the two geoms.
-    geom1, geom2 : str
-    position : ndarray, shape (3,)
-        Contact point in the base frame [m].
-    normal : ndarray, shape (3,)
-        Unit normal, pointing from geom1 towards geom2.
-    force : ndarray, shape (3,)
-        Force [N] that body1 exerts on body2, base frame (normal plus friction).
-    distance : float
-        Signed distance [m]; negative means penetration.
-    """
-
-    body1: str
-    body2: str
-    geom1: str
-    geom2: str
-    position: np.ndarray
-    normal: np.ndarray
-    force: np.ndarray
-    distance: float
 
 
 class MujocoArm:
@@ -169,6 +121,10 @@ class MujocoArm:
         self._joint_lo_hi = (lim[:, 0].copy(), lim[:, 1].copy())
         self._setup_actuators()
         self._setup_sensor()
+        self._tau_shape = (n,)
+        from compliant.sim import arm_kernel  # Numba, loaded with the first arm
+
+        self._command = arm_kernel.command
 
         self.joint_names = tuple(
             _name(m, mujoco.mjtObj.mjOBJ_JOINT, m.dof_jntid[i]) for i in range(n)
@@ -189,9 +145,23 @@ class MujocoArm:
         self._site_pose = [(d.site_xpos[i], d.site_xmat[i].reshape(3, 3)) for i in range(m.nsite)]
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._vec = np.zeros(n)
-        self._s_q = np.full(n, np.nan)  # configuration held by the scratch data
-        self._s_qd = np.full(n, np.nan)
-        self._s_mass = False  # scratch mass matrix up to date for _s_q
+        # dynamics(): per site, J (6, n) with its row views, and x, R, M, n for queries at
+        # other configurations; the state id of the step they were last filled at.
+        self._dyn_J = [np.zeros((6, n)) for _ in range(m.nsite)]
+        self._dyn_rows = [(J[:3], J[3:]) for J in self._dyn_J]
+        self._dyn_tick = [-1] * m.nsite
+        self._dyn_M = np.zeros((n, n))
+        self._dyn_M_tick = -1
+        self._dyn_x = [np.zeros(3) for _ in range(m.nsite)]
+        self._dyn_R = [np.zeros((3, 3)) for _ in range(m.nsite)]
+        self._dyn_bias = np.zeros(n)
+        self._qfrc_bias = d.qfrc_bias
+        self._state_id = 0  # counts published states (steps and resets)
+        # The configuration (and velocities) the scratch data holds, as the bytes of their
+        # float64 arrays (None: nothing valid), and whether its M and LDLᵀ factor are up to date.
+        self._s_key: bytes | None = None
+        self._s_vkey: bytes | None = None
+        self._s_mass = False
         self._s_factor = False  # and its LDLᵀ factor
         self._perturbations: list[list] = []  # [body, site or None, wrench (6,), steps left]
         self._contacts: tuple[Contact, ...] = ()
@@ -229,6 +199,7 @@ class MujocoArm:
 
     def _setup_actuators(self):
         m, n = self.model, self.n_joints
+        self._act_identity = False
         if m.nu == 0:
             self._act_dof = None
             self.torque_limits = np.full(n, np.inf)
@@ -325,11 +296,11 @@ class MujocoArm:
         self._publish_state()
 
     def _publish_state(self):
-        q = self._qpos.copy()
-        qd = self._qvel.copy()
-        q.flags.writeable = False
-        qd.flags.writeable = False
-        self._q, self._qd = q, qd
+        self._state_id += 1
+        # Read-only copies: an array over an immutable bytes object is made read-only at
+        # half the cost of a copy and a flag change.
+        self._q = np.frombuffer(self._qpos.tobytes())
+        self._qd = np.frombuffer(self._qvel.tobytes())
 
     # ---------------------------------------------------------------------- stepping
     def step(self, tau) -> None:
@@ -344,13 +315,35 @@ class MujocoArm:
             compensation and a joint PD (and a warning is issued once per reset).
         """
         d = self.data
+        lim = self.torque_limits
+        if self._act_identity:
+            # The loop's case in one compiled call: a float64 array (n,) within the limits and
+            # finite (NaN fails the test too), then written to the motors; anything else is
+            # checked and handled below.
+            try:
+                written = self._command(tau, lim, self._ctrl)
+            except TypeError:  # not a C-contiguous float64 array, as the signature wants
+                written = False
+            if written:  # the loop's path, inlined: _advance and _publish_state
+                self._hold_q = None
+                m = self.model
+                if self._perturbations or self._xfrc_dirty:
+                    self._apply_perturbations()
+                mujoco.mj_step2(m, d)
+                if d.ncon or self._contacts:
+                    self._read_contacts()
+                mujoco.mj_step1(m, d)
+                if d.nl:
+                    self._measure_limit_excess()
+                self._n_steps += 1
+                self._state_id += 1
+                self._q = np.frombuffer(self._qpos.tobytes())
+                self._qd = np.frombuffer(self._qvel.tobytes())
+                return
         if not (tau.__class__ is np.ndarray and tau.dtype is _F64):
             tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n_joints,):
+        if tau.shape != self._tau_shape:
             raise ValueError(f"tau: expected shape ({self.n_joints},), got {tau.shape}")
-        lim = self.torque_limits
-        # One comparison covers both checks: NaN compares False, so it lands here too. (A
-        # list of 7 bools is searched faster than numpy reduces the array.)
         if False in (np.abs(tau) <= lim).tolist():
             if np.isfinite(tau).all():
                 self._hold_q = None
@@ -368,6 +361,11 @@ class MujocoArm:
             self._ctrl[:] = tau
         else:
             d.ctrl[:] = tau[self._act_dof] / self._act_gear
+        self._advance(d)
+
+    def _advance(self, d) -> None:
+        """Apply the pending wrenches, step the physics (``mj_step2`` then ``mj_step1``), read
+        the contacts and the joint-limit excess, publish the new state."""
         if self._perturbations or self._xfrc_dirty:
             self._apply_perturbations()
         mujoco.mj_step2(self.model, d)
@@ -585,29 +583,29 @@ class MujocoArm:
     # ------------------------------------------------------------- RobotModel queries
     def _data_at(self, q, qd=None, mass: bool = False):
         """MjData holding kinematics (and M, velocities) for q (and qd)."""
-        if (q is self._q or np.array_equal(q, self._q)) and (
-            qd is None or qd is self._qd or np.array_equal(qd, self._qd)
+        if (q is self._q or _same(q, self._q)) and (
+            qd is None or qd is self._qd or _same(qd, self._qd)
         ):
             return self.data  # ready: mj_step1 computed all of it for the current state
         m, d = self.model, self._scratch
-        if not np.array_equal(q, self._s_q):
+        if self._s_key is None or not _same_bytes(q, self._s_key):
             q = self._check_vec("q", q)
             d.qpos[:] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            self._s_q[:] = q
+            self._s_key = q.tobytes()
             self._s_mass = False
             self._s_factor = False
-            self._s_qd[:] = np.nan
+            self._s_vkey = None
         if mass and not self._s_mass:
             mujoco.mj_makeM(m, d)
             self._s_mass = True
             self._s_factor = False
-        if qd is not None and not np.array_equal(qd, self._s_qd):
+        if qd is not None and (self._s_vkey is None or not _same_bytes(qd, self._s_vkey)):
             qd = self._check_vec("qd", qd)
             d.qvel[:] = qd
             mujoco.mj_comVel(m, d)
-            self._s_qd[:] = qd
+            self._s_vkey = qd.tobytes()
         return d
 
     def mass_matrix(self, q) -> np.ndarray:
@@ -658,6 +656,67 @@ class MujocoArm:
         X = np.empty_like(B)
         mujoco.mj_solveM(self.model, d, X, B)
         return X
+
+    def dynamics(self, q, qd, frame: str = "flange"):
+        """What a torque law reads at (q, q̇), in one call: x, R, J, M and n.
+
+        Optional fast path beyond the RobotModel protocol (the compiled laws of
+        :mod:`compliant.control` use it when present). At the current state (``arm.q``,
+        ``arm.qd`` themselves) it reads MuJoCo's own results of the step: the site's pose,
+        ``mj_jacSite`` and ``mj_fullM`` into preallocated arrays (once per step and frame) and
+        ``qfrc_bias``; elsewhere it computes them on the scratch data, as the single queries do.
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (n,)
+            Joint positions [rad] and velocities [rad/s].
+        frame : str
+
+        Returns
+        -------
+        x : ndarray, shape (3,)
+            Position of ``frame`` [m], base frame.
+        R : ndarray, shape (3, 3)
+            Its rotation.
+        J : ndarray, shape (6, n)
+            Its geometric Jacobian (linear rows, then angular), as :meth:`jacobian`.
+        M : ndarray, shape (n, n)
+            :meth:`mass_matrix` [kg m²].
+        n : ndarray, shape (n,)
+            :meth:`bias` [N m].
+
+        Notes
+        -----
+        The arrays are the arm's own, not copies: they hold these values until the next
+        :meth:`step`, :meth:`reset` or :meth:`dynamics` call; copy what must outlive that.
+        """
+        try:
+            sid = self._site_id[frame]
+        except (KeyError, TypeError):
+            sid = self._site(frame)  # raises, naming the frames
+        if q is self._q and qd is self._qd:  # the loop's case: the simulation's own state
+            m, d, tick = self.model, self.data, self._state_id
+            J = self._dyn_J[sid]
+            if self._dyn_tick[sid] != tick:
+                mujoco.mj_jacSite(m, d, *self._dyn_rows[sid], sid)
+                self._dyn_tick[sid] = tick
+            if self._dyn_M_tick != tick:
+                mujoco.mj_fullM(m, d, self._dyn_M)
+                self._dyn_M_tick = tick
+            x, R = self._site_pose[sid]
+            return x, R, J, self._dyn_M, self._qfrc_bias
+        m, d = self.model, self._data_at(q, qd, mass=True)
+        J, x, R = self._dyn_J[sid], self._dyn_x[sid], self._dyn_R[sid]
+        self._dyn_tick[sid] = self._dyn_M_tick = -1  # the buffers no longer hold the state's
+        mujoco.mj_jacSite(m, d, *self._dyn_rows[sid], sid)
+        mujoco.mj_fullM(m, d, self._dyn_M)
+        x[:] = d.site_xpos[sid]
+        R.flat[:] = d.site_xmat[sid]
+        if d is self.data:
+            self._dyn_bias[:] = d.qfrc_bias
+        else:
+            mujoco.mj_rne(m, d, 0, self._dyn_bias)
+        return x, R, J, self._dyn_M, self._dyn_bias
 
     def gravity(self, q) -> np.ndarray:
         """Gravity torques g(q) = n(q, 0), (n,) [N m]."""
@@ -799,7 +858,7 @@ class MujocoArm:
                 residual(q)  # restore the scratch data at q
                 if lam > 1e6:
                     break
-        self._s_q[:] = np.nan  # the scratch data no longer matches its cache
+        self._s_key = None  # the scratch data no longer matches its cache
         return q, err
 
     def _inner_limits(self) -> np.ndarray:
@@ -813,7 +872,7 @@ class MujocoArm:
         d = self._scratch
         d.qpos[:] = 0.0
         mujoco.mj_kinematics(self.model, d)
-        self._s_q[:] = np.nan
+        self._s_key = None
         j0 = int(np.argmin(self.model.jnt_dofadr))
         return d.xanchor[j0].copy()
 
@@ -822,7 +881,7 @@ class MujocoArm:
         m, d = self.model, self._scratch
         d.qpos[:] = 0.0
         mujoco.mj_kinematics(m, d)
-        self._s_q[:] = np.nan
+        self._s_key = None
         body = self._site_body[frame]
         chain = []
         while body > 0:
@@ -870,59 +929,14 @@ class MujocoArm:
         return self._renderer.render()
 
 
-def _name(m, objtype, i) -> str:
-    return mujoco.mj_id2name(m, objtype, int(i)) or f"#{int(i)}"
+def _same(a, b: np.ndarray) -> bool:
+    """Whether ``a`` equals the float64 array ``b`` entry by entry (bit for bit when ``a`` is a
+    float64 array too: one bytes comparison, a third of NumPy's ``array_equal`` at this size)."""
+    if a.__class__ is np.ndarray and a.dtype is _F64 and a.shape == b.shape:
+        return a.tobytes() == b.tobytes()
+    return bool(np.array_equal(a, b))
 
 
-def _base_bodies(m, names: tuple[str, ...]) -> tuple[str, ...]:
-    """The bodies rigidly at the world frame: world, and children of such bodies with no joint,
-    zero offset and the identity orientation (MuJoCo lists a parent before its children)."""
-    at_world = [True] + [False] * (m.nbody - 1)
-    for i in range(1, m.nbody):
-        at_world[i] = bool(
-            at_world[int(m.body_parentid[i])]
-            and m.body_jntnum[i] == 0
-            and not np.any(m.body_pos[i])
-            and np.array_equal(m.body_quat[i], [1.0, 0.0, 0.0, 0.0])
-        )
-    return tuple(name for name, yes in zip(names, at_world, strict=True) if yes)
-
-
-def _compile(path: Path, obstacles: Sequence[Obstacle]):
-    shapes = {
-        "box": (mujoco.mjtGeom.mjGEOM_BOX, 3),
-        "sphere": (mujoco.mjtGeom.mjGEOM_SPHERE, 1),
-        "capsule": (mujoco.mjtGeom.mjGEOM_CAPSULE, 2),
-        "cylinder": (mujoco.mjtGeom.mjGEOM_CYLINDER, 2),
-    }
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # MuJoCo raises ValueError with the parser's message
-        raise ValueError(f"model_path: {path} does not parse as MJCF: {exc}") from exc
-    for i, ob in enumerate(obstacles):
-        if not isinstance(ob, Obstacle):
-            raise ValueError(f"obstacles[{i}]: expected an Obstacle, got {type(ob).__name__}")
-        if ob.shape not in shapes:
-            raise ValueError(
-                f"obstacles[{i}].shape: expected one of {list(shapes)}, got {ob.shape!r}"
-            )
-        gtype, nsize = shapes[ob.shape]
-        size = as_float_array(f"obstacles[{i}].size", ob.size, shape=(nsize,))
-        if np.any(size <= 0):
-            raise ValueError(f"obstacles[{i}].size: expected positive sizes, got {size.tolist()}")
-        pos = as_float_array(f"obstacles[{i}].position", ob.position, shape=(3,))
-        quat = as_float_array(f"obstacles[{i}].quaternion", ob.quaternion, shape=(4,))
-        spec.worldbody.add_geom(
-            name=ob.name,
-            type=gtype,
-            size=list(size) + [0.0] * (3 - nsize),
-            pos=list(pos),
-            quat=list(quat / np.linalg.norm(quat)),
-            contype=0,
-            conaffinity=1,
-            rgba=[0.4, 0.6, 0.9, 1.0],
-        )
-    try:
-        return spec.compile()
-    except Exception as exc:
-        raise ValueError(f"model_path: {path} does not compile: {exc}") from exc
+def _same_bytes(a, key: bytes) -> bool:
+    """Whether ``a`` is the float64 array whose bytes are ``key`` (False for anything else)."""
+    return a.__class__ is np.ndarray and a.dtype is _F64 and a.tobytes() == key
