@@ -111,7 +111,7 @@ def _mixture_fitter(args, demos: DemoSet, fields, X, lengths, kwargs: dict):
 
         return fit
     _require_frames(args.data, demos, "a TP-GMM")
-    A, b = demos.stack_frames(fields)
+    A, b = stacked_frames(demos, fields)
 
     def fit(k):
         model = TPGMM(**{**kwargs, "n_components": k}).fit(X, A, b, lengths)
@@ -133,6 +133,26 @@ def _selection_line(selection: dict, model: str) -> str:
     return (
         f"K={k}: BIC minimum over K = {ks[0]}..{ks[-1]} of the {model} (BIC {min(bic):.1f}){edge}"
     )
+
+
+def stacked_frames(demos: DemoSet, fields) -> tuple[np.ndarray, np.ndarray]:
+    """``demos.stack_frames(fields)`` with an error naming ``DATA`` and the demonstration whose
+    frames do not fit the layout (a frame that is no rotation cannot turn a ``quat`` block:
+    q ↦ q_R ⊗ q needs a rotation q_R)."""
+    try:
+        return demos.stack_frames(fields)
+    except ValueError as exc:
+        bad = next((i for i, d in enumerate(demos) if not _frames_fit(d, fields)), None)
+        where = "" if bad is None else f"demonstration {bad}: "
+        raise ValueError(f"DATA: {where}{exc} (--fields {','.join(fields)})") from exc
+
+
+def _frames_fit(demo, fields) -> bool:
+    try:
+        demo.frame_arrays(fields)
+    except ValueError:
+        return False
+    return True
 
 
 def _require_frames(data: str, demos: DemoSet, model: str) -> None:
@@ -236,7 +256,7 @@ def fit_tphsmm(args: argparse.Namespace, demos: DemoSet, components: int | str) 
     fields = _time_free_fields(args.fields, demos)
     manifold = layout_manifold(fields, demos)
     X, lengths = demos.stack(fields)
-    A, b = demos.stack_frames(fields)
+    A, b = stacked_frames(demos, fields)
     periods = _sample_periods(demos)
     dt = periods[0] if args.dt is None else args.dt
     if not (np.isfinite(dt) and dt > 0):

@@ -304,7 +304,13 @@ def dmp_figure(dmp: DMP) -> Figure:
 
 
 def demos_figure(demos: DemoSet) -> Figure:
-    """Positions of every demonstration (x_1 against x_0, or x_0 against t) and speeds."""
+    """Positions of every demonstration (x_1 against x_0, or x_0 against t) and speeds; with an
+    orientation also the tool's axes along the paths, the rotation vectors and the angular
+    speeds (:func:`compliant.plots.orientation.demos_orientation_figure`)."""
+    if demos.has_quat:
+        from compliant.plots.orientation import demos_orientation_figure
+
+        return demos_orientation_figure(demos)
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
     for n, demo in enumerate(demos):
         if demos.n_dims >= 2:

@@ -37,6 +37,8 @@ from compliant.plots import captioned
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 #: Poses at which the tool's axes are drawn along a regressed path.
 N_POSES = 12
+#: Poses at which the tool's axes are drawn along each demonstration.
+N_DEMO_POSES = 6
 #: Queries of the GMR path along time.
 N_QUERIES = 200
 #: Units of the layout's fields, for axis labels.
@@ -125,14 +127,14 @@ def _ellipse_panel(
     ax.grid(alpha=0.3)
 
 
-def _tool_axes(ax, P: np.ndarray, Q: np.ndarray, length: float) -> None:
+def _tool_axes(ax, P: np.ndarray, Q: np.ndarray, length: float, labelled: bool = True) -> None:
     """Short segments from the points P (n, 2) along the tool's x, y, z axes (the columns of
-    the rotation of Q (n, 4)), projected on the drawn plane."""
+    the rotation of Q (n, 4)), projected on the drawn plane (in the legend if ``labelled``)."""
     R = quat_to_matrix(Q)
     for i, colour in enumerate(AXIS_COLOURS):
         for n, (p, axis) in enumerate(zip(P, R[:, :2, i], strict=True)):
             end = p + length * axis
-            label = f"tool {'xyz'[i]} axis (projected)" if n == 0 else None
+            label = f"tool {'xyz'[i]} axis (projected)" if n == 0 and labelled else None
             ax.plot([p[0], end[0]], [p[1], end[1]], color=colour, lw=2, label=label)
 
 
@@ -398,4 +400,65 @@ def quaternion_dmp_figure(dmp) -> Figure:
         "The orientation DMP's rollout from its demonstration's start to its goal: the rotation "
         "from the start as a rotation vector in the base frame (left) and the angle still to "
         "go to the goal (right), with the demonstration it imitates as dots.",
+    )
+
+
+def demos_orientation_figure(demos) -> Figure:
+    """Demonstrations with an orientation (``compliant plot DEMOS.npz``): the paths seen from
+    above with the tool's x, y, z axes at equal steps in time (3-D positions; else x_0 against
+    t), the speeds, the rotation vector of each demonstration's q(t) [deg] in the base frame
+    (its signs continuous, :func:`~compliant.manifolds.quat_log_continuous`) and the angular
+    speeds |ω| [rad/s]."""
+    fig, axes = plt.subplots(2, 2, figsize=(13, 10), layout="constrained")
+    (paths, speeds), (turns, spins) = axes
+    three_d = demos.n_dims == 3
+    for n, demo in enumerate(demos):
+        colour = f"C{n % 10}"
+        label = f"demonstration {n}" if n < 10 else None
+        if three_d:  # grey paths: red, green and blue are the tool's axes here
+            P = demo.x[:, :2]
+            paths.plot(P[:, 0], P[:, 1], lw=1, color="0.4", label="paths" if n == 0 else None)
+            paths.plot(*P[0], "ko", ms=4)
+            at = np.linspace(0, demo.n_steps - 1, N_DEMO_POSES).round().astype(int)
+            _tool_axes(paths, P[at], demo.quat[at], _arrow_length(P), labelled=n == 0)
+        else:
+            paths.plot(demo.t, demo.x[:, 0], lw=1, color=colour, label=label)
+        speeds.plot(demo.t, np.linalg.norm(demo.dx, axis=1), lw=1, color=colour, label=label)
+        r = np.degrees(quat_log_continuous(continuous_signs(demo.quat)[0]))
+        for i, axis_colour in enumerate(AXIS_COLOURS):
+            first = n == 0
+            turns.plot(
+                demo.t,
+                r[:, i],
+                lw=1,
+                color=axis_colour,
+                label=f"r_{'xyz'[i]} (about base {'xyz'[i]})" if first else None,
+            )
+        spins.plot(demo.t, np.linalg.norm(demo.omega, axis=1), lw=1, color=colour, label=label)
+    if three_d:
+        paths.set(xlabel="x_0 [m]", ylabel="x_1 [m]")
+        paths.set_title(f"paths from above (dots: starts), the tool's axes at {N_DEMO_POSES} times")
+        paths.set_aspect("equal", adjustable="datalim")
+    else:
+        paths.set(xlabel="t [s]", ylabel="x_0 [m]", title="positions")
+    speeds.set(xlabel="t [s]", ylabel="|ẋ| [m/s]", title="speeds")
+    turns.set(
+        xlabel="t [s]",
+        ylabel="rotation vector of q(t) [deg]",
+        title="orientation: axis × angle, base frame (one line per demonstration)",
+    )
+    spins.set(xlabel="t [s]", ylabel="|ω| [rad/s]", title="angular speeds")
+    for ax in axes.ravel():
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{len(demos)} demonstrations, {demos.n_samples} samples, with orientation")
+    tools = (
+        "with the tool's x, y, z axes (red, green, blue) at equal steps in time, "
+        if three_d
+        else ""
+    )
+    return captioned(
+        fig,
+        f"The demonstrations' paths {tools}their speeds, the rotation vector of each "
+        "demonstration's orientation q(t) in the base frame and the angular speeds.",
     )
