@@ -71,7 +71,9 @@ def _manifold_lines(model) -> list[str]:
     """The manifold of a mixture fitted on R^d × S³ (none for a Euclidean one)."""
     from compliant.cli import show_orientation
 
-    return [show_orientation.manifold_line(model)] if show_orientation.has_orientation(model) else []
+    if not show_orientation.has_orientation(model):
+        return []
+    return [show_orientation.manifold_line(model)]
 
 
 def _selection_info(info: dict) -> list[str]:

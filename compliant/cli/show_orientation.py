@@ -70,10 +70,10 @@ def rotational_stds(cov: np.ndarray) -> np.ndarray:
 
 
 def component_rows(model, priors, means, covs, label: str = "prior") -> list[str]:
-    """One line per component: its weight (``label``); the Euclidean factors' means by name and the standard
-    deviations of those coordinates (the range of the square roots of their covariance's
-    eigenvalues, in the data's units); each orientation as ``angle° about [axis]`` and its
-    rotational standard deviations [deg]."""
+    """One line per component: its weight (``label``); the Euclidean factors' means by name and
+    the standard deviations of those coordinates (the range of the square roots of their
+    covariance's eigenvalues, in the data's units); each orientation as ``angle° about [axis]``
+    and its rotational standard deviations [deg]."""
     manifold = model.manifold_
     names = factor_names(model)
     euclid = manifold.tangent_index()
