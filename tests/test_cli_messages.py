@@ -64,6 +64,28 @@ def _write_bad_orientations(d: Path) -> None:
     omega = "t,x_0,x_1,x_2,omega_0,omega_1,omega_2"
     (d / "omega_only.csv").write_text("\n".join([omega, *(r[:-2] for r in rows)]) + "\n")
     (d / "nan_quat.csv").write_text("\n".join([head, *rows[:3], "3,0,0,0,nan,0,0,0"]) + "\n")
+    (d / "pose.csv").write_text("\n".join([head, *rows]) + "\n")
+    spin = [f"{r},{1e200 if k == 2 else 0},0,0" for k, r in enumerate(rows)]
+    (d / "fast_spin.csv").write_text("\n".join([f"{head},omega_0,omega_1,omega_2", *spin]) + "\n")
+    _write_bad_pose_sets(d)
+
+
+def _write_bad_pose_sets(d: Path) -> None:
+    """A turn of 359.5° about z (a full circle from its goal: no orientation DMP), and a set
+    whose second frame is a shear (no rotation to turn a quaternion by)."""
+    import numpy as np
+
+    from compliant.data import Demonstration, DemoSet, Frame
+    from compliant.manifolds import quat_exp
+
+    t = np.linspace(0.0, 1.0, 20)
+    turn = quat_exp(np.outer(np.radians(359.5) * t, [0.0, 0.0, 1.0]))
+    write_csv(DemoSet([Demonstration(t, np.zeros((20, 3)), quat=turn)]), d / "full_turn.csv")
+    shear = Frame(np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))
+    level = np.tile([1.0, 0.0, 0.0, 0.0], (20, 1))
+    frames = [Frame.identity(3), shear]
+    demos = [Demonstration(t, np.outer(t, [0.1, 0.0, 0.0]), quat=level, frames=frames)] * 2
+    DemoSet(demos).save(d / "sheared_pose.npz")
 
 
 def _write_reach_bag(path: Path) -> None:
@@ -129,6 +151,18 @@ CASES = [
     ("fit gmm {partial_quat.csv} -k 2 -o {out}", "DATA", "missing quat_z"),
     ("fit gmm {omega_only.csv} -k 2 -o {out}", "DATA", "without the orientation columns"),
     ("fit gmm {nan_quat.csv} -k 2 -o {out}", "DATA", "column 'quat_w': 'nan' is not finite"),
+    ("fit gmm {pose.csv} -k 2 -o {out} --fields t,quat,quat", "--fields", "quat more than once"),
+    (
+        "fit gmm {fast_spin.csv} -k 2 -o {out} --fields t,quat,omega",
+        "DATA",
+        "column omega_0 holds values up to 1e+200",
+    ),
+    (
+        "fit tpgmm {sheared_pose.npz} -k 2 -o {out} --fields t,x,quat",
+        "DATA",
+        "demonstration 0: frames[1]: layout: block 'quat' needs the frame's A to be a rotation",
+    ),
+    ("fit tphsmm {sheared_pose.npz} -k 2 -o {out} --fields x,quat", "DATA", "frames[1]"),
     ("fit gmm {demos.csv} -k 2 -o {out} --seed x", "--seed"),
     ("fit tpgmm {demos.csv} -k 2 -o {out}", "DATA"),
     ("fit seds {demos.csv} -o {out} --target 1,2", "--target"),
@@ -139,6 +173,16 @@ CASES = [
     ("fit dmp {demos.csv} -o {out} --basis 0", "--basis"),
     ("fit dmp {demos.csv} -o {out} --demo -1", "--demo"),
     ("fit dmp {demos.csv} -o {out} -k 2", "--components"),
+    ("fit dmp {demos.csv} -o {out} --fields quat", "--fields", "DATA has no orientation"),
+    ("fit dmp {pose.csv} -o {out} --fields x,quat", "--fields", "imitates one field"),
+    ("fit dmp {pose.csv} -o {out} --fields omega", "--fields", "x (positions: a DMP) or quat"),
+    ("fit dmp {pose.csv} -o {out} --fields quat --demo 1", "--demo", "out of range for 1"),
+    ("fit dmp {pose.csv} -o {out} --fields quat --basis 0", "--basis"),
+    (
+        "fit dmp {full_turn.csv} -o {out} --fields quat",
+        "DATA",
+        "demonstration 0's orientation: row 0 is",
+    ),
     ("fit tphsmm {framed.csv} -k 2 -o {out} --dt -1", "--dt"),
     ("fit tphsmm {framed.csv} -k 2 -o {out} --fields t,x", "--fields"),
     ("fit gmm missing.csv -k 2 -o {out}", "DATA"),
