@@ -18,7 +18,10 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 def add_parser(sub) -> None:
     plot = sub.add_parser("plot", help="draw a saved model or demonstration file")
-    add_model_argument(plot, "a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, DMP, DemoSet)")
+    add_model_argument(
+        plot,
+        "a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, DMP, QuaternionDMP, DemoSet)",
+    )
     add_output_file(plot, "figure to write (.png, .pdf, .svg)")
     plot.add_argument(
         "--stiffness",

@@ -14,27 +14,18 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.patches import Ellipse
 
 from compliant.data import DemoSet
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models import DMP, GMM, SEDS, TPGMM, TPHSMM, QuaternionDMP
 from compliant.plots import captioned
+from compliant.plots.ellipses import component_ellipses as _ellipses
+from compliant.plots.ellipses import gaussian_ellipse as _ellipse
 from compliant.results import ExperimentResult
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
 
 #: Time step [s] and longest duration [s] of the SEDS motion drawn by :func:`seds_figure`.
 MOTION_DT, MOTION_MAX = 0.01, 30.0
-
-
-def _ellipse(ax, mean, cov, n_std: float = 1.0, **kwargs) -> None:
-    """Draw the n_std-σ ellipse of a 2-D Gaussian (mean (2,), cov (2, 2)) on ``ax``."""
-    lam, vec = np.linalg.eigh(cov)
-    lam = np.sqrt(np.maximum(lam, 0.0))
-    angle = np.degrees(np.arctan2(vec[1, 1], vec[0, 1]))  # of the major axis
-    ax.add_patch(
-        Ellipse(mean, 2 * n_std * lam[1], 2 * n_std * lam[0], angle=angle, fill=False, **kwargs)
-    )
 
 
 def _object_outline(ax, scene, pose, color: str, style: str = "-") -> None:
@@ -64,21 +55,6 @@ def plot_dims(names: list[str]) -> tuple[int, int]:
     if "x_0" in names and "t" in names:
         return names.index("t"), names.index("x_0")
     return 0, 1
-
-
-def _ellipses(ax, means, covs, i: int, j: int, priors=None):
-    sel = np.ix_([i, j], [i, j])
-    for k, (m, c) in enumerate(zip(means, covs, strict=True)):
-        _ellipse(ax, m[[i, j]], c[sel], color=f"C{k % 10}", lw=1.5)
-        label = f"{k}" if priors is None else f"{k} ({priors[k]:.2f})"
-        ax.annotate(label, m[[i, j]], fontsize=7, ha="center", va="center")
-    # Ellipses are patches: autoscale needs their extent.
-    sd = np.sqrt(np.maximum(np.stack([np.diagonal(c[sel]) for c in covs]), 0.0))
-    lo = (means[:, [i, j]] - 2 * sd).min(axis=0)
-    hi = (means[:, [i, j]] + 2 * sd).max(axis=0)
-    pad = 0.05 * np.maximum(hi - lo, 1e-9)
-    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-    ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
 
 
 def _density_1d(ax, priors, means, covs, name: str):

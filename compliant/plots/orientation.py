@@ -32,6 +32,7 @@ from compliant.manifolds import (
     right_jacobian_inverse,
 )
 from compliant.plots import captioned
+from compliant.plots.ellipses import component_ellipses
 
 #: The tool's x, y, z axes and the rotation vector's components about the base's x, y, z.
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
@@ -110,8 +111,6 @@ def _ellipse_panel(
     ax, M, names, means, covs, weights, frame: int | None, what: str = "component"
 ) -> None:
     """The components' 1σ ellipses in two Euclidean columns (their tangent coordinates)."""
-    from compliant.plots.models import _ellipses
-
     pair = _euclidean_pair(M, names)
     where = "" if frame is None else f" in frame {frame}"
     if pair is None:
@@ -121,7 +120,7 @@ def _ellipse_panel(
     i, j = pair
     ti, tj = M.tangent_index()[[i, j]]
     sub = covs[:, [ti, tj]][:, :, [ti, tj]]
-    _ellipses(ax, means[:, [i, j]], sub, 0, 1, weights)
+    component_ellipses(ax, means[:, [i, j]], sub, 0, 1, weights)
     ax.set(xlabel=_label(names[i], where), ylabel=_label(names[j], where))
     ax.set_title(f"{what}s (1σ)" + ("" if frame is None else f", frame {frame}"))
     ax.grid(alpha=0.3)
