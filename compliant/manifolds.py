@@ -336,6 +336,15 @@ def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------- manifolds
+def _with_width(name: str, values, width: int, what: str) -> np.ndarray:
+    """``values`` as floats whose last axis has ``width`` entries, else a ValueError naming
+    ``name`` (a point or tangent vector of the wrong size was silently sliced or broadcast)."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 0 or values.shape[-1] != width:
+        raise ValueError(f"{name}: expected shape (..., {width}) ({what}), got {values.shape}")
+    return values
+
+
 class Euclidean:
     """R^d: ``log(b, x) = x − b``, ``exp(b, v) = b + v``, transport the identity."""
 
@@ -351,10 +360,13 @@ class Euclidean:
         return isinstance(other, Euclidean) and other.dim == self.dim
 
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
-        return np.asarray(X, dtype=float) - np.asarray(base, dtype=float)
+        what = f"points of R^{self.dim}"
+        return _with_width("X", X, self.dim, what) - _with_width("base", base, self.dim, what)
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
-        return np.asarray(base, dtype=float) + np.asarray(V, dtype=float)
+        return _with_width("base", base, self.dim, f"points of R^{self.dim}") + _with_width(
+            "V", V, self.dim, f"tangent vectors of R^{self.dim}"
+        )
 
     def transport(self, src: np.ndarray, dst: np.ndarray, V: np.ndarray) -> np.ndarray:
         return np.asarray(V, dtype=float)
@@ -398,10 +410,14 @@ class UnitQuaternion:
 
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
         """Rotation vectors (..., 3) [rad] of X ⊗ base*, in the base frame."""
+        X = _with_width("X", X, 4, "quaternions [w, x, y, z]")
+        base = _with_width("base", base, 4, "quaternions [w, x, y, z]")
         return quat_log(quat_multiply(X, quat_conjugate(base)))
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
         """Exp(V) ⊗ base (..., 4), with the sign of ``base``'s side (continuous in V)."""
+        V = _with_width("V", V, 3, "rotation vectors [rad]")
+        base = _with_width("base", base, 4, "quaternions [w, x, y, z]")
         return quat_multiply(quat_exp(V), base)
 
     def transport_matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -414,6 +430,8 @@ class UnitQuaternion:
         of r, from ``P(u) = u − ⟨h, u⟩/(1 + ⟨g, h⟩)(g + h)`` with u = ½ (0, e) ⊗ g (class notes;
         a test checks it against that embedded formula).
         """
+        src = _with_width("src", src, 4, "quaternions [w, x, y, z]")
+        dst = _with_width("dst", dst, 4, "quaternions [w, x, y, z]")
         r = quat_multiply(dst, quat_conjugate(src))
         r = np.where(r[..., :1] < 0.0, -r, r)  # the shorter way
         w, x, y, z = np.moveaxis(r, -1, 0)
@@ -427,7 +445,8 @@ class UnitQuaternion:
 
     def transport(self, src: np.ndarray, dst: np.ndarray, V: np.ndarray) -> np.ndarray:
         """Tangent vectors V (..., 3) at ``src`` moved to ``dst``."""
-        return (self.transport_matrix(src, dst) @ np.asarray(V, dtype=float)[..., None])[..., 0]
+        V = _with_width("V", V, 3, "rotation vectors [rad]")
+        return (self.transport_matrix(src, dst) @ V[..., None])[..., 0]
 
     def project(self, X: np.ndarray) -> np.ndarray:
         """Points normalised to the unit sphere (against the drift of rounding)."""
@@ -477,7 +496,8 @@ class Product:
         return all(isinstance(m, Euclidean) for m in self.manifolds)
 
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
-        base, X = np.asarray(base, dtype=float), np.asarray(X, dtype=float)
+        what = f"points of {self!r}"
+        base, X = _with_width("base", base, self.dim, what), _with_width("X", X, self.dim, what)
         parts = [
             m.log(base[..., a], X[..., a])
             for m, a in zip(self.manifolds, self.ambient_slices, strict=True)
@@ -485,7 +505,8 @@ class Product:
         return _side_by_side(parts)
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
-        base, V = np.asarray(base, dtype=float), np.asarray(V, dtype=float)
+        base = _with_width("base", base, self.dim, f"points of {self!r}")
+        V = _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}")
         parts = [
             m.exp(base[..., a], V[..., t])
             for m, a, t in zip(
@@ -496,7 +517,8 @@ class Product:
 
     def transport_matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Block-diagonal (..., t, t) of the factors' transport matrices."""
-        src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
+        what = f"points of {self!r}"
+        src, dst = _with_width("src", src, self.dim, what), _with_width("dst", dst, self.dim, what)
         shape = np.broadcast_shapes(src.shape[:-1], dst.shape[:-1])
         out = np.zeros((*shape, self.tangent_dim, self.tangent_dim))
         for m, a, t in zip(self.manifolds, self.ambient_slices, self.tangent_slices, strict=True):
@@ -504,7 +526,8 @@ class Product:
         return out
 
     def transport(self, src: np.ndarray, dst: np.ndarray, V: np.ndarray) -> np.ndarray:
-        return (self.transport_matrix(src, dst) @ np.asarray(V, dtype=float)[..., None])[..., 0]
+        V = _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}")
+        return (self.transport_matrix(src, dst) @ V[..., None])[..., 0]
 
     def project(self, X: np.ndarray) -> np.ndarray:
         X = np.array(X, dtype=float, copy=True)
