@@ -102,7 +102,11 @@ def _add_model_options(fit: argparse.ArgumentParser) -> None:
         type=float,
         help="tphsmm: the filter's sample period [s] (default: the demonstrations' median)",
     )
-    fit.add_argument("--basis", type=int, help="dmp: basis functions per dimension (20)")
+    fit.add_argument(
+        "--basis",
+        type=int,
+        help="dmp: basis functions per dimension, or per axis of an orientation (20)",
+    )
     fit.add_argument(
         "--demo", type=int, help="dmp: index of the demonstration to imitate (default 0)"
     )
