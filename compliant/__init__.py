@@ -17,6 +17,7 @@ _HOMES = {
     "DemoSet": "compliant.data",
     "Frame": "compliant.data",
     "MinimalIntervention": "compliant.gains",
+    "PoseMinimalIntervention": "compliant.gains",
     "StiffnessMap": "compliant.gains",
     "PoWER": "compliant.learn",
     "solve_care": "compliant.linalg",

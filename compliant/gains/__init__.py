@@ -3,6 +3,7 @@ from the variability the models learned."""
 
 from compliant.gains.minimal_intervention import MinimalIntervention
 from compliant.gains.online import OnlineReference
+from compliant.gains.pose_intervention import PoseMinimalIntervention
 from compliant.gains.stiffness import StiffnessMap
 
-__all__ = ["MinimalIntervention", "OnlineReference", "StiffnessMap"]
+__all__ = ["MinimalIntervention", "OnlineReference", "PoseMinimalIntervention", "StiffnessMap"]

@@ -365,21 +365,8 @@ def force_input_weight(r: float, t, dx, f, window: float = 0.2) -> tuple[float, 
     """
     r = check_positive("r", r)
     window = check_positive("window", window)
-    a_max = fdot_max = 0.0
-    for n, (tn, vn, fn) in enumerate(zip(t, dx, f, strict=True)):
-        tn = as_float_array(f"t[{n}]", tn, ndim=1)
-        vn = as_float_array(f"dx[{n}]", vn, ndim=2, shape=(len(tn), None))
-        fn = as_float_array(f"f[{n}]", fn, ndim=2, shape=(len(tn), vn.shape[1]))
-        width = max(1, round(window / float(np.median(np.diff(tn)))))
-        kernel = np.ones(width) / width
-        for series, peak in ((vn, "a"), (fn, "f")):
-            smooth = np.stack([np.convolve(c, kernel, mode="valid") for c in series.T], 1)
-            ts = np.convolve(tn, kernel, mode="valid")
-            rate = float(np.linalg.norm(np.gradient(smooth, ts, axis=0), axis=1).max())
-            if peak == "a":
-                a_max = max(a_max, rate)
-            else:
-                fdot_max = max(fdot_max, rate)
+    peaks = peak_rates(t, {"dx": dx, "f": f}, window)
+    a_max, fdot_max = peaks["dx"], peaks["f"]
     if not (a_max > 0 and fdot_max > 0):
         raise ValueError(
             "dx, f: the demonstrations neither accelerate nor change their force "
@@ -392,3 +379,42 @@ def force_input_weight(r: float, t, dx, f, window: float = 0.2) -> tuple[float, 
         "r_u": r,
         "r_v": r_v,
     }
+
+
+def peak_rates(t, series: dict, window: float) -> dict:
+    """The largest rate of change of each named series over all demonstrations.
+
+    Each series of each demonstration is smoothed by a moving average of ``window`` seconds
+    (so that sensor noise, differentiated, does not set the peak), differentiated in time
+    (second order) and the largest Euclidean norm of its rate taken.
+
+    Parameters
+    ----------
+    t : sequence of ndarray, each (T_n,) [s]
+    series : dict of str to sequence of ndarray, each (T_n, d)
+        Named series, one array per demonstration; all of one demonstration have the first
+        one's columns. The names name the arguments in errors (``"dx[2]"``).
+    window : float
+        [s], positive.
+
+    Returns
+    -------
+    dict of str to float
+        The peak rate of each series [its unit per second]; 0 for a series that never changes.
+    """
+    names = list(series)
+    peaks = dict.fromkeys(names, 0.0)
+    for n, (tn, *values) in enumerate(zip(t, *series.values(), strict=True)):
+        tn = as_float_array(f"t[{n}]", tn, ndim=1)
+        checked, cols = [], None
+        for name, v in zip(names, values, strict=True):
+            checked.append(as_float_array(f"{name}[{n}]", v, ndim=2, shape=(len(tn), cols)))
+            cols = checked[0].shape[1]
+        width = max(1, round(window / float(np.median(np.diff(tn)))))
+        kernel = np.ones(width) / width
+        ts = np.convolve(tn, kernel, mode="valid")
+        for name, v in zip(names, checked, strict=True):
+            smooth = np.stack([np.convolve(c, kernel, mode="valid") for c in v.T], 1)
+            rate = float(np.linalg.norm(np.gradient(smooth, ts, axis=0), axis=1).max())
+            peaks[name] = max(peaks[name], rate)
+    return peaks

@@ -12,11 +12,17 @@ N/m, σ ∈ [1, 4] and its centre, by 52.1 N/m at σ_min — 247.9 → 300 — a
 σ_max), and a stiffness that jumps is a force that jumps. By default the tanh segment is
 rescaled so that it meets both saturations, ``form="continuous"``; ``form="report"`` keeps
 Eq. 19 as printed. See :class:`StiffnessMap`.
+
+**Rotations** (issue 22). The same map turns an orientation covariance — of the rotation vector
+in the tangent space at the mean orientation, rad² — into a rotational stiffness in N·m/rad,
+with its own range (:func:`rotational_map`); :func:`pose_stiffness` maps a GMR output
+covariance on R³ × S³ into translational and rotational stiffness and damping.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -320,3 +326,130 @@ def _check_cov(cov, name: str = "cov") -> np.ndarray:
     if cov.shape[1] != cov.shape[2] or cov.shape[1] == 0:
         raise ValueError(f"{name}: expected square matrices (N, d, d), got shape {cov.shape}")
     return cov
+
+
+# ------------------------------------------------------------------------------ rotations
+#: The rotational map's defaults: s ∈ [3, 20] N·m/rad, σ ∈ [1°, 10°] in rad (see
+#: :func:`rotational_map`).
+ROTATIONAL_STIFFNESS = (3.0, 20.0, math.radians(1.0), math.radians(10.0))
+
+
+def rotational_map(
+    s_min: float = ROTATIONAL_STIFFNESS[0],
+    s_max: float = ROTATIONAL_STIFFNESS[1],
+    sigma_min: float = ROTATIONAL_STIFFNESS[2],
+    sigma_max: float = ROTATIONAL_STIFFNESS[3],
+    **kwargs,
+) -> StiffnessMap:
+    """Eq. 19–20 for orientations: σ in rad → a rotational stiffness in N·m/rad.
+
+    The map is :class:`StiffnessMap` itself (any covariance maps the same way); what makes it
+    rotational is its units and ranges. The orientation covariance is that of the rotation
+    vector in the tangent space at the mean orientation (the GMR's output on S³,
+    :mod:`compliant.manifolds`), so its σ are angles in rad.
+
+    Defaults, and why:
+
+    * ``sigma_min`` = 1°: the orientation floor of the full-pose minimal intervention
+      (:data:`compliant.gains.pose_intervention.ROTATIONAL_FLOORS`): below it an agreement of
+      the demonstrations is not believed, so the stiffness saturates at ``s_max``.
+    * ``sigma_max`` = 10°: orientations that varied this much are not held (a tray's yaw
+      varies by tens of degrees between goals; its tilt by a few).
+    * ``s_min, s_max`` = 3, 20 N·m/rad: the translational range of the report's arm (50–300
+      N/m) at a 25 cm lever (× 0.0625 m²/rad, 3.1–18.8), within what a torque-controlled arm
+      renders (the LWR4+'s Cartesian impedance accepts up to 300 N·m/rad; a Franka Panda's
+      example controller holds 10 N·m/rad beside 150 N/m).
+
+    ``**kwargs`` (``k0``, ``centre``, ``form``) are :class:`StiffnessMap`'s; its default k0
+    (2 s_max / (σ_max − σ_min), here 127 N·m/rad per rad) scales with the range.
+    """
+    return StiffnessMap(s_min, s_max, sigma_min, sigma_max, **kwargs)
+
+
+class PoseStiffness(NamedTuple):
+    """Translational and rotational stiffness and damping along a reproduction.
+
+    Attributes
+    ----------
+    K_trans : ndarray, shape (N, 3, 3) [N/m]
+    K_rot : ndarray, shape (N, 3, 3) [N·m/rad]
+    D_trans : ndarray, shape (N, 3, 3) [N·s/m]
+    D_rot : ndarray, shape (N, 3, 3) [N·m·s/rad]
+    """
+
+    K_trans: np.ndarray
+    K_rot: np.ndarray
+    D_trans: np.ndarray
+    D_rot: np.ndarray
+
+
+def pose_stiffness(
+    cov,
+    translational: StiffnessMap,
+    rotational: StiffnessMap | None = None,
+    *,
+    rescale_translation: bool = False,
+    rescale_rotation: bool = False,
+    mass: float = 1.0,
+    inertia: float = 1.0,
+) -> PoseStiffness:
+    """Eq. 16–20 on R³ × S³: stiffness and damping from a GMR output covariance of [x, q].
+
+    The covariance is in the tangent space at the mean pose, [x (3) m, θ (3) rad] with θ the
+    base-frame rotation vector (what :class:`~compliant.models.GMR` on R³ × S³ returns). Its
+    position block gives K_trans through ``translational`` and its orientation block K_rot
+    through ``rotational``, each as Eq. 17–18 (K = E S Eᵀ with Σ̂'s principal directions):
+    stiff where the demonstrations agreed, compliant where they varied. The cross-covariance
+    between position and orientation is not used: an eigen-direction that mixes metres and
+    radians has no standard deviation in one unit, so Eq. 19 has nothing to map it by.
+
+    The damping shares each stiffness's eigenvectors with eigenvalues ``2√(m s_i)``, the
+    critical damping of the apparent ``mass`` [kg] (translation) and ``inertia`` [kg·m²]
+    (rotation); with the defaults (1 kg, 1 kg·m²) ``D_trans`` is
+    ``translational.damping(K_trans)`` exactly (§2.3).
+
+    Parameters
+    ----------
+    cov : array_like, shape (N, 6, 6) or (6, 6)
+        Symmetric positive semi-definite covariances of [x, θ] [m², m·rad, rad²].
+    translational : StiffnessMap
+        σ in m (or rescaled units with ``rescale_translation``) → N/m.
+    rotational : StiffnessMap, optional
+        σ in rad (or rescaled) → N·m/rad; :func:`rotational_map` by default.
+    rescale_translation, rescale_rotation : bool
+        Rescale each block's σ over the whole array onto its map's ``[sigma_min, sigma_max]``
+        (:meth:`StiffnessMap.rescale`, the report's Fig. 5d procedure).
+    mass, inertia : float
+        Positive apparent mass [kg] and rotational inertia [kg·m²] of the damping.
+
+    Returns
+    -------
+    PoseStiffness
+        (N, 3, 3) arrays, or (3, 3) for a single (6, 6) covariance.
+
+    Raises
+    ------
+    ValueError
+        Naming ``cov`` (shape, not symmetric, a negative variance), ``mass`` or ``inertia``;
+        ``TypeError`` naming a map that is not a :class:`StiffnessMap`.
+    """
+    single = np.ndim(cov) == 2
+    cov = _check_cov(cov)
+    if cov.shape[1:] != (6, 6):
+        raise ValueError(
+            f"cov: expected covariances of [x (3) m, θ (3) rad], shape (N, 6, 6), got {cov.shape}"
+        )
+    rotational = rotational_map() if rotational is None else rotational
+    for name, smap in (("translational", translational), ("rotational", rotational)):
+        if not isinstance(smap, StiffnessMap):
+            raise TypeError(f"{name}: expected a StiffnessMap, got {type(smap).__name__}")
+    mass = check_positive("mass", mass)
+    inertia = check_positive("inertia", inertia)
+    cov = _symmetric(cov)
+    K_trans = translational(cov[:, :3, :3], rescale=rescale_translation)
+    K_rot = rotational(cov[:, 3:, 3:], rescale=rescale_rotation)
+    # E 2√(m s) Eᵀ is the unit-mass damping of m K (same eigenvectors, eigenvalues m s).
+    D_trans = translational.damping(K_trans if mass == 1.0 else mass * K_trans)
+    D_rot = rotational.damping(K_rot if inertia == 1.0 else inertia * K_rot)
+    out = PoseStiffness(K_trans, K_rot, D_trans, D_rot)
+    return PoseStiffness(*(a[0] for a in out)) if single else out
