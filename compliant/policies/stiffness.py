@@ -8,7 +8,11 @@ with :meth:`SEDS.predict`, :meth:`SEDS.position_covariance`, :meth:`StiffnessMap
 and :meth:`StiffnessMap.damping` to rounding (tested), at a fraction of their per-call cost
 (their argument checking dominates for one point).
 
-Beside it: the report's §2.4 model and map (:func:`point_to_point_model`,
+:class:`StiffnessImpedance` runs a whole tick of the skill on a Cartesian impedance law: the
+policy, the law (:class:`~compliant.control.CartesianImpedance`, Eq. 21–22) and the reference's
+Euler step in one compiled call, with a record row for the loop to keep.
+
+Beside them: the report's §2.4 model and map (:func:`point_to_point_model`,
 :func:`arm_stiffness_map`), the reference the loop follows (:func:`reference_trajectory`) and
 the finite-difference acceleration its runs are scored with (:func:`acceleration`). Used alike
 by :mod:`compliant.experiments.arm_stiffness`, :mod:`compliant.skills` and
@@ -25,8 +29,8 @@ import math
 import warnings
 
 import numpy as np
-from scipy.linalg import lapack
 
+from compliant.checks import check_positive
 from compliant.data.synthetic import point_to_point_3d
 from compliant.gains.stiffness import StiffnessMap
 from compliant.models.seds import SEDS, SEDSConvergenceWarning
@@ -37,7 +41,6 @@ N_COMPONENTS = 2
 REG = 1e-6  # m²
 MAX_ITER, MAX_ITER_QUICK = 500, 200
 
-_LOG2 = math.log(2.0)
 S_MIN, S_MAX = 50.0, 300.0  # N/m, report §2.4
 SIGMA_MIN, SIGMA_MAX = 1.0, 4.0  # rescaled standard deviations, report §2.4 (Fig. 5d)
 
@@ -121,11 +124,13 @@ class StiffnessPolicy:
     -----
     Equivalent, to rounding, to ``seds.predict``, ``seds.position_covariance`` and
     ``E diag(smap.eigenvalues(σ')) Eᵀ``, ``smap.damping(K)`` (see :meth:`batch`), but
-    evaluated for one point on plain Python floats with one LAPACK call (``dsyev``): about
-    10 µs per step against about 75 µs through the public methods, whose argument checks and
-    per-call numpy overhead dominate at this size. The 1 kHz loop has 50 µs per step in all.
-    The model's and the map's parameters are read once, here: refit or change them, then
-    build a new policy.
+    evaluated for one point in one Numba-compiled call
+    (:mod:`compliant.policies.stiffness_kernel`; the velocity and Σ̂_x in the same order of
+    operations as the Python floats before it, the eigen-decomposition by Jacobi rotations):
+    about 2–4 µs per call against about 300 µs through the public methods, whose argument
+    checks and per-call numpy overhead dominate at this size (``benchmarks/bench_arm_loop.py``).
+    The model's and the map's parameters are read once, here, into one flat array: refit or
+    change them, then build a new policy.
     """
 
     def __init__(self, seds: SEDS, smap: StiffnessMap, sigma_range=None):
@@ -150,26 +155,21 @@ class StiffnessPolicy:
 
         # Gate of Eq. 14 from the joint GMM's position marginals: with z_k = L_k⁻¹(x − μ_k)
         # (Σ_x^k = L_k L_kᵀ, L_k⁻¹ lower triangular), log h_k = c_k − ½|z_k|² + const,
-        # c_k = log π_k − log|L_k|. Stored per component as plain floats (see __call__).
+        # c_k = log π_k − log|L_k|.
         mu = seds.means_[:, :d]
         L = np.linalg.cholesky(seds.covariances_[:, :d, :d])
         Linv = math.sqrt(0.5) * np.linalg.inv(L)  # folds the ½ into z
         with np.errstate(divide="ignore"):  # a zero prior gives c_k = −inf, h_k = 0
             c = np.log(seds.priors_) - np.log(np.diagonal(L, axis1=1, axis2=2)).sum(1)
         tril = np.tril_indices(d)
-        self._gate_params = [
-            (float(c[k]), *mu[k].tolist(), *Linv[k][tril].tolist()) for k in range(len(c))
-        ]
-        self._A = [tuple(A.ravel().tolist()) for A in seds.A_]  # row-major A_k
+        gate = np.column_stack([c, mu, Linv[:, tril[0], tril[1]]])
         upper = np.triu_indices(d)
-        self._C = [tuple(C[upper].tolist()) for C in seds.position_covariances_]
-        self._target = tuple(seds.target_.tolist())
-        # Eq. 19–20 constants, unpacked at once in the loop: σ' = a + b σ, then between the
-        # saturations s = p1 (1 − tanh(g (σ' − c))) + s_min as printed, or the continuous
+        C = seds.position_covariances_[:, upper[0], upper[1]]
+        # Eq. 19–20 constants: σ' = a + b σ, then between the saturations
+        # s = p1 (1 − tanh(g (σ' − c))) + s_min as printed, or the continuous
         # s = (1 − w) s_max + w s_min with log w = log sinh(g (σ' − σ_min)) − log cosh(g (σ' − c))
         # + log_weight_offset (StiffnessMap.weight).
-        self._printed = smap.form == "report"
-        self._eq19 = (
+        eq19 = (
             self._a,
             self._b,
             smap.sigma_min,
@@ -180,6 +180,13 @@ class StiffnessPolicy:
             smap.gain,
             smap.sigma_centre,
             smap.log_weight_offset,
+        )
+        # The compiled tick (Numba, imported here: only a process that runs a policy pays).
+        from compliant.policies import stiffness_kernel
+
+        self._kernel = stiffness_kernel
+        self._params = stiffness_kernel.pack(
+            len(c), smap.form == "report", eq19, seds.target_, gate, seds.A_.reshape(-1, 9), C
         )
 
     @classmethod
@@ -204,107 +211,38 @@ class StiffnessPolicy:
         ----------
         x_d, x : ndarray, shape (3,)
             Reference and measured position [m] (finite; not checked, see the class notes).
+
+        Returns
+        -------
+        v_d, K, D : ndarray
+            New arrays every call (views of one (7, 3) block).
         """
-        xd = x_d.tolist()
-        return self._velocity(xd, self._responsibilities(xd)), *self._gains(x.tolist())
+        out = np.empty((7, 3))
+        kern = self._kernel
+        try:
+            done = kern.tick(x_d, x, self._params, out)
+        except TypeError:  # not float64 (3,) arrays in memory order: checked and converted
+            done = False
+        if not done:
+            kern.tick(_point("x_d", x_d), _point("x", x), self._params, out)
+        return out[0], out[1:4], out[4:7]
 
     def velocity(self, x_d: np.ndarray) -> np.ndarray:
         """ẋ_d = f(x_d) (3,) [m/s] alone (the constant-stiffness arm's query)."""
-        xd = x_d.tolist()
-        return self._velocity(xd, self._responsibilities(xd))
+        out = np.empty(3)
+        try:
+            done = self._kernel.velocity(x_d, self._params, out)
+        except TypeError:
+            done = False
+        if not done:
+            self._kernel.velocity(_point("x_d", x_d), self._params, out)
+        return out
 
     def covariance(self, x: np.ndarray) -> np.ndarray:
         """Σ̂_x(x) of Eq. 16, (3, 3) [m²]."""
-        return self._covariance(self._responsibilities(x.tolist()))
-
-    # Plain Python floats throughout: for 3-vectors and a few components each numpy call
-    # costs about 1 µs of overhead, more than its arithmetic.
-    def _responsibilities(self, x: list) -> list:
-        x0, x1, x2 = x
-        lw = []
-        for c, m0, m1, m2, a00, a10, a11, a20, a21, a22 in self._gate_params:
-            u0, u1, u2 = x0 - m0, x1 - m1, x2 - m2
-            z0 = a00 * u0
-            z1 = a10 * u0 + a11 * u1
-            z2 = a20 * u0 + a21 * u1 + a22 * u2
-            lw.append(c - (z0 * z0 + z1 * z1 + z2 * z2))
-        top = max(lw)  # log-sum-exp shift: finite far from every component
-        w = [math.exp(v - top) for v in lw]
-        total = sum(w)
-        return [v / total for v in w]
-
-    def _velocity(self, x: list, h: list) -> np.ndarray:
-        """Eq. 13 with b_k = −A_k x*: Σ_k h_k A_k (x − x*)."""
-        t0, t1, t2 = self._target
-        u0, u1, u2 = x[0] - t0, x[1] - t1, x[2] - t2
-        v0 = v1 = v2 = 0.0
-        for hk, (a00, a01, a02, a10, a11, a12, a20, a21, a22) in zip(h, self._A, strict=True):
-            v0 += hk * (a00 * u0 + a01 * u1 + a02 * u2)
-            v1 += hk * (a10 * u0 + a11 * u1 + a12 * u2)
-            v2 += hk * (a20 * u0 + a21 * u1 + a22 * u2)
-        return np.array([v0, v1, v2])
-
-    def _covariance(self, h: list) -> np.ndarray:
-        """Eq. 16: Σ_k h_k² Σ_x^k."""
-        c00 = c01 = c02 = c11 = c12 = c22 = 0.0
-        for hk, (s00, s01, s02, s11, s12, s22) in zip(h, self._C, strict=True):
-            w = hk * hk
-            c00 += w * s00
-            c01 += w * s01
-            c02 += w * s02
-            c11 += w * s11
-            c12 += w * s12
-            c22 += w * s22
-        # A flat list is converted twice as fast as a nested one.
-        return np.array([c00, c01, c02, c01, c11, c12, c02, c12, c22]).reshape(3, 3)
-
-    def _gains(self, x: list):
-        """K (Eq. 17–20) and D (§2.3) at the position x."""
-        w, E, _ = lapack.dsyev(self._covariance(self._responsibilities(x)))  # Eq. 17
-        a, b, lo, hi, s_min, s_max, p1, g, c, offset = self._eq19
-        s = []
-        for lam in w.tolist():
-            sigma = a + b * math.sqrt(lam if lam > 0.0 else 0.0)
-            if self._printed:  # Eq. 19–20 as printed: steps at both saturations
-                if sigma > hi:
-                    s.append(s_min)
-                elif sigma < lo:
-                    s.append(s_max)
-                else:
-                    s.append(p1 * (1.0 - math.tanh(g * (sigma - c))) + s_min)
-            elif sigma >= hi:
-                s.append(s_min)
-            elif sigma <= lo:
-                s.append(s_max)
-            else:  # the continuous form (StiffnessMap.weight), in the log domain
-                u = g * (sigma - lo)
-                p = abs(g * (sigma - c))
-                log_w = (u + math.log(-math.expm1(-2.0 * u)) - _LOG2) - (
-                    p + math.log1p(math.exp(-2.0 * p)) - _LOG2
-                )
-                wk = min(math.exp(log_w + offset), 1.0)
-                s.append((1.0 - wk) * s_max + wk * s_min)
-        # K = E S Eᵀ (Eq. 18) and D = E 2√S Eᵀ, entry by entry (both symmetric).
-        s0, s1, s2 = s
-        d0, d1, d2 = 2.0 * math.sqrt(s0), 2.0 * math.sqrt(s1), 2.0 * math.sqrt(s2)
-        (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = E.tolist()
-        k00 = s0 * e00 * e00 + s1 * e01 * e01 + s2 * e02 * e02
-        k01 = s0 * e00 * e10 + s1 * e01 * e11 + s2 * e02 * e12
-        k02 = s0 * e00 * e20 + s1 * e01 * e21 + s2 * e02 * e22
-        k11 = s0 * e10 * e10 + s1 * e11 * e11 + s2 * e12 * e12
-        k12 = s0 * e10 * e20 + s1 * e11 * e21 + s2 * e12 * e22
-        k22 = s0 * e20 * e20 + s1 * e21 * e21 + s2 * e22 * e22
-        q00 = d0 * e00 * e00 + d1 * e01 * e01 + d2 * e02 * e02
-        q01 = d0 * e00 * e10 + d1 * e01 * e11 + d2 * e02 * e12
-        q02 = d0 * e00 * e20 + d1 * e01 * e21 + d2 * e02 * e22
-        q11 = d0 * e10 * e10 + d1 * e11 * e11 + d2 * e12 * e12
-        q12 = d0 * e10 * e20 + d1 * e11 * e21 + d2 * e12 * e22
-        q22 = d0 * e20 * e20 + d1 * e21 * e21 + d2 * e22 * e22
-        KD = np.array(
-            [k00, k01, k02, k01, k11, k12, k02, k12, k22]
-            + [q00, q01, q02, q01, q11, q12, q02, q12, q22]
-        ).reshape(2, 3, 3)
-        return KD[0], KD[1]
+        out = np.empty((3, 3))
+        self._kernel.covariance(_point("x", x), self._params, out)
+        return out
 
     # -- batched reference path (public methods; figures and tests)
     def rescale(self, sigma) -> np.ndarray:
@@ -326,6 +264,183 @@ class StiffnessPolicy:
         K = (E * s[:, None, :]) @ np.swapaxes(E, 1, 2)
         K = 0.5 * (K + np.swapaxes(K, 1, 2))
         return v, K, self.smap.damping(K)
+
+
+class StiffnessImpedance:
+    """The §2.4 skill's whole control tick: the DS reference, K(x), D(x) and Eq. 21–22.
+
+    At each :meth:`torque` call: ẋ_d = f(x_d) at this tick's reference, K and D at the
+    measured flange position x (or the given constant gains), the torque of ``controller``
+    with them, and the reference advanced by explicit Euler, ``x_d ← x_d + δt ẋ_d`` — what
+    ``policy(x_d, x)``, ``controller.torque(q, q̇, x_d, ẋ_d, K, D)`` and the Euler step do
+    one after the other, with the same numbers. With a
+    :class:`~compliant.control.CartesianImpedance` it is one compiled call on the robot's
+    M, J and bias (:func:`compliant.policies.stiffness_kernel.impedance_tick`); with any other
+    controller of that signature (an energy tank in front of it,
+    :class:`~compliant.control.energy_tank.TankedImpedance`) the three calls in turn.
+
+    Parameters
+    ----------
+    policy : StiffnessPolicy
+    controller : CartesianImpedance or TankedImpedance
+    x0 : array_like, shape (3,)
+        The reference's start [m].
+    gains : (K, D), optional
+        Constant gains [N/m, N s/m] instead of the map's (the reference still comes from the
+        policy).
+    dt : float, optional
+        The Euler step [s]; default the controller's robot's ``dt``.
+
+    Attributes
+    ----------
+    row : ndarray, shape (33 + n,)
+        The last tick's record: x [m] (3), x_d [m] (3), ẋ_d [m/s] (3), the K and D the law
+        applied (row-major, 9 each: a tank's, behind one), the law's wrench F (6, the last
+        accepted one after a refused command), q [rad] (n); :meth:`fields` splits a stack of
+        rows. Overwritten at every tick: copy it (``rows[i] = tick.row``).
+    x_d : ndarray, shape (3,)
+        The reference of the next tick [m].
+    """
+
+    def __init__(self, policy: StiffnessPolicy, controller, x0, gains=None, dt=None):
+        if not isinstance(policy, StiffnessPolicy):
+            raise TypeError(f"policy: expected a StiffnessPolicy, got {type(policy).__name__}")
+        if not callable(getattr(controller, "torque", None)):
+            raise TypeError(
+                f"controller: expected a CartesianImpedance, got {type(controller).__name__}"
+            )
+        from compliant.control import CartesianImpedance
+
+        self.policy, self.controller = policy, controller
+        self._fused = type(controller) is CartesianImpedance
+        robot = controller.robot
+        dt = getattr(robot, "dt", None) if dt is None else dt
+        if dt is None:
+            raise ValueError("dt: expected the control period [s] (the robot has no dt)")
+        self.dt = check_positive("dt", dt)
+        self.n = int(robot.n_joints)
+        k = policy._kernel
+        self.row = np.zeros(k.R_Q + self.n)
+        self._variable = gains is None
+        self._K = self.row[k.R_K : k.R_K + 9].reshape(3, 3)  # views: the gains of the tick
+        self._D = self.row[k.R_D : k.R_D + 9].reshape(3, 3)
+        if gains is not None:
+            K, D = (np.asarray(a, dtype=float) for a in gains)
+            if K.shape != (3, 3) or D.shape != (3, 3):
+                raise ValueError(f"gains: expected two (3, 3) matrices, got {K.shape}, {D.shape}")
+            self._K[:], self._D[:] = K, D
+            self._gains = (K.copy(), D.copy())
+        self.x_d = _point("x0", x0).copy()
+        self._given = np.zeros(3)  # a reference given to torque()
+
+    @staticmethod
+    def fields(rows: np.ndarray) -> dict:
+        """The columns of a stack of rows (T, 33 + n) by name: ``x``, ``x_d``, ``v_d`` (T, 3),
+        ``K``, ``D`` (T, 3, 3), ``F`` (T, 6), ``q`` (T, n); views, not copies."""
+        from compliant.policies import stiffness_kernel as k
+
+        T = rows.shape[0]
+        return {
+            "x": rows[:, k.R_X : k.R_X + 3],
+            "x_d": rows[:, k.R_XD : k.R_XD + 3],
+            "v_d": rows[:, k.R_VD : k.R_VD + 3],
+            "K": rows[:, k.R_K : k.R_K + 9].reshape(T, 3, 3),
+            "D": rows[:, k.R_D : k.R_D + 9].reshape(T, 3, 3),
+            "F": rows[:, k.R_F : k.R_F + 6],
+            "q": rows[:, k.R_Q :],
+        }
+
+    def torque(self, q: np.ndarray, qd: np.ndarray, x_d=None) -> np.ndarray:
+        """The command (n,) [N m] of this tick at the measured q (n,) [rad], q̇ (n,) [rad/s].
+
+        Parameters
+        ----------
+        x_d : array_like, shape (3,), optional
+            This tick's reference [m] (then :attr:`x_d` is not advanced); default the one
+            the skill integrates.
+        """
+        ctrl = self.controller
+        # Types and shapes are the compiled call's to check (a TypeError or a status): the
+        # arm's own q and q̇ cost no test here.
+        if self._fused and ctrl._posture_set and ctrl._orientation is not None:
+            k = self.policy._kernel
+            advance = x_d is None
+            if advance:
+                ref = self.x_d
+            else:
+                ref = self._given
+                ref[:] = _point("x_d", x_d)
+            robot = ctrl._dynamics(q, qd, ctrl.frame)
+            tau = np.empty(self.n)
+            row = self.row
+            try:
+                status = k.impedance_tick(
+                    ref,
+                    advance,
+                    self.dt,
+                    self._variable,
+                    self.policy._params,
+                    q,
+                    qd,
+                    *robot,
+                    ctrl._const,
+                    tau,
+                    row,
+                )
+            except TypeError:  # not float64 arrays: checked and converted below
+                status = -1
+            if status == 0:
+                ctrl._guard._hold_q = None  # CommandGuard.accept, inlined
+                ctrl.last_wrench = row[k.R_F : k.R_F + 6].copy()
+                return tau
+            if status > 0:
+                F = row[k.R_F : k.R_F + 6].copy()
+                row[k.R_F : k.R_F + 6] = ctrl.last_wrench  # until a command is accepted
+                xd_d = row[k.R_VD : k.R_VD + 3]
+                x_ref = row[k.R_XD : k.R_XD + 3]
+                args = (q, qd, x_ref, xd_d, self._K, self._D, *robot, ctrl._const)
+                tau = ctrl.settle(status, args, tau, F, checked=False)
+                if tau is not None:
+                    row[k.R_F : k.R_F + 6] = ctrl.last_wrench
+                    return tau
+        # Not the loop's arrays (or of the wrong shape): the split path checks the arguments
+        # and names the one at fault.
+        return self._split_tick(q, qd, x_d)
+
+    def _split_tick(self, q, qd, x_d) -> np.ndarray:
+        """The tick as three calls: the policy, the controller, the Euler step (any
+        controller; arguments checked by them)."""
+        k = self.policy._kernel
+        ctrl, row = self.controller, self.row
+        advance = x_d is None
+        ref = self.x_d.copy() if advance else _point("x_d", x_d)
+        x = ctrl.robot.forward_kinematics(q, ctrl.frame)[0]
+        if self._variable:
+            v_d, K, D = self.policy(ref, x)
+        else:
+            v_d, (K, D) = self.policy.velocity(ref), self._gains
+        tau = ctrl.torque(q, qd, ref, v_d, K, D)
+        K = getattr(ctrl, "last_stiffness", K)  # what a tank applied
+        D = getattr(ctrl, "last_damping", D)
+        row[k.R_X : k.R_X + 3] = x
+        row[k.R_XD : k.R_XD + 3] = ref
+        row[k.R_VD : k.R_VD + 3] = v_d
+        row[k.R_K : k.R_K + 9] = np.ravel(K)
+        row[k.R_D : k.R_D + 9] = np.ravel(D)
+        row[k.R_F : k.R_F + 6] = ctrl.last_wrench
+        row[k.R_Q :] = q
+        if advance:
+            self.x_d[:] = ref + self.dt * v_d
+        return tau
+
+
+def _point(name: str, x) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array (3,), for the compiled queries (finiteness is not
+    checked: NaN in, NaN out)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape != (3,):
+        raise ValueError(f"{name}: expected shape (3,), got {x.shape}")
+    return x
 
 
 # ------------------------------------------------------------------- scoring helper
