@@ -119,7 +119,9 @@ def test_diagonal_covariance_gives_each_axis_its_own_riccati_solution():
 def test_translation_block_is_todays_law_bit_for_bit(rng, couple_force):
     T, dt = 12, 0.02
     cov, zeta_bar = random_covariances(rng, T), random_reference(rng, T)
-    pose = PoseMinimalIntervention(r_v=[3e-4] * 3 + [5e-3] * 3, reg=FLOORS, couple_force=couple_force)
+    pose = PoseMinimalIntervention(
+        r_v=[3e-4] * 3 + [5e-3] * 3, reg=FLOORS, couple_force=couple_force
+    )
     today = MinimalIntervention(dim=3, r_v=3e-4, reg=MI_FLOORS, couple_force=couple_force)
     cols = [0, 1, 2, 7, 8, 9, 13, 14, 15]  # x, ẋ, f of the ambient state
     plan = pose.plan(zeta_bar, cov, dt)
@@ -220,7 +222,9 @@ def test_feedforward_solves_eq9_in_the_reference_chart(rng):
     plan = mi.plan(zeta_bar, cov, dt)
     dz = mi.reference_derivative(zeta_bar, dt)
     np.testing.assert_array_equal(dz[:, 3:6], zeta_bar[:, 10:13])  # ω̄ is q̄'s rate in its chart
-    np.testing.assert_allclose(dz[:, 9:12], np.gradient(zeta_bar[:, 10:13], dt, axis=0, edge_order=2))
+    np.testing.assert_allclose(
+        dz[:, 9:12], np.gradient(zeta_bar[:, 10:13], dt, axis=0, edge_order=2)
+    )
     z = np.zeros((T, 18))
     z[:, :3], z[:, 6:] = zeta_bar[:, :3], zeta_bar[:, 7:]  # e_R of the reference is 0
     G = mi.B @ np.linalg.solve(mi.R, mi.B.T)
@@ -287,7 +291,12 @@ def simulate(plan, zeta0, steps, dt, flip_error=False):
 
 
 TRACKING_VAR = np.array(
-    [0.01**2] * 3 + [np.deg2rad(5) ** 2] * 3 + [0.05**2] * 3 + [0.3**2] * 3 + [1.0] * 3 + [0.1**2] * 3
+    [0.01**2] * 3
+    + [np.deg2rad(5) ** 2] * 3
+    + [0.05**2] * 3
+    + [0.3**2] * 3
+    + [1.0] * 3
+    + [0.1**2] * 3
 )
 
 
@@ -299,7 +308,9 @@ def test_closed_loop_on_so3_converges_to_the_reference(couple, degrees):
     cov = np.diag(TRACKING_VAR)
     cov[3:6, :3] = cov[:3, 3:6] = 0.4 * 0.01 * np.deg2rad(5) * np.eye(3)  # some coupling
     mi = PoseMinimalIntervention(reg=FLOORS, couple_rotation=couple)
-    plan = mi.plan(state(q=qbar)[None].repeat(2, 0), cov[None].repeat(2, 0), 1e-3, np.zeros((2, 18)))
+    plan = mi.plan(
+        state(q=qbar)[None].repeat(2, 0), cov[None].repeat(2, 0), 1e-3, np.zeros((2, 18))
+    )
     start = state(x=[0.05, 0, 0], q=quat_multiply(quat_exp(np.deg2rad(degrees) * axis), qbar))
     errors = simulate(plan, start, 3000, 1e-3)
     assert errors[0] > np.deg2rad(degrees) - 0.01
@@ -496,7 +507,9 @@ def test_pose_input_weights_refuse_demonstrations_that_never_turn():
 
 # ------------------------------------------------------------------------ bad input
 def test_floors_are_stated_in_their_units():
-    np.testing.assert_allclose(ROTATIONAL_FLOORS, [np.deg2rad(1) ** 2] * 3 + [0.0025] * 3 + [4e-4] * 3)
+    np.testing.assert_allclose(
+        ROTATIONAL_FLOORS, [np.deg2rad(1) ** 2] * 3 + [0.0025] * 3 + [4e-4] * 3
+    )
     np.testing.assert_array_equal(FLOORS[TRANSLATION], MI_FLOORS)
     np.testing.assert_array_equal(FLOORS[ROTATION], ROTATIONAL_FLOORS)
     with pytest.raises(ValueError, match="rotational: variances must be non-negative"):

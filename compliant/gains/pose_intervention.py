@@ -31,8 +31,9 @@ The model leaves out what the rotation of the chart adds: exactly,
 space turns with it at ω̄). The term vanishes at e_R = 0, so e_R = 0, ω = ω̄ is an equilibrium
 of the true closed loop; it is a perturbation of relative size |ω̄| / √λ(K^P_R) (the closed
 loop's natural frequency): for a hand turning at 1 rad/s, 0.04 when the orientation agreed
-(K^P_R = 573 1/s² at the 1° floor, r = 0.01) to 0.16 where it varied by 15° (38 1/s²). Zeestraten et al. (2017) and Calinon (2020) linearise in the same way (a linear
-system in the tangent space of the reference, re-linearised each step); they express the error
+(K^P_R = 573 1/s² at the 1° floor, r = 0.01) to 0.16 where it varied by 15° (38 1/s²).
+Zeestraten et al. (2017) and Calinon (2020) linearise in the same way (a linear system in the
+tangent space of the reference, re-linearised each step); they express the error
 at the current point, log_q(q̄), which is −(transport of log_q̄(q)) along the geodesic: the
 same quadratic cost, an isometry apart.
 
@@ -355,7 +356,8 @@ class PoseMinimalIntervention:
         KP, KV, KF = (np.zeros((T, 6, 6)) for _ in range(3))
         S, d = np.zeros((T, 18, 18)), np.zeros((T, 18))
         u_ff, res = np.zeros((T, 6)), np.zeros(T)
-        for mi, idx, part in zip(self.blocks, (TRANSLATION, ROTATION), (slice(0, 3), slice(3, 6))):
+        parts = (TRANSLATION, ROTATION), (slice(0, 3), slice(3, 6))
+        for mi, idx, part in zip(self.blocks, *parts, strict=True):
             Qb, Sb = _solve(mi, cov[:, idx[:, None], idx[None, :]], single)
             db = mi._feedforward(Sb, z[:, idx], dzeta_bar[:, idx])
             kp, kv, kf, ub = mi._split(Sb, db)
