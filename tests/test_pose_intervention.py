@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.linalg as sl
@@ -10,7 +12,14 @@ from care_reference import stabilizing_solution
 from conftest import random_spd
 from scipy.spatial.transform import Rotation
 
-from compliant import GMM, MinimalIntervention, PoseMinimalIntervention, StiffnessMap
+from compliant import (
+    GMM,
+    MinimalIntervention,
+    PoseMinimalIntervention,
+    RotationalStiffnessMap,
+    StiffnessMap,
+    pose_stiffness,
+)
 from compliant.gains.minimal_intervention import force_input_weight
 from compliant.gains.pose_intervention import (
     ROTATION,
@@ -20,7 +29,7 @@ from compliant.gains.pose_intervention import (
     pose_floors,
     pose_input_weights,
 )
-from compliant.gains.stiffness import pose_stiffness, rotational_map
+from compliant.linalg import care_residual
 from compliant.manifolds import (
     Euclidean,
     Product,
@@ -138,6 +147,135 @@ def test_translation_block_is_todays_law_bit_for_bit(rng, couple_force):
     zeta = zeta_bar[4].copy()
     zeta[cols] += 0.01 * rng.normal(size=9)
     np.testing.assert_allclose(plan.command(4, zeta)[:3], ref.command(4, zeta[cols]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("couple_force", [True, False])
+def test_decoupled_law_is_two_separate_mi_solves(rng, couple_force):
+    """Without the translation/rotation couplings the 18-state law is two 9-state laws: the
+    translational one on [x, ẋ, f] and the rotational one on [e_R, ω, τ], each today's
+    MinimalIntervention on its own block of Σ̂ with its own weights and floors."""
+    T, dt = 8, 0.02
+    cov, zeta_bar = random_covariances(rng, T), random_reference(rng, T)
+    r_u, r_v = [0.01] * 3 + [0.002] * 3, [3e-4] * 3 + [5e-3] * 3
+    mi = PoseMinimalIntervention(r_u=r_u, r_v=r_v, reg=FLOORS, couple_force=couple_force)
+    plan = mi.plan(zeta_bar, cov, dt)
+    dz = mi.reference_derivative(zeta_bar, dt)
+    z = np.zeros((T, 18))
+    z[:, :3], z[:, 6:] = zeta_bar[:, :3], zeta_bar[:, 7:]  # the reference in its chart
+    for idx, part, ru, rv, floors in (
+        (TRANSLATION, slice(0, 3), 0.01, 3e-4, MI_FLOORS),
+        (ROTATION, slice(3, 6), 0.002, 5e-3, ROTATIONAL_FLOORS),
+    ):
+        one = MinimalIntervention(dim=3, r_u=ru, r_v=rv, reg=floors, couple_force=couple_force)
+        ref = one.plan(z[:, idx], cov[:, idx][:, :, idx], dt, dzeta_bar=dz[:, idx])
+        for got, want in ((plan.KP, ref.KP), (plan.KV, ref.KV), (plan.KF, ref.KF)):
+            np.testing.assert_array_equal(got[:, part, part], want)
+        np.testing.assert_array_equal(plan.S[:, idx][:, :, idx], ref.S)
+        np.testing.assert_array_equal(plan.u_ff[:, part], ref.u_ff)
+    np.testing.assert_array_equal(plan.S[:, TRANSLATION][:, :, ROTATION], 0.0)
+
+
+def test_rotational_block_is_the_translational_law_for_the_same_covariance(rng):
+    """Given the rotational states the translational states' Σ̂ (m read as rad) and the same
+    weights and floors, the rotational gains are the translational ones: Eq. 2–9 on the
+    tangent space is the same equation. A law that reads the orientation's variance from
+    another block (here ω's) does not give them."""
+    T, dt = 5, 0.05
+    cov = random_covariances(rng, T)
+    cov[:, ROTATION[:, None], ROTATION] = cov[:, TRANSLATION[:, None], TRANSLATION]
+    cov[:, TRANSLATION[:, None], ROTATION] = 0.0
+    cov[:, ROTATION[:, None], TRANSLATION] = 0.0
+    zeta_bar = np.repeat(state()[None], T, 0)
+    dz = np.zeros((T, 18))
+    floors = pose_floors(MI_FLOORS, MI_FLOORS)
+    for couple in (False, True):
+        mi = PoseMinimalIntervention(reg=floors, couple_rotation=couple)
+        plan = mi.plan(zeta_bar, cov, dt, dz)
+        for K in (plan.KP, plan.KV, plan.KF):
+            if couple:  # one 18-state solve: equal to its rounding
+                np.testing.assert_allclose(K[:, 3:, 3:], K[:, :3, :3], rtol=1e-9, atol=1e-9)
+            else:
+                np.testing.assert_array_equal(K[:, 3:, 3:], K[:, :3, :3])
+    wrong = cov.copy()
+    e_r, omega = ROTATION[:3], ROTATION[3:6]
+    wrong[:, e_r[:, None], e_r] = cov[:, omega[:, None], omega]
+    plan = PoseMinimalIntervention(reg=floors).plan(zeta_bar, wrong, dt, dz)
+    assert np.abs(plan.KP[:, 3:, 3:] - plan.KP[:, :3, :3]).max() > 0.1 * np.abs(plan.KP).max()
+
+
+def _rotational_stiffness(plan):
+    """sym(K^P_R) of each step, (T, 3, 3) [1/s² = N·m/rad per kg·m²]."""
+    K = plan.KP[:, 3:, 3:]
+    return 0.5 * (K + np.swapaxes(K, 1, 2))
+
+
+def _softens_with_orientation_variance(law, cov, zeta_bar, factors=(1.0, 3.0, 10.0)):
+    """Whether scaling the orientation's standard deviations by √c (the e_R rows and columns
+    of Σ̂) lowers the rotational stiffness in the Loewner order, every step, and leaves the
+    translational stiffness alone; ``law(cov) → plan``."""
+    stiff, trans = [], []
+    for c in factors:
+        D = np.ones(18)
+        D[3:6] = np.sqrt(c)
+        plan = law(cov * np.outer(D, D))
+        stiff.append(_rotational_stiffness(plan))
+        trans.append(plan.KP[:, :3, :3])
+    for a, b in itertools.pairwise(stiff):
+        if np.linalg.eigvalsh(a - b)[:, 0].min() < -1e-9 * np.abs(a).max():
+            return False
+        if np.linalg.eigvalsh(b)[:, -1].max() >= np.linalg.eigvalsh(a)[:, -1].max():
+            return False  # lower, not merely no higher
+    return all(np.allclose(trans[0], t, rtol=1e-9, atol=0) for t in trans[1:])
+
+
+@pytest.mark.parametrize("couple", [False, True])
+def test_larger_orientation_variance_gives_smaller_rotational_stiffness(rng, couple):
+    """Q = Σ̂⁻¹: where the orientations varied more the hand is held more softly. The control,
+    the same Riccati equation with Q = Σ̂ (the covariance not inverted), holds it harder."""
+    T = 6
+    cov, zeta_bar = random_covariances(rng, T), random_reference(rng, T)
+    dz = np.zeros((T, 18))
+    mi = PoseMinimalIntervention(reg=FLOORS, couple_rotation=couple, couple_force=False)
+    if couple:  # no cross-covariance, so that the translational block must stay put
+        cov[:, TRANSLATION[:, None], ROTATION] = 0.0
+        cov[:, ROTATION[:, None], TRANSLATION] = 0.0
+    assert _softens_with_orientation_variance(
+        lambda c: mi.plan(zeta_bar, c, 0.1, dz), cov, zeta_bar
+    )
+    # Q = Σ̂: plan on the precision instead of the covariance (floors off, they are variances).
+    wrong = PoseMinimalIntervention(reg=0.0, couple_rotation=couple, couple_force=False)
+    assert not _softens_with_orientation_variance(
+        lambda c: wrong.plan(zeta_bar, np.linalg.inv(c + np.diag(FLOORS)), 0.1, dz), cov, zeta_bar
+    )
+
+
+@pytest.mark.parametrize("couple", [False, True])
+def test_riccati_residual_passes_the_solvers_own_check(rng, couple):
+    """Each step's S solves Eq. 8 for Q = (Σ̂ + reg)⁻¹ formed here independently: the plan's
+    residual is ``care_residual``'s, at most the solver's acceptance level (1e-12), S is the
+    extended-precision stabilising solution (tests/care_reference.py) and the closed loop is
+    Hurwitz. A plan for another Q (the covariance not inverted) fails the same check."""
+    T = 3
+    cov, zeta_bar = random_covariances(rng, T), random_reference(rng, T)
+    mi = PoseMinimalIntervention(reg=FLOORS, couple_rotation=couple, r_u=[0.01] * 3 + [3e-3] * 3)
+    plan = mi.plan(zeta_bar, cov, 0.1)
+    C = cov + np.diag(FLOORS)
+    if not couple:
+        mask = np.zeros((18, 18), bool)
+        mask[np.ix_(TRANSLATION, TRANSLATION)] = mask[np.ix_(ROTATION, ROTATION)] = True
+        C = np.where(mask, C, 0.0)
+    Q = np.linalg.inv(C)
+    Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
+    res = care_residual(mi.A, mi.B, Q, mi.R, plan.S)
+    assert res.max() <= 1e-12 and plan.residual.max() <= 1e-12  # (the plan's: per block)
+    G = mi.B @ np.linalg.solve(mi.R, mi.B.T)
+    for k in range(T):
+        ref = stabilizing_solution(mi.A, mi.B, Q[k], mi.R)
+        np.testing.assert_allclose(plan.S[k], ref.S, rtol=1e-8, atol=1e-10 * np.abs(ref.S).max())
+        assert np.linalg.eigvals(mi.A - G @ plan.S[k]).real.max() < 0
+    other = PoseMinimalIntervention(reg=0.0, couple_rotation=True)
+    wrong = other.plan(zeta_bar, Q, 0.1)
+    assert care_residual(mi.A, mi.B, Q, mi.R, wrong.S).min() > 1e-3
 
 
 def test_coupled_law_is_the_18_state_riccati_solution(rng):
@@ -423,7 +561,7 @@ def test_rotational_stiffness_is_high_where_the_orientation_agreed(tray_gmr):
     lam, E = np.linalg.eigh(stiff[10:50])
     assert np.all(np.abs(E[:, 2, 0]) > np.cos(np.deg2rad(3.0)))  # the softest is about z
     assert np.all(lam[:, 1] > 5.0 * lam[:, 0])  # the tilt held several times stiffer
-    smap = rotational_map(sigma_min=np.deg2rad(0.5), sigma_max=np.deg2rad(8.0))
+    smap = RotationalStiffnessMap(sigma_min=np.deg2rad(0.5), sigma_max=np.deg2rad(8.0))
     K = pose_stiffness(cov[:, :6, :6], StiffnessMap(50, 300, 0.001, 0.01), smap).K_rot
     lam, E = np.linalg.eigh(K[10:50])
     assert np.all(np.abs(E[:, 2, 0]) > np.cos(np.deg2rad(3.0)))
@@ -433,7 +571,7 @@ def test_rotational_stiffness_is_high_where_the_orientation_agreed(tray_gmr):
 
 # ------------------------------------------------------------------ stiffness map
 def test_rotational_map_maps_diagonal_eigenvalues_as_the_1d_map():
-    smap = rotational_map()
+    smap = RotationalStiffnessMap()
     assert (smap.s_min, smap.s_max) == (3.0, 20.0)
     np.testing.assert_allclose([smap.sigma_min, smap.sigma_max], np.deg2rad([1.0, 10.0]))
     sd_rot = np.deg2rad([0.5, 4.0, 12.0])
@@ -473,7 +611,12 @@ def test_rotated_orientation_covariance_rotates_the_rotational_stiffness(rng):
         ((np.triu(np.ones((6, 6))),), {}, ValueError, "cov: expected symmetric"),
         ((np.eye(6),), {"mass": 0.0}, ValueError, "mass"),
         ((np.eye(6),), {"inertia": -1.0}, ValueError, "inertia"),
-        ((np.eye(6),), {"rotational": (3, 20)}, TypeError, "rotational: expected a StiffnessMap"),
+        (
+            (np.eye(6),),
+            {"rotational": (3, 20)},
+            TypeError,
+            "rotational: expected a RotationalStiffnessMap",
+        ),
     ],
 )
 def test_pose_stiffness_refuses_bad_input(args, kwargs, exc, match):

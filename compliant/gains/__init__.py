@@ -4,6 +4,13 @@ from the variability the models learned."""
 from compliant.gains.minimal_intervention import MinimalIntervention
 from compliant.gains.online import OnlineReference
 from compliant.gains.pose_intervention import PoseMinimalIntervention
-from compliant.gains.stiffness import StiffnessMap
+from compliant.gains.stiffness import RotationalStiffnessMap, StiffnessMap, pose_stiffness
 
-__all__ = ["MinimalIntervention", "OnlineReference", "PoseMinimalIntervention", "StiffnessMap"]
+__all__ = [
+    "MinimalIntervention",
+    "OnlineReference",
+    "PoseMinimalIntervention",
+    "RotationalStiffnessMap",
+    "StiffnessMap",
+    "pose_stiffness",
+]

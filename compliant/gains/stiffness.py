@@ -15,7 +15,7 @@ Eq. 19 as printed. See :class:`StiffnessMap`.
 
 **Rotations** (issue 22). The same map turns an orientation covariance — of the rotation vector
 in the tangent space at the mean orientation, rad² — into a rotational stiffness in N·m/rad,
-with its own range (:func:`rotational_map`); :func:`pose_stiffness` maps a GMR output
+with its own range (:class:`RotationalStiffnessMap`); :func:`pose_stiffness` maps a GMR output
 covariance on R³ × S³ into translational and rotational stiffness and damping.
 """
 
@@ -275,7 +275,7 @@ class StiffnessMap:
 
     def __repr__(self) -> str:
         return (
-            f"StiffnessMap(s_min={self.s_min:g}, s_max={self.s_max:g}, "
+            f"{type(self).__name__}(s_min={self.s_min:g}, s_max={self.s_max:g}, "
             f"sigma_min={self.sigma_min:g}, sigma_max={self.sigma_max:g}, k0={self.k0:g}, "
             f"centre={self.centre!r}, form={self.form!r})"
         )
@@ -330,24 +330,37 @@ def _check_cov(cov, name: str = "cov") -> np.ndarray:
 
 # ------------------------------------------------------------------------------ rotations
 #: The rotational map's defaults: s ∈ [3, 20] N·m/rad, σ ∈ [1°, 10°] in rad (see
-#: :func:`rotational_map`).
+#: :class:`RotationalStiffnessMap`).
 ROTATIONAL_STIFFNESS = (3.0, 20.0, math.radians(1.0), math.radians(10.0))
 
 
-def rotational_map(
-    s_min: float = ROTATIONAL_STIFFNESS[0],
-    s_max: float = ROTATIONAL_STIFFNESS[1],
-    sigma_min: float = ROTATIONAL_STIFFNESS[2],
-    sigma_max: float = ROTATIONAL_STIFFNESS[3],
-    **kwargs,
-) -> StiffnessMap:
-    """Eq. 19–20 for orientations: σ in rad → a rotational stiffness in N·m/rad.
+class RotationalStiffnessMap(StiffnessMap):
+    """Eq. 16–20 for orientations: an orientation covariance [rad²] → a rotational stiffness
+    [N·m/rad] and damping [N·m·s/rad].
 
-    The map is :class:`StiffnessMap` itself (any covariance maps the same way); what makes it
-    rotational is its units and ranges. The orientation covariance is that of the rotation
-    vector in the tangent space at the mean orientation (the GMR's output on S³,
-    :mod:`compliant.manifolds`), so its σ are angles in rad.
+    The map is :class:`StiffnessMap`'s, unchanged — the same eigen-decomposition (Eq. 17–18),
+    the same tanh of Eq. 19–20 and, by default, the same continuous form (``form="continuous"``)
+    — on the covariance of the rotation vector in the tangent space at the mean orientation:
+    the orientation block of a GMR on R³ × S³ (``cov[:, 3:6, 3:6]`` of
+    ``gmm.regress([0], ...).predict(t)`` for outputs [x, q, …], :mod:`compliant.manifolds`),
+    whose σ are angles in rad about base-frame axes. K_rot = E S Eᵀ keeps that covariance's
+    principal axes: stiff about the axes the demonstrations agreed on, compliant about the ones
+    they varied on. What makes it rotational is its units, its ranges and its checks.
 
+    Parameters
+    ----------
+    s_min, s_max : float
+        Rotational stiffness bounds [N·m/rad], ``0 ≤ s_min < s_max``.
+    sigma_min, sigma_max : float
+        Angular standard deviations [rad] at which the stiffness saturates at ``s_max`` and
+        ``s_min``; ``sigma_min < sigma_max < π`` (the log map's range: a larger σ of the
+        rotation vector means nothing).
+    k0, centre, form
+        As in :class:`StiffnessMap` (k0 in N·m/rad per rad; its default,
+        2 s_max / (σ_max − σ_min), is 127 N·m/rad² with the defaults below).
+
+    Notes
+    -----
     Defaults, and why:
 
     * ``sigma_min`` = 1°: the orientation floor of the full-pose minimal intervention
@@ -356,14 +369,40 @@ def rotational_map(
     * ``sigma_max`` = 10°: orientations that varied this much are not held (a tray's yaw
       varies by tens of degrees between goals; its tilt by a few).
     * ``s_min, s_max`` = 3, 20 N·m/rad: the translational range of the report's arm (50–300
-      N/m) at a 25 cm lever (× 0.0625 m²/rad, 3.1–18.8), within what a torque-controlled arm
+      N/m) at a 25 cm lever (× 0.0625 m²/rad: 3.1–18.8), within what a torque-controlled arm
       renders (the LWR4+'s Cartesian impedance accepts up to 300 N·m/rad; a Franka Panda's
       example controller holds 10 N·m/rad beside 150 N/m).
 
-    ``**kwargs`` (``k0``, ``centre``, ``form``) are :class:`StiffnessMap`'s; its default k0
-    (2 s_max / (σ_max − σ_min), here 127 N·m/rad per rad) scales with the range.
+    :meth:`damping` is the unit-inertia critical damping 2√s [N·m·s/rad per √(kg·m²)];
+    :func:`pose_stiffness` scales it by an apparent inertia.
     """
-    return StiffnessMap(s_min, s_max, sigma_min, sigma_max, **kwargs)
+
+    def __init__(
+        self,
+        s_min: float = ROTATIONAL_STIFFNESS[0],
+        s_max: float = ROTATIONAL_STIFFNESS[1],
+        sigma_min: float = ROTATIONAL_STIFFNESS[2],
+        sigma_max: float = ROTATIONAL_STIFFNESS[3],
+        k0: float | None = None,
+        centre: str = "report",
+        form: str = "continuous",
+    ):
+        super().__init__(s_min, s_max, sigma_min, sigma_max, k0=k0, centre=centre, form=form)
+        if not self.sigma_max < math.pi:
+            raise ValueError(
+                f"sigma_max: expected an angle below π rad (the rotation vector's range), "
+                f"got {sigma_max}"
+            )
+
+    def decompose(self, cov, rescale: bool = False):
+        """As :meth:`StiffnessMap.decompose`, for orientation covariances (N, 3, 3) [rad²]."""
+        cov = _check_cov(cov)
+        if cov.shape[1:] != (3, 3):
+            raise ValueError(
+                "cov: expected covariances of the rotation vector [rad²], shape (N, 3, 3) or "
+                f"(3, 3), got {cov.shape} (the orientation block of the GMR's covariance)"
+            )
+        return super().decompose(cov, rescale=rescale)
 
 
 class PoseStiffness(NamedTuple):
@@ -386,7 +425,7 @@ class PoseStiffness(NamedTuple):
 def pose_stiffness(
     cov,
     translational: StiffnessMap,
-    rotational: StiffnessMap | None = None,
+    rotational: RotationalStiffnessMap | None = None,
     *,
     rescale_translation: bool = False,
     rescale_rotation: bool = False,
@@ -414,8 +453,8 @@ def pose_stiffness(
         Symmetric positive semi-definite covariances of [x, θ] [m², m·rad, rad²].
     translational : StiffnessMap
         σ in m (or rescaled units with ``rescale_translation``) → N/m.
-    rotational : StiffnessMap, optional
-        σ in rad (or rescaled) → N·m/rad; :func:`rotational_map` by default.
+    rotational : RotationalStiffnessMap, optional
+        σ in rad (or rescaled) → N·m/rad; ``RotationalStiffnessMap()`` by default.
     rescale_translation, rescale_rotation : bool
         Rescale each block's σ over the whole array onto its map's ``[sigma_min, sigma_max]``
         (:meth:`StiffnessMap.rescale`, the report's Fig. 5d procedure).
@@ -431,7 +470,9 @@ def pose_stiffness(
     ------
     ValueError
         Naming ``cov`` (shape, not symmetric, a negative variance), ``mass`` or ``inertia``;
-        ``TypeError`` naming a map that is not a :class:`StiffnessMap`.
+        ``TypeError`` naming a map of the wrong kind (``translational`` must be a
+        :class:`StiffnessMap` that is not rotational, ``rotational`` a
+        :class:`RotationalStiffnessMap`).
     """
     single = np.ndim(cov) == 2
     cov = _check_cov(cov)
@@ -439,10 +480,20 @@ def pose_stiffness(
         raise ValueError(
             f"cov: expected covariances of [x (3) m, θ (3) rad], shape (N, 6, 6), got {cov.shape}"
         )
-    rotational = rotational_map() if rotational is None else rotational
-    for name, smap in (("translational", translational), ("rotational", rotational)):
-        if not isinstance(smap, StiffnessMap):
-            raise TypeError(f"{name}: expected a StiffnessMap, got {type(smap).__name__}")
+    rotational = RotationalStiffnessMap() if rotational is None else rotational
+    # The two maps read σ in different units; swapping them is a silent factor of the lever.
+    if not isinstance(translational, StiffnessMap) or isinstance(
+        translational, RotationalStiffnessMap
+    ):
+        raise TypeError(
+            "translational: expected a StiffnessMap (σ in m), got "
+            f"{type(translational).__name__}"
+        )
+    if not isinstance(rotational, RotationalStiffnessMap):
+        raise TypeError(
+            f"rotational: expected a RotationalStiffnessMap (σ in rad), got "
+            f"{type(rotational).__name__}"
+        )
     mass = check_positive("mass", mass)
     inertia = check_positive("inertia", inertia)
     cov = _symmetric(cov)
