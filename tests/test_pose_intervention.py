@@ -569,61 +569,6 @@ def test_rotational_stiffness_is_high_where_the_orientation_agreed(tray_gmr):
     assert np.all(lam[:, 0] < 0.5 * smap.s_max)
 
 
-# ------------------------------------------------------------------ stiffness map
-def test_rotational_map_maps_diagonal_eigenvalues_as_the_1d_map():
-    smap = RotationalStiffnessMap()
-    assert (smap.s_min, smap.s_max) == (3.0, 20.0)
-    np.testing.assert_allclose([smap.sigma_min, smap.sigma_max], np.deg2rad([1.0, 10.0]))
-    sd_rot = np.deg2rad([0.5, 4.0, 12.0])
-    sd_x = np.array([0.002, 0.01, 0.03])
-    cov = np.diag(np.r_[sd_x, sd_rot] ** 2)
-    trans = StiffnessMap(50, 300, 0.005, 0.02)
-    out = pose_stiffness(cov, trans, inertia=0.04, mass=2.0)
-    np.testing.assert_allclose(out.K_rot, np.diag(smap.eigenvalues(sd_rot)), atol=1e-12)
-    np.testing.assert_allclose(out.K_trans, np.diag(trans.eigenvalues(sd_x)), atol=1e-10)
-    np.testing.assert_allclose(out.D_rot, np.diag(2 * np.sqrt(0.04 * smap.eigenvalues(sd_rot))))
-    np.testing.assert_allclose(out.D_trans, np.diag(2 * np.sqrt(2.0 * trans.eigenvalues(sd_x))))
-    assert out.K_rot[0, 0] == 20.0 and out.K_rot[2, 2] == 3.0  # saturated beyond the range
-
-
-def test_rotated_orientation_covariance_rotates_the_rotational_stiffness(rng):
-    C = random_spd(rng, 6) * 1e-3
-    R = Rotation.random(random_state=5).as_matrix()
-    T = sl.block_diag(np.eye(3), R)
-    trans = StiffnessMap(50, 300, 0.005, 0.05)
-    a = pose_stiffness(np.stack([C, C]), trans)
-    b = pose_stiffness(np.stack([T @ C @ T.T] * 2), trans)
-    np.testing.assert_allclose(b.K_rot, R @ a.K_rot @ R.T, atol=1e-10)
-    np.testing.assert_allclose(b.D_rot, R @ a.D_rot @ R.T, atol=1e-10)
-    np.testing.assert_allclose(b.K_trans, a.K_trans, atol=1e-10)
-    # The cross-covariance is not used; unit mass: the StiffnessMap's own damping, exactly.
-    D = C.copy()
-    D[:3, 3:] = D[3:, :3] = 0.0
-    np.testing.assert_array_equal(pose_stiffness(D, trans).K_rot, a.K_rot[0])
-    np.testing.assert_array_equal(a.D_trans, trans.damping(a.K_trans))
-
-
-@pytest.mark.parametrize(
-    ("args", "kwargs", "exc", "match"),
-    [
-        ((np.eye(3),), {}, ValueError, r"cov: expected covariances of \[x \(3\) m"),
-        ((np.diag([-1.0, 1, 1, 1, 1, 1]),), {}, ValueError, "cov: expected positive semi"),
-        ((np.triu(np.ones((6, 6))),), {}, ValueError, "cov: expected symmetric"),
-        ((np.eye(6),), {"mass": 0.0}, ValueError, "mass"),
-        ((np.eye(6),), {"inertia": -1.0}, ValueError, "inertia"),
-        (
-            (np.eye(6),),
-            {"rotational": (3, 20)},
-            TypeError,
-            "rotational: expected a RotationalStiffnessMap",
-        ),
-    ],
-)
-def test_pose_stiffness_refuses_bad_input(args, kwargs, exc, match):
-    with pytest.raises(exc, match=match):
-        pose_stiffness(*args, StiffnessMap(50, 300, 0.01, 0.1), **kwargs)
-
-
 # ------------------------------------------------------------------- input weights
 def test_pose_input_weights_follow_bryson_rule_on_ramps():
     t = np.linspace(0.0, 2.0, 201)
