@@ -48,6 +48,10 @@ couplings.
 
 Which couplings are kept
 ------------------------
+Always kept: the couplings among the three axes within each group (K^P_R is a full 3×3
+matrix: an orientation that varied about a tilted axis is held softly about that axis,
+whatever the base frame's axes), and those between a group's pose, velocity and wrench
+(Eq. 5 within [x, ẋ, f] and within [e_R, ω, τ]; the wrench's only with ``couple_force``).
 ``couple_rotation`` (default **False**): whether the cross-covariances between the
 translational group [x, ẋ, f] and the rotational group [e_R, ω, τ] enter Q. Kept, a deviation
 of the position makes the robot turn and one of the orientation makes it push, in the ratio the
@@ -59,11 +63,12 @@ gains) — the default, for three reasons:
   couplings the task does not have. Measured by the unit-free ratio
   ρ = (‖K^P_xR‖ ‖K^P_Rx‖ / (‖K^P_xx‖ ‖K^P_RR‖))^½ (spectral norms; 0 without coupling), on
   sample covariances of N independent draws (positions 5 cm, yaw 15°, roll and pitch 1°, the
-  floors below; 200 draws, seed 0): ρ = 0.55 on average for N = 6, 0.45 for N = 10, 0.30 for
-  N = 20, 0.04 for N = 1000: with six demonstrations the cross-gains (a position error that
-  turns the hand, an orientation error that pushes it) are half the geometric mean of the
-  direct ones (``tests/test_pose_intervention.py`` checks a smaller run).
-  With the couplings dropped ρ = 0.
+  velocities 5 cm/s and 0.1 rad/s, forces 2 N, torques 0.2 N·m, the floors below,
+  ``couple_force=False``; 200 draws for each N in turn from seed 0): ρ = 0.55 on average for
+  N = 6, 0.44 for N = 10, 0.30 for N = 20, 0.04 for N = 1000: with six demonstrations the
+  cross-gains (a position error that turns the hand, an orientation error that pushes it)
+  are half the geometric mean of the direct ones (``tests/test_pose_intervention.py`` checks
+  a smaller run). With the couplings dropped ρ = 0.
 * *The arm.* The Cartesian impedance the gains drive takes a translational and a rotational
   stiffness (issue 22, §4) and the stiffness map of Eq. 16–20 maps each block in its own unit
   (:func:`compliant.gains.stiffness.pose_stiffness`); a mixed m·rad eigen-direction has no σ
@@ -530,8 +535,8 @@ def pose_input_weights(r: float, t, dx, omega, f, torque, window: float = 0.2):
 def _solve(mi: MinimalIntervention, cov, single: bool):
     """Q and S of :meth:`MinimalIntervention._solve` (its result, bit for bit, for a plan);
     ``single`` (one step, (1, n, n)) solves on the compiled single-equation path of
-    :func:`~compliant.linalg.solve_care` instead (1.2 ms less a tick; the same S to
-    rounding)."""
+    :func:`~compliant.linalg.solve_care` instead (the same S to rounding; a command 2.6–2.9×
+    faster, 1.3–2.1 ms against 3.4–6.1 ms at load 10 on the shared 2-core machine)."""
     if not single:
         return mi._solve(cov)
     cov = cov + np.diag(mi.reg)

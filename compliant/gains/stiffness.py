@@ -486,8 +486,7 @@ def pose_stiffness(
         translational, RotationalStiffnessMap
     ):
         raise TypeError(
-            "translational: expected a StiffnessMap (σ in m), got "
-            f"{type(translational).__name__}"
+            f"translational: expected a StiffnessMap (σ in m), got {type(translational).__name__}"
         )
     if not isinstance(rotational, RotationalStiffnessMap):
         raise TypeError(
