@@ -370,8 +370,8 @@ class RotationalStiffnessMap(StiffnessMap):
       varies by tens of degrees between goals; its tilt by a few).
     * ``s_min, s_max`` = 3, 20 N·m/rad: the translational range of the report's arm (50–300
       N/m) at a 25 cm lever (× 0.0625 m²/rad: 3.1–18.8), within what a torque-controlled arm
-      renders (the LWR4+'s Cartesian impedance accepts up to 300 N·m/rad; a Franka Panda's
-      example controller holds 10 N·m/rad beside 150 N/m).
+      renders (the LWR4+'s Cartesian impedance accepts up to 300 N·m/rad; libfranka's
+      Cartesian impedance example holds a Panda at 10 N·m/rad beside 150 N/m).
 
     :meth:`damping` is the unit-inertia critical damping 2√s [N·m·s/rad per √(kg·m²)];
     :func:`pose_stiffness` scales it by an apparent inertia.
