@@ -32,6 +32,7 @@ def test_the_map_is_stiffness_maps_continuous_form_in_its_units():
     assert FromGains is RotationalStiffnessMap and isinstance(smap, StiffnessMap)
     assert smap.form == "continuous" and smap.centre == "report"
     assert (smap.s_min, smap.s_max, smap.sigma_min, smap.sigma_max) == ROTATIONAL_STIFFNESS
+    assert smap.k0 == pytest.approx(255.0, abs=0.5)  # 2 s_max / (σ_max − σ_min), N·m/rad²
     same = StiffnessMap(*ROTATIONAL_STIFFNESS)
     sigma = np.linspace(0.0, 20.0, 401) * DEG
     np.testing.assert_array_equal(smap.eigenvalues(sigma), same.eigenvalues(sigma))

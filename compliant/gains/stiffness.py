@@ -357,7 +357,7 @@ class RotationalStiffnessMap(StiffnessMap):
         rotation vector means nothing).
     k0, centre, form
         As in :class:`StiffnessMap` (k0 in N·m/rad per rad; its default,
-        2 s_max / (σ_max − σ_min), is 127 N·m/rad² with the defaults below).
+        2 s_max / (σ_max − σ_min), is 255 N·m/rad² with the defaults below).
 
     Notes
     -----
