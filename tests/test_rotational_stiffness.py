@@ -195,3 +195,19 @@ def test_rotated_orientation_covariance_rotates_the_rotational_stiffness(rng):
 def test_pose_stiffness_refuses_bad_input(args, kwargs, exc, match):
     with pytest.raises(exc, match=match):
         pose_stiffness(*args, StiffnessMap(50, 300, 0.01, 0.1), **kwargs)
+
+
+def test_rescaling_maps_each_block_over_its_own_range(rng):
+    """With rescale_*, the least-varied direction of each block over the whole array gets
+    s_max and the most-varied s_min, whatever the other block's units; the swapped maps
+    (σ in m read as rad) are refused rather than rescaled silently."""
+    C = np.stack([random_spd(rng, 6) for _ in range(10)])
+    scale = np.r_[[1e-2] * 3, [0.1] * 3]  # m and rad: the blocks on different scales
+    C = C * np.outer(scale, scale)
+    trans, rot = StiffnessMap(50, 300, 0.005, 0.05), RotationalStiffnessMap()
+    out = pose_stiffness(C, trans, rot, rescale_translation=True, rescale_rotation=True)
+    for K, smap in ((out.K_trans, trans), (out.K_rot, rot)):
+        lam = np.linalg.eigvalsh(K)
+        assert lam.min() == pytest.approx(smap.s_min) and lam.max() == pytest.approx(smap.s_max)
+    with pytest.raises(TypeError, match="translational: expected a StiffnessMap"):
+        pose_stiffness(C, rot, rot)
