@@ -79,3 +79,11 @@ def void_claims(claims: list[Claim], reasons: list[str], what: str = "the run") 
         return list(claims)
     why = f" — {what} failed: " + "; ".join(reasons)
     return [Claim(c.text, c.measured + why, False) for c in claims]
+
+
+def failure_sentence(reasons: list[str]) -> str:
+    """A summary's account of a failed run (empty for a run that did not fail)."""
+    if not reasons:
+        return ""
+    why = "; ".join(reasons)
+    return f" THE RUN FAILED (diverged: true), and the claims of a failed run do not hold: {why}."

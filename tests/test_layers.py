@@ -329,10 +329,7 @@ def test_circle_check_does_not_count_the_packages_on_the_way():
 #: The most lines a module may have.
 MAX_LINES = 1000
 #: Modules over :data:`MAX_LINES` that are being split elsewhere, each to go when that lands.
-OVERSIZE = {
-    # split by issue 21's skills/nullspace work; remove when it lands
-    "compliant/skills.py",
-}
+OVERSIZE: set[str] = set()
 
 
 def _lines(path: Path) -> int:
@@ -351,6 +348,89 @@ def test_oversize_list_names_only_modules_still_over_the_limit():
         n for n in sorted(OVERSIZE) if not (ROOT / n).exists() or _lines(ROOT / n) <= MAX_LINES
     ]
     assert stale == []
+
+
+# ----------------------------------------------------------------------------- the front
+#: The most lines of code (its docstring not counted) a function of ``compliant/skills.py``,
+#: what a user calls, may have: the work is done in the layers below.
+MAX_SKILL_FUNCTION_LINES = 40
+#: Functions of ``compliant/skills.py`` over that bound, each with the work it waits for.
+LONG_SKILL_FUNCTIONS = {
+    # The fits are being extended by the pose work (fit_quaternion_dmp beside fit_dmp); the
+    # SEDS fit moves below the front after it has landed.
+    "fit_seds",
+}
+SKILLS = PACKAGE / "skills.py"
+
+
+def _code_lines(function: ast.FunctionDef) -> int:
+    body = function.body
+    doc = (
+        body[0]
+        if isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+        else None
+    )
+    lines = function.end_lineno - function.lineno + 1
+    return lines - (doc.end_lineno - doc.lineno + 1 if doc is not None else 0)
+
+
+def _functions(tree: ast.AST) -> dict[str, ast.FunctionDef]:
+    return {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+
+
+def long_functions(source: str, bound: int) -> dict[str, int]:
+    """The functions of ``source`` with more than ``bound`` lines of code, and their lines."""
+    found = {n: _code_lines(f) for n, f in _functions(ast.parse(source)).items()}
+    return {n: k for n, k in found.items() if k > bound}
+
+
+def calls_back(source: str, entry: str) -> list[str]:
+    """The functions of ``source`` that ``entry`` (a function of it) calls, directly or
+    through another one of them: each a step of a run back into the module it started in."""
+    functions = _functions(ast.parse(source))
+    seen, todo = set(), [entry]
+    while todo:
+        for node in ast.walk(functions[todo.pop()]):
+            name = node.id if isinstance(node, ast.Name) else None
+            if name in functions and name != entry and name not in seen:
+                seen.add(name)
+                todo.append(name)
+    return sorted(seen)
+
+
+def test_functions_of_the_skills_front_are_short():
+    long = long_functions(SKILLS.read_text(encoding="utf-8"), MAX_SKILL_FUNCTION_LINES)
+    assert sorted(set(long) - LONG_SKILL_FUNCTIONS) == []
+    assert sorted(LONG_SKILL_FUNCTIONS - set(long)) == []  # an exception that is no longer one
+
+
+@pytest.mark.parametrize("entry", ["run_seds_on_arm", "run_tpgmm_on_arm"])
+def test_a_skill_run_goes_down_and_never_comes_back_to_the_front(entry):
+    """A run started in skills.py is handed to the layers below in one call: it calls no other
+    function of skills.py (each would be a climb back to the front) and skills.py imports
+    nothing of the front, whose modules import it."""
+    source = SKILLS.read_text(encoding="utf-8")
+    assert calls_back(source, entry) == []
+    front = [
+        t
+        for t, _ in run_time_imports(ast.parse(source), "compliant.skills", False, hints=True)
+        if t.startswith("compliant") and layer_of(t) == "front"
+    ]
+    assert front == []
+
+
+def test_the_checks_of_the_skills_front_find_a_long_run_that_climbs_back():
+    # The shape of run_seds_on_arm before it went down: 52 lines of code, and helpers of its own
+    # module called on the way (one through another).
+    body = "".join(f"    x{i} = {i}\n" for i in range(50))
+    source = (
+        "def _arm_run():\n    return _reachable()\n"
+        "def _reachable():\n    return 1\n"
+        f'def run_seds_on_arm():\n    """Doc."""\n{body}    return _arm_run()\n'
+    )
+    assert long_functions(source, MAX_SKILL_FUNCTION_LINES) == {"run_seds_on_arm": 52}
+    assert calls_back(source, "run_seds_on_arm") == ["_arm_run", "_reachable"]
+    assert calls_back("from m import f\ndef run():\n    return f()\n", "run") == []
 
 
 # ----------------------------------------------------------------------------- module list
