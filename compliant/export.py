@@ -227,17 +227,16 @@ def transport_skill(model: TPGMM, start=None, goal=None) -> dict:
     start, goal : Pose, optional
         Object poses (frames 0 and 1); default the first demonstration's, from the file.
     """
-    from compliant.sim.transport import TransportScene
-
     # The very plan simulate's time-driven MI runs (same grid, floors and input weights).
-    from compliant.skills import _transport_plan
+    from compliant.policies.transport_controllers import transport_plan
+    from compliant.sim.transport import TransportScene
 
     check_transport_model(model)
     poses = transport_poses(model, start, goal, ("--start-pose", "--goal-pose"))
     scene = TransportScene()
     if abs(scene.dt - DT) > 1e-15:
         raise ValueError(f"the transport scene's tick {scene.dt} s is not the export's {DT} s")
-    _, plan, inputs = _transport_plan(model, scene, poses[0], poses[1])
+    _, plan, inputs = transport_plan(model, scene, poses[0], poses[1])
     doc = _header(
         "transport",
         model,
