@@ -566,7 +566,7 @@ def run_tpgmm_on_arm(
         ``scene``, ``start``, ``goal`` and ``timefree`` (the same for the follower, with
         ``phase`` [s] per tick).
     """
-    # The follower is looked up here, at the call, so that it can be swapped for a test.
+    # Looked up here at each call: replacing skills.partner_follower changes the follower run.
     return run_transport_skill(
         model, start, goal, quick, partner, tank, partner_stiffness, follower=partner_follower
     )
