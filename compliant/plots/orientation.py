@@ -347,7 +347,7 @@ def quaternion_dmp_figure(dmp) -> Figure:
     the start (rotation vector of q(t) ⊗ q0*, base frame) [deg] and the angle still to go to the
     goal [deg] against time, with the demonstration recorded in the file (dots)."""
     from compliant.manifolds import check_unit_quaternions
-    from compliant.skills import info_array
+    from compliant.models.info import info_array
 
     t, Q, _, _ = dmp.rollout(dmp.q0_, dmp.goal_, dt=0.001)
     demo_t = info_array(dmp, "demo_t", (None,))
