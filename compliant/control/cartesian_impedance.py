@@ -1,11 +1,20 @@
 """Cartesian impedance control with a time-varying full stiffness (report §2.3, Eq. 21–22).
 
 ``τ = Jᵀ F + n(q, q̇) + τ_ns`` with the wrench ``F = [K (x_d − x) + D (ẋ_d − ẋ);
-K_r e_R − D_r ω]``: the translational stiffness K and damping D are full 3×3 matrices that may
-change every step (the learned state-dependent stiffness of Eq. 18 and its damping), the
-orientation is held by a constant rotational impedance (K_r, D_r), and τ_ns is a joint-space
-posture impedance projected into the null space of the task so that the redundant 7-joint arm
-does not drift in its self-motion.
+K_R e_R + D_R (ω_d − ω)]``: the translational stiffness K and damping D are full 3×3 matrices
+that may change every step (the learned state-dependent stiffness of Eq. 18 and its damping);
+the orientation is held by a constant rotational impedance (K_r, D_r) at a latched R_d, or
+tracks a desired orientation R_d(t) (or q_d(t)) with its angular velocity ω_d(t) and a
+rotational stiffness K_R(t) and damping D_R(t) that may be full and change every step (issue
+22 §4); τ_ns is a joint-space posture impedance projected into the null space of the task so
+that the redundant 7-joint arm does not drift in its self-motion.
+
+e_R is the exact rotation vector of ``R_d Rᵀ`` (:func:`~compliant.control.robot.orientation_error`,
+any angle up to π), so the rotational spring pulls along the shorter way and does not weaken
+past 90°. There is no feed-forward of the desired angular acceleration ω̇_d (as there is none
+of ẍ_d): the arm's own task inertia stays, as in the report's law, and the lag it costs a
+turning reference is ``Λ_R ω̇_d / K_R`` in the small (measured on the LWR4+ in
+tests/test_orientation_impedance.py).
 """
 
 from __future__ import annotations
@@ -27,6 +36,8 @@ from compliant.control.robot import (
 )
 
 _ND = np.ndarray
+_F64 = np.dtype(np.float64)
+_NONE = np.empty(0)  # an omitted rotational target, for law_kernel.rotation_targets
 
 # Computed-torque hold used when a command is refused (ω = 10 rad/s, critically damped).
 HOLD_KP = 100.0  # 1/s²
@@ -111,9 +122,9 @@ class CartesianImpedance(LatchedTargets):
     frame : str
         The controlled point (default the flange).
     rotational_stiffness : float, (3,) or (3, 3)
-        K_r [N m/rad], SPD, constant: holds the orientation.
+        K_r [N m/rad], SPD: holds the orientation; the K_R of a tick that gives none.
     rotational_damping : float, (3,) or (3, 3)
-        D_r [N m s/rad], symmetric positive semi-definite.
+        D_r [N m s/rad], symmetric positive semi-definite; the D_R of a tick that gives none.
     nullspace_stiffness, nullspace_damping : float
         Joint-space posture impedance [N m/rad], [N m s/rad] towards ``posture``.
     posture : array_like, shape (n,), optional
@@ -133,6 +144,8 @@ class CartesianImpedance(LatchedTargets):
         Commands refused because they held NaN or inf (the arm was held instead).
     last_wrench : ndarray, shape (6,)
         F of the last accepted step: force [N] then torque [N m], base frame.
+    last_orientation_error : ndarray, shape (3,)
+        e_R [rad] of the last accepted step: the rotation vector of ``R_d Rᵀ``, base frame.
 
     Notes
     -----
@@ -141,6 +154,14 @@ class CartesianImpedance(LatchedTargets):
     ``n(q, q̇)`` compensates Coriolis, centrifugal and gravity torques (no inertia shaping:
     the arm's own task-space inertia stays, as in the report's law). The rotation error is
     the exact rotation vector of ``R_d Rᵀ`` (:func:`orientation_error`).
+
+    A tick that gives any of ``R_d``/``quat_d``, ``omega_d``, ``K_R``, ``D_R``
+    (:meth:`torque`) uses them for that tick only; what it omits is the held orientation
+    (latched or given), ω_d = 0 and the constants K_r, D_r. A tick that gives none is today's
+    law with its numbers unchanged. A varying K_R is not passive by itself (its changes move
+    energy into the spring with no work done); put the law behind
+    :class:`~compliant.control.energy_tank.TankedImpedance` with a rotational floor to pay
+    for them.
 
     One tick is one Numba-compiled call
     (:func:`compliant.control.law_kernel.cartesian_impedance`) on the robot's x, R, J, M and
@@ -188,6 +209,10 @@ class CartesianImpedance(LatchedTargets):
         else:
             const[kern.C_MODE] = kern.MODE_PSEUDOINVERSE
         self._e_rot = const[kern.C_EROT : kern.C_EROT + 3]
+        # The held orientation, K_r and D_r: what a tick that omits a rotational target uses.
+        self._held = np.zeros(27)
+        self._held[9:18], self._held[18:] = self.K_r.ravel(), self.D_r.ravel()
+        self._targets_set = False  # the law's parameters hold a tick's own targets
         self._shape = (self.n,)
         self._guard = CommandGuard(robot, "CartesianImpedance")
         self.reset(posture, orientation)
@@ -204,7 +229,12 @@ class CartesianImpedance(LatchedTargets):
         self._orientation = R
         if R is not None:
             C = self._kern.C_RD
-            self._const[C : C + 9] = np.asarray(R, dtype=float).ravel()
+            self._held[:9] = self._const[C : C + 9] = np.asarray(R, dtype=float).ravel()
+
+    @property
+    def last_orientation_error(self) -> np.ndarray:
+        """e_R (3,) [rad] of the last tick the law ran: the rotation vector of ``R_d Rᵀ``."""
+        return self._e_rot.copy()
 
     @property
     def posture(self) -> np.ndarray | None:
@@ -218,7 +248,9 @@ class CartesianImpedance(LatchedTargets):
         if q is not None:
             self._const[self._kern.C_POSTURE :] = q
 
-    def torque(self, q, qd, x_d, xd_d, K, D) -> np.ndarray:
+    def torque(
+        self, q, qd, x_d, xd_d, K, D, *, R_d=None, quat_d=None, omega_d=None, K_R=None, D_R=None
+    ) -> np.ndarray:
         """Joint torques (n,) [N m] for one control step.
 
         Parameters
@@ -233,19 +265,38 @@ class CartesianImpedance(LatchedTargets):
             Translational stiffness [N/m], symmetric positive definite; may change every step.
         D : array_like, shape (3, 3)
             Translational damping [N s/m], symmetric positive semi-definite.
+        R_d : array_like, shape (3, 3), optional
+            This tick's desired orientation of ``frame`` (a rotation matrix, base frame).
+            Default: the held one (:attr:`orientation`).
+        quat_d : array_like, shape (4,), optional
+            The same as a unit quaternion [w, x, y, z] (either sign); not with ``R_d``.
+        omega_d : array_like, shape (3,), optional
+            Desired angular velocity [rad/s], base frame; default 0.
+        K_R : array_like, shape (3, 3), optional
+            Rotational stiffness [N m/rad], symmetric positive semi-definite (0 leaves the
+            orientation free); may change every step. Default: ``rotational_stiffness``.
+        D_R : array_like, shape (3, 3), optional
+            Rotational damping [N m s/rad], symmetric positive semi-definite. Default:
+            ``rotational_damping``.
 
         Returns
         -------
         ndarray, shape (n,)
-            The command. If x_d, xd_d, K or D hold NaN or inf, the command is refused and the
-            hold torque of :class:`CommandGuard` is returned instead (counted in
-            :attr:`n_refused`).
+            The command. If x_d, xd_d, K, D or a rotational target hold NaN or inf, the
+            command is refused and the hold torque of :class:`CommandGuard` is returned instead
+            (counted in :attr:`n_refused`; the warning names the argument).
 
         Raises
         ------
         ValueError
-            Wrong shapes, or K not SPD / D not PSD (naming which).
+            Wrong shapes, K not SPD / D not PSD, R_d not a rotation, quat_d not of unit
+            norm, K_R or D_R not symmetric PSD, both R_d and quat_d given (naming which).
         """
+        if (
+            not (R_d is None and quat_d is None and omega_d is None and K_R is None and D_R is None)
+            or self._targets_set
+        ):
+            return self._pose_tick(q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R)
         if (
             q.__class__ is _ND
             and qd.__class__ is _ND
@@ -258,9 +309,10 @@ class CartesianImpedance(LatchedTargets):
                 return tau
         return self._checked_tick(q, qd, x_d, xd_d, K, D)
 
-    def _checked_tick(self, q, qd, x_d, xd_d, K, D) -> np.ndarray:
+    def _checked_tick(self, q, qd, x_d, xd_d, K, D, targets=None) -> np.ndarray:
         """The tick with every argument checked and converted first (anything but the loop's
-        own float64 arrays), and the first command's latching of posture and orientation."""
+        own float64 arrays), and the first command's latching of posture and orientation;
+        then this tick's rotational ``targets`` (:meth:`_pose_tick`), if any, written."""
         n = self.n
         q = np.ascontiguousarray(state_vector("q", q, n))
         qd = np.ascontiguousarray(state_vector("qd", qd, n))
@@ -276,7 +328,72 @@ class CartesianImpedance(LatchedTargets):
                 self.orientation = self.robot.forward_kinematics(q, self.frame)[1]
             if not self._posture_set:
                 self.posture = q
+        if targets is not None:
+            hold = self._write_targets(q, qd, targets)
+            if hold is not None:
+                return hold
         return self._law_tick(q, qd, x_d, xd_d, K, D, checked=True)
+
+    def _pose_tick(self, q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R):
+        """A tick with rotational targets (or the first without them after one): checked,
+        written into the law's parameters (omitted ones restored to the held values), then
+        the law as for any tick."""
+        if R_d is not None and quat_d is not None:
+            raise ValueError("R_d, quat_d: expected one desired orientation, got both")
+        if R_d is not None:
+            target = _flat("R_d", R_d, (3, 3))
+        else:
+            target = _NONE if quat_d is None else _flat("quat_d", quat_d, (4,))
+        targets = (
+            target,
+            _NONE if omega_d is None else _flat("omega_d", omega_d, (3,)),
+            _NONE if K_R is None else _flat("K_R", K_R, (3, 3)),
+            _NONE if D_R is None else _flat("D_R", D_R, (3, 3)),
+        )
+        if not (
+            q.__class__ is _ND
+            and qd.__class__ is _ND
+            and q.shape == qd.shape == self._shape
+            and self._posture_set
+            and self._orientation is not None
+        ):
+            return self._checked_tick(q, qd, x_d, xd_d, K, D, targets)
+        hold = self._write_targets(q, qd, targets)
+        if hold is not None:
+            return hold
+        tau = self._law_tick(q, qd, x_d, xd_d, K, D)
+        return self._checked_tick(q, qd, x_d, xd_d, K, D) if tau is None else tau
+
+    def _write_targets(self, q, qd, targets) -> np.ndarray | None:
+        """Write this tick's rotational targets; the hold torque if one is not finite (a
+        refused command), a raise naming it if it is out of range, else None."""
+        kern = self._kern
+        status = kern.rotation_targets(*targets, self._held, self._const)
+        if status == kern.OK:
+            self._targets_set = any(t.size for t in targets)
+            return None
+        names = {
+            kern.RD_NONFINITE: "R_d",
+            kern.QD_NONFINITE: "quat_d",
+            kern.WD_NONFINITE: "omega_d",
+            kern.KR_NONFINITE: "K_R",
+            kern.DR_NONFINITE: "D_R",
+        }
+        if status in names:
+            return self._guard.hold(q, qd, f"NaN or inf in {names[status]}")
+        target, _, K_R, D_R = targets
+        if status == kern.RD_INVALID:
+            check_rotation("R_d", target.reshape(3, 3))
+        if status == kern.QD_INVALID:
+            from compliant.manifolds import check_unit_quaternions
+
+            check_unit_quaternions("quat_d", target)
+        if status == kern.KR_INVALID:
+            check_spd3("K_R", K_R.reshape(3, 3), allow_semidefinite=True)
+        if status == kern.DR_INVALID:
+            check_spd3("D_R", D_R.reshape(3, 3), allow_semidefinite=True)
+        # The Python checks agree with the compiled ones, except at the tolerance's edge.
+        raise ValueError(f"rotational targets: refused (law_kernel.rotation_targets {status})")
 
     def _law_tick(self, q, qd, x_d, xd_d, K, D, checked=False) -> np.ndarray | None:
         """The compiled law on the robot's M, J and bias; None for arguments it does not take
@@ -317,7 +434,9 @@ class CartesianImpedance(LatchedTargets):
             if status == kern.D_INVALID:
                 check_spd3("D", D, allow_semidefinite=True)
             if status == kern.ROTATION_PI:  # θ = π: the axis from the eigenvector
-                self._e_rot[:] = orientation_error(self._orientation, R)
+                # R_d as the law read it: this tick's target, or the held orientation.
+                R_d = args[11][kern.C_RD : kern.C_RD + 9].reshape(3, 3)
+                self._e_rot[:] = orientation_error(R_d, R)
                 status = self._law(*args, True, tau, F)
             if status == kern.TAU_NONFINITE:
                 return self._guard.hold(q, qd, "NaN or inf in the command or the state")
@@ -328,3 +447,14 @@ class CartesianImpedance(LatchedTargets):
         self._guard.accept()
         self.last_wrench = F
         return tau
+
+
+def _flat(name: str, value, shape: tuple) -> np.ndarray:
+    """A rotational target as a C-contiguous float64 array, flattened, checked for shape
+    only (the compiled :func:`~compliant.control.law_kernel.rotation_targets` checks its
+    values)."""
+    if not (value.__class__ is _ND and value.dtype is _F64):
+        value = as_float_array(name, value, finite=False)
+    if value.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
+    return np.ascontiguousarray(value).reshape(-1)

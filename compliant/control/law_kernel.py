@@ -47,8 +47,10 @@ BAD_SHAPE = 7
 
 #: Layout of the law's parameters of :func:`cartesian_impedance` (one flat array): R_d, K_r,
 #: D_r (row-major 3×3 each), k_ns, d_ns, the null-space mode, the rotation error e_R (written
-#: by the law, read after a ROTATION_PI status), then the posture (n,).
-C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_POSTURE = 0, 9, 18, 27, 28, 29, 30, 33
+#: by the law, read after a ROTATION_PI status), the desired angular velocity ω_d [rad/s]
+#: (zero for a held orientation), then the posture (n,). R_d, K_r, D_r and ω_d are this
+#: tick's rotational targets (:func:`rotation_targets` writes them).
+C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_WD, C_POSTURE = 0, 9, 18, 27, 28, 29, 30, 33, 36
 #: ``C_MODE`` values: no null-space term, the dynamically consistent projector, the
 #: pseudoinverse one (:class:`~compliant.control.CartesianImpedance`'s ``nullspace``).
 MODE_NONE, MODE_DYNAMIC, MODE_PSEUDOINVERSE = 0.0, 1.0, 2.0
@@ -118,6 +120,119 @@ def orientation_error(Rd, R, out) -> bool:
     k = math.atan2(s, c) / s
     out[0], out[1], out[2] = k * vx, k * vy, k * vz
     return True
+
+
+#: Status codes of :func:`rotation_targets`, one per argument at fault (NONFINITE: a command
+#: to refuse; INVALID: a value out of its range, which the caller raises for).
+(
+    RD_NONFINITE,
+    RD_INVALID,
+    QD_NONFINITE,
+    QD_INVALID,
+    WD_NONFINITE,
+    KR_NONFINITE,
+    KR_INVALID,
+    DR_NONFINITE,
+    DR_INVALID,
+) = range(11, 20)
+#: Largest |‖q_d‖ − 1| and max |R_d R_dᵀ − I| taken (those of
+#: :func:`~compliant.manifolds.check_unit_quaternions` and
+#: :func:`~compliant.control.robot.check_rotation`).
+UNIT_TOL = 1e-6
+
+
+@njit(types.int64(_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1), cache=True)
+def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
+    """Check this tick's rotational targets and write them into the law's parameters.
+
+    Parameters
+    ----------
+    target : (9,), (4,) or (0,)
+        R_d row-major, or the unit quaternion q_d [w, x, y, z] (normalised, then turned into
+        R_d; q and −q give one R_d), or nothing: the held orientation.
+    omega_d : (3,) or (0,)
+        ω_d [rad/s], base frame; nothing: 0.
+    K_R, D_R : (9,) or (0,)
+        K_R [N m/rad] and D_R [N m s/rad], row-major, symmetric positive semi-definite;
+        nothing: the law's constants.
+    held : (27,)
+        The held orientation, K_r and D_r (row-major each): what an omitted target is.
+    const : (C_POSTURE + n,)
+        Written (R_d, K_r, D_r, ω_d) only when every target passes.
+
+    Returns
+    -------
+    int
+        OK, or the first of RD_*, QD_*, WD_NONFINITE, KR_*, DR_* that fails (checked in that
+        order); BAD_SHAPE for a length not listed.
+    """
+    nt, nw, nk, nd = target.shape[0], omega_d.shape[0], K_R.shape[0], D_R.shape[0]
+    if not (
+        (nt == 0 or nt == 4 or nt == 9)
+        and (nw == 0 or nw == 3)
+        and (nk == 0 or nk == 9)
+        and (nd == 0 or nd == 9)
+    ):
+        return BAD_SHAPE
+    Rd = np.empty(9)
+    if nt == 9:
+        s = 0.0
+        for i in range(9):
+            Rd[i] = target[i]
+            s += target[i]
+        if not math.isfinite(s):
+            return RD_NONFINITE
+        err = 0.0
+        for r in range(3):
+            for c in range(3):
+                d = Rd[3 * r] * Rd[3 * c] + Rd[3 * r + 1] * Rd[3 * c + 1]
+                d += Rd[3 * r + 2] * Rd[3 * c + 2]
+                err = max(err, abs(d - (1.0 if r == c else 0.0)))
+        det = (
+            Rd[0] * (Rd[4] * Rd[8] - Rd[5] * Rd[7])
+            - Rd[1] * (Rd[3] * Rd[8] - Rd[5] * Rd[6])
+            + Rd[2] * (Rd[3] * Rd[7] - Rd[4] * Rd[6])
+        )
+        if err > UNIT_TOL or det <= 0.0:
+            return RD_INVALID
+    elif nt == 4:
+        w, x, y, z = target[0], target[1], target[2], target[3]
+        if not math.isfinite(w + x + y + z):
+            return QD_NONFINITE
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if abs(norm - 1.0) > UNIT_TOL:
+            return QD_INVALID
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        # quat_to_matrix of compliant.manifolds, term by term.
+        Rd[0] = 1.0 - 2.0 * (y * y + z * z)
+        Rd[1] = 2.0 * (x * y - w * z)
+        Rd[2] = 2.0 * (x * z + w * y)
+        Rd[3] = 2.0 * (x * y + w * z)
+        Rd[4] = 1.0 - 2.0 * (x * x + z * z)
+        Rd[5] = 2.0 * (y * z - w * x)
+        Rd[6] = 2.0 * (x * z - w * y)
+        Rd[7] = 2.0 * (y * z + w * x)
+        Rd[8] = 1.0 - 2.0 * (x * x + y * y)
+    else:
+        for i in range(9):
+            Rd[i] = held[i]
+    if nw == 3 and not math.isfinite(omega_d[0] + omega_d[1] + omega_d[2]):
+        return WD_NONFINITE
+    if nk == 9:
+        st = spd3_status(K_R.reshape(3, 3), True, 1e-9)
+        if st != 0:
+            return KR_NONFINITE if st == 1 else KR_INVALID
+    if nd == 9:
+        st = spd3_status(D_R.reshape(3, 3), True, 1e-9)
+        if st != 0:
+            return DR_NONFINITE if st == 1 else DR_INVALID
+    for i in range(9):
+        const[C_RD + i] = Rd[i]
+        const[C_KR + i] = K_R[i] if nk == 9 else held[9 + i]
+        const[C_DR + i] = D_R[i] if nd == 9 else held[18 + i]
+    for i in range(3):
+        const[C_WD + i] = omega_d[i] if nw == 3 else 0.0
+    return OK
 
 
 @njit(cache=True)
@@ -221,7 +336,7 @@ def _task_wrench(J, M, tau0, mode, F0) -> None:
 def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_given, tau, F) -> int:
     """One tick of :class:`~compliant.control.CartesianImpedance` (Eq. 21–22).
 
-    ``τ = n + τ0 + Jᵀ (F − F0)`` with ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r ω]``,
+    ``τ = n + τ0 + Jᵀ (F − F0)`` with ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r (ω − ω_d)]``,
     ``[v; ω] = J q̇``, the posture torque ``τ0 = k_ns (q_p − q) − d_ns q̇`` and F0 its part seen
     by the task (``_task_wrench``); ``τ = n + Jᵀ F`` without a null-space term.
 
@@ -233,8 +348,8 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
     x, R, J, M, bias : (3,), (3, 3), (6, n), (n, n), (n,)
         The robot at (q, q̇).
     const : (C_POSTURE + n,)
-        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R and the posture (``C_*``). e_R is
-        read when ``rot_given`` (after a ROTATION_PI status), else written.
+        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R, ω_d and the posture (``C_*``).
+        e_R is read when ``rot_given`` (after a ROTATION_PI status), else written.
     tau, F : (n,), (6,)
         Out: the torque [N m] and the wrench [N, N m].
 
@@ -279,8 +394,11 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
         for m in range(n):
             s += J[r, m] * qd[m]
         w[r] = s
+    wd = const[C_WD : C_WD + 3]
     for r in range(3):
         w[r] -= xd_d[r]
+        # ω − ω_d: exactly ω for a held orientation (ω_d = 0), today's numbers.
+        w[3 + r] -= wd[r]
     for r in range(3):
         F[r] = (
             K[r, 0] * (x_d[0] - x[0])
