@@ -97,11 +97,29 @@ that is not an impedance and has no storage to pay from; the Coriolis term, comp
 that inverse dynamics (the ``n`` of τ) and not paid; and the reference's motion (q_d moves, so
 p_d does). The tank makes the body *element* passive, not the closed loop.
 
-What it does not cover: the rotational impedance and the null-space posture torque of
-:class:`~compliant.control.CartesianImpedance` (constant gains, not paid from the tank; the
-dynamically consistent null-space torque is not passive with respect to this storage), and a
-moving set point (the reference's motion does work on the error dynamics that no tank
-accounts for: passivity is stated for a fixed x_d).
+The rotational element
+----------------------
+With a ``rotational_stiffness_floor`` the tank also pays the rotational stiffness K_R(t) of
+:class:`~compliant.control.CartesianImpedance` (issue 22 §4), the same bookkeeping on the
+rotational error in the chart of the exact rotation vector: ẽ = log(R R_dᵀ) = −e_R [rad] (the
+rotation that takes R_d to R, base frame, the analogue of x̃ = x − x_d) and ω̃ = ω − ω_d
+[rad/s]. The element's torque is ``τ_R = −K_R ẽ − D_R ω̃`` (= K_R e_R + D_R (ω_d − ω), the
+law's), its storage ``½ ẽᵀ K_R ẽ`` [J] with the K_R applied now. At each tick
+(:meth:`EnergyTank.step_pose`) the fill adds the rotational damper's work
+``(ẽ_k − ẽ_{k−1})ᵀ D_R,k−1 ω̃_{k−1}`` to the translational one before the clip at zero, and the
+cost adds ``½ ẽ_kᵀ (K_R,des − K_R,k−1) ẽ_k``; the pose's stiffness change is applied whole or
+not at all (both fall back to their floors). In the chart of ẽ the spring ``−K_R ẽ`` with a
+symmetric K_R is the gradient of its storage exactly, so a constant K_R stores and returns
+energy like the translational spring; the damper's displacement ẽ_k − ẽ_{k−1} equals
+δt ω̃ only to first order in the angle (the chart's Jacobian), a difference
+:func:`~compliant.gains.passivity.pose_energy_excess` measures with the rest.
+
+What it does not cover: the null-space posture torque of
+:class:`~compliant.control.CartesianImpedance` (the dynamically consistent null-space torque
+is not passive with respect to this storage), the rotational impedance of a tank built
+without a rotational floor (then constant gains, not paid from the tank), and a moving set
+point (the reference's motion does work on the error dynamics that no tank accounts for:
+passivity is stated for a fixed x_d, R_d).
 
 References: J.-J. E. Slotine and W. Li, "Applied Nonlinear Control", Prentice Hall 1991
 (the skew-symmetry of Ṁ − 2C); C. Ott, "Cartesian Impedance Control of Redundant and
@@ -121,7 +139,15 @@ import numpy as np
 
 from compliant.checks import as_float_array, check_choice, check_positive
 from compliant.control.nullspace import _sqrt_psd
-from compliant.control.robot import check_spd3, gain_matrix, robot_dynamics, state_vector
+from compliant.control.robot import (
+    check_rotation,
+    check_spd3,
+    gain_matrix,
+    orientation_error,
+    robot_dynamics,
+    state_vector,
+)
+from compliant.manifolds import check_unit_quaternions, quat_to_matrix
 
 #: Default bounds [J]: the lower bound keeps the tank's state away from x_t = 0 (where the
 #: paper's power port is singular); the cap bounds what a long quiet phase can store and later
@@ -157,6 +183,10 @@ class EnergyTank:
         (:data:`FILL_FRACTION`).
     dt : float
         Control period [s].
+    rotational_stiffness_floor : float, (3,) or (3, 3), optional
+        K_R,c [N m/rad], SPD: the rotational stiffness applied when the tank cannot pay for
+        the desired one (:meth:`step_pose`; module docstring, "The rotational element").
+        None (default): the tank pays the translational stiffness only.
 
     Attributes
     ----------
@@ -164,6 +194,9 @@ class EnergyTank:
         T [J] after the last tick.
     stiffness : ndarray, shape (3, 3)
         The K applied at the last tick [N/m] (K_c before the first).
+    rotational_stiffness : ndarray, shape (3, 3) or None
+        The K_R applied at the last tick [N m/rad] (K_R,c before the first; None without a
+        rotational floor).
     n_refused : int
         Ticks at which the desired stiffness was not applied (fallback to K_c).
     energy_paid, energy_filled : float
@@ -183,8 +216,14 @@ class EnergyTank:
         energy_initial: float | None = None,
         fill_fraction: float = FILL_FRACTION,
         dt: float = 1e-3,
+        rotational_stiffness_floor=None,
     ):
         self.stiffness_floor = _matrix3("stiffness_floor", stiffness_floor)
+        self.rotational_stiffness_floor = (
+            None
+            if rotational_stiffness_floor is None
+            else _matrix3("rotational_stiffness_floor", rotational_stiffness_floor)
+        )
         self.energy_min = check_positive("energy_min", energy_min)
         self.energy_max = check_positive("energy_max", energy_max)
         if not self.energy_max > self.energy_min:
@@ -244,6 +283,11 @@ class EnergyTank:
         self._last_damping = np.zeros((3, 3))
         self._last_velocity = np.zeros(3)
         self._last_error: np.ndarray | None = None
+        floor = self.rotational_stiffness_floor
+        self.rotational_stiffness = None if floor is None else floor.copy()
+        self._last_rot_damping = np.zeros((3, 3))
+        self._last_rot_velocity = np.zeros(3)
+        self._last_rot_error: np.ndarray | None = None
 
     def step(self, x_err, v_err, K, D) -> tuple[np.ndarray, np.ndarray]:
         """One tick: fill, pay or fall back, cap; the gains to apply.
@@ -309,6 +353,97 @@ class EnergyTank:
         self._last_error = x_err.copy()
         return self.stiffness.copy(), D.copy()
 
+    def step_pose(self, x_err, v_err, K, D, rot_err, omega_err, K_R, D_R):
+        """One tick of the translational and rotational elements together: fill by both
+        dampers, pay both stiffness changes or fall back to both floors, cap (module
+        docstring, "The rotational element").
+
+        Parameters
+        ----------
+        x_err, v_err, K, D
+            As :meth:`step`.
+        rot_err : array_like, shape (3,)
+            ẽ = log(R R_dᵀ) = −e_R [rad] at this tick.
+        omega_err : array_like, shape (3,)
+            ω̃ = ω − ω_d [rad/s] at this tick.
+        K_R : array_like, shape (3, 3)
+            Desired rotational stiffness [N m/rad], K_R ⪰ ``rotational_stiffness_floor``.
+        D_R : array_like, shape (3, 3)
+            Desired rotational damping [N m s/rad], symmetric positive semi-definite.
+
+        Returns
+        -------
+        K_applied, D_applied, K_R_applied, D_R_applied : ndarray, shape (3, 3)
+            K and K_R are the desired ones or both floors; D and D_R the desired ones.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`step`, for the rotational arguments too (naming them); a tank without a
+            ``rotational_stiffness_floor``.
+        """
+        floor = self.rotational_stiffness_floor
+        if floor is None:
+            raise ValueError(
+                "rotational_stiffness_floor: this tank has none, so it cannot pay for a "
+                "rotational stiffness; make it with EnergyTank(..., rotational_stiffness_floor=)"
+            )
+        x_err = state_vector("x_err", x_err, 3)
+        v_err = state_vector("v_err", v_err, 3)
+        rot_err = state_vector("rot_err", rot_err, 3)
+        omega_err = state_vector("omega_err", omega_err, 3)
+        K, D = gain_matrix("K", K, 3), gain_matrix("D", D, 3)
+        K_R, D_R = gain_matrix("K_R", K_R, 3), gain_matrix("D_R", D_R, 3)
+        for name, vec in (("x_err", x_err), ("v_err", v_err), ("rot_err", rot_err)):
+            if not math.isfinite(float(vec @ vec)):
+                raise ValueError(f"{name}: expected finite values, got {vec}")
+        if not math.isfinite(float(omega_err @ omega_err)):
+            raise ValueError(f"omega_err: expected finite values, got {omega_err}")
+        for name, gain, low, semi in (
+            ("K", K, "stiffness_floor", False),
+            ("D", D, None, True),
+            ("K_R", K_R, "rotational_stiffness_floor", False),
+            ("D_R", D_R, None, True),
+        ):
+            if not check_spd3(name, gain, allow_semidefinite=semi):
+                raise ValueError(f"{name}: expected finite gains, got NaN or inf")
+            if low is not None:
+                margin = gain - getattr(self, low)
+                check_spd3(f"{name} − {low}", margin, allow_semidefinite=True)
+
+        work = 0.0
+        if self._last_error is not None:
+            work = float((x_err - self._last_error) @ self._last_damping @ self._last_velocity)
+        if self._last_rot_error is not None:
+            work += float(
+                (rot_err - self._last_rot_error) @ self._last_rot_damping @ self._last_rot_velocity
+            )
+        filled = self.fill_fraction * max(work, 0.0)
+        self.energy_filled += filled
+        energy = self.energy + filled
+
+        def cost(Kt, Kr):
+            return 0.5 * float(x_err @ (Kt - self.stiffness) @ x_err) + 0.5 * float(
+                rot_err @ (Kr - self.rotational_stiffness) @ rot_err
+            )
+
+        paid = cost(K, K_R)
+        if energy - paid >= self.energy_min:
+            applied, applied_r = K, K_R
+        else:
+            applied, applied_r = self.stiffness_floor, floor
+            paid = cost(applied, applied_r)  # ≤ 0: every applied gain is ⪰ its floor
+            self.n_refused += 1
+        self.energy_paid += paid
+        self.energy = min(energy - paid, self.energy_max)
+        self.stiffness = np.array(applied, dtype=float)
+        self.rotational_stiffness = np.array(applied_r, dtype=float)
+        self._last_damping, self._last_velocity = D.copy(), v_err.copy()
+        self._last_error = x_err.copy()
+        self._last_rot_damping, self._last_rot_velocity = D_R.copy(), omega_err.copy()
+        self._last_rot_error = rot_err.copy()
+        return self.stiffness.copy(), D.copy(), self.rotational_stiffness.copy(), D_R.copy()
+
     def pay(self, energy: float) -> bool:
         """Pay for a non-passive term of this tick that the caller can withhold.
 
@@ -362,7 +497,11 @@ class TankedImpedance:
     Drop-in for the controller in a loop: :meth:`torque` has the controller's signature; it
     measures x̃ = x − x_d and ẋ̃ = J_v q̇ − ẋ_d at the controller's frame, asks the tank for
     the gains of this tick (:meth:`EnergyTank.step`), and returns the controller's torque with
-    them. The tank covers the translational stiffness only (module docstring).
+    them. With a tank that has a ``rotational_stiffness_floor`` it also measures
+    ẽ = log(R R_dᵀ) and ω̃ = ω − ω_d and pays the rotational stiffness K_R with the
+    translational one (:meth:`EnergyTank.step_pose`; module docstring, "The rotational
+    element"); without one the rotational impedance is the controller's, unpaid, and a
+    varying K_R is refused.
 
     Parameters
     ----------
@@ -382,6 +521,11 @@ class TankedImpedance:
     ----------
     last_stiffness, last_damping : ndarray, shape (3, 3)
         The gains applied at the last tick [N/m, N s/m].
+    last_rotational_stiffness, last_rotational_damping : ndarray, shape (3, 3) or None
+        The rotational gains applied at the last tick [N m/rad, N m s/rad] (None without a
+        rotational floor).
+    last_rotation_error : ndarray, shape (3,)
+        ẽ = log(R R_dᵀ) [rad] the tank saw at the last tick (zeros without a rotational floor).
     last_coriolis_applied : bool
         Whether τ_c was in the last tick's torque.
     """
@@ -413,30 +557,71 @@ class TankedImpedance:
         self.tank.reset()
         self.last_stiffness = self.tank.stiffness.copy()
         self.last_damping = np.zeros((3, 3))
+        rot = self.tank.rotational_stiffness
+        self.last_rotational_stiffness = None if rot is None else rot.copy()
+        self.last_rotational_damping = None if rot is None else np.zeros((3, 3))
+        self.last_rotation_error = np.zeros(3)
         self.last_coriolis_applied = self.coriolis != "keep"
 
-    def torque(self, q, qd, x_d, xd_d, K, D) -> np.ndarray:
+    def torque(
+        self, q, qd, x_d, xd_d, K, D, *, R_d=None, quat_d=None, omega_d=None, K_R=None, D_R=None
+    ) -> np.ndarray:
         """Joint torques (n,) [N m]: :meth:`CartesianImpedance.torque` with the tank's gains.
 
         Parameters and errors as :meth:`CartesianImpedance.torque`; K must also be ⪰ the
-        tank's ``stiffness_floor`` (:meth:`EnergyTank.step`). A K or D holding NaN or inf
-        goes to the controller as it is, which refuses it and holds the arm (counted in
-        :attr:`n_refused`); the tank does not change.
+        tank's ``stiffness_floor`` (:meth:`EnergyTank.step`), and K_R (default the
+        controller's K_r) ⪰ its ``rotational_stiffness_floor`` when it has one. A gain or a
+        rotational target holding NaN or inf goes to the controller as it is, which refuses
+        it and holds the arm (counted in :attr:`n_refused`); the tank does not change.
+
+        Raises
+        ------
+        ValueError
+            Also: K_R or D_R given to a tank without a ``rotational_stiffness_floor``.
         """
+        ctrl, rotational = self.controller, self.tank.rotational_stiffness_floor is not None
+        if not rotational and (K_R is not None or D_R is not None):
+            name = "K_R" if K_R is not None else "D_R"
+            raise ValueError(
+                f"{name}: this tank pays the translational stiffness only; a varying "
+                "rotational impedance needs EnergyTank(..., rotational_stiffness_floor=)"
+            )
+        given = {"R_d": R_d, "quat_d": quat_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
+        targets = given
         K = gain_matrix("K", K, 3)
         D = gain_matrix("D", D, 3)
-        if not math.isfinite(float(K.sum() + D.sum())):
+        finite = math.isfinite(float(K.sum() + D.sum()))
+        if rotational:
+            K_R = ctrl.K_r if K_R is None else gain_matrix("K_R", K_R, 3)
+            D_R = ctrl.D_r if D_R is None else gain_matrix("D_R", D_R, 3)
+            R_d = self._desired_rotation(q, R_d, quat_d)
+            omega_d = np.zeros(3) if omega_d is None else state_vector("omega_d", omega_d, 3)
+            targets = {"R_d": R_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
+            finite = finite and math.isfinite(
+                float(K_R.sum() + D_R.sum() + omega_d.sum() + R_d.sum())
+            )
+        if not finite:
             # The controller refuses the command and holds (CommandGuard); the tank is left
-            # as it was, since nothing was applied.
-            return self.controller.torque(q, qd, x_d, xd_d, K, D)
+            # as it was, since nothing was applied; the warning names the argument given.
+            return ctrl.torque(q, qd, x_d, xd_d, K, D, **given)
         # x and J as the controller reads them this tick (the same values as the single
         # queries; MujocoArm keeps them for the controller's own call).
-        x, _, J, _, _ = self._dynamics(q, qd, self.frame)
-        v = J[:3] @ np.asarray(qd, dtype=float)
-        K, D = self.tank.step(x - np.asarray(x_d, float), v - np.asarray(xd_d, float), K, D)
+        x, R, J, _, _ = self._dynamics(q, qd, self.frame)
+        qd_arr = np.asarray(qd, dtype=float)
+        x_err = x - np.asarray(x_d, float)
+        v_err = J[:3] @ qd_arr - np.asarray(xd_d, float)
+        if rotational:
+            rot_err = -orientation_error(R_d, R)
+            omega_err = J[3:] @ qd_arr - omega_d
+            K, D, K_R, D_R = self.tank.step_pose(x_err, v_err, K, D, rot_err, omega_err, K_R, D_R)
+            targets["K_R"], targets["D_R"] = K_R, D_R
+            self.last_rotational_stiffness, self.last_rotational_damping = K_R, D_R
+            self.last_rotation_error = rot_err
+        else:
+            K, D = self.tank.step(x_err, v_err, K, D)
         self.last_stiffness, self.last_damping = K, D
-        refused = self.controller.n_refused
-        tau = self.controller.torque(q, qd, x_d, xd_d, K, D)
+        refused = ctrl.n_refused
+        tau = ctrl.torque(q, qd, x_d, xd_d, K, D, **targets)
         if self.coriolis == "cancel" or self.controller.n_refused != refused:
             # Today's law; or the controller held the arm (its hold torque is not this law's).
             self.last_coriolis_applied = self.coriolis == "cancel"
@@ -448,6 +633,25 @@ class TankedImpedance:
             tau = tau - tau_c
         self.last_coriolis_applied = applied
         return tau
+
+    def _desired_rotation(self, q, R_d, quat_d) -> np.ndarray:
+        """R_d (3, 3) the controller will use this tick, checked (NaN passes, for the
+        controller to refuse): the given one, the quaternion's, or the held orientation
+        (latched from q when none is yet, as the controller's first command does)."""
+        if R_d is not None and quat_d is not None:
+            raise ValueError("R_d, quat_d: expected one desired orientation, got both")
+        if R_d is not None:
+            R_d = as_float_array("R_d", R_d, shape=(3, 3), finite=False)
+            return R_d if not np.isfinite(R_d).all() else check_rotation("R_d", R_d)
+        if quat_d is not None:
+            quat = as_float_array("quat_d", quat_d, shape=(4,), finite=False)
+            if not np.isfinite(quat).all():
+                return np.full((3, 3), np.nan)
+            quat = check_unit_quaternions("quat_d", quat)
+            return quat_to_matrix(quat / np.linalg.norm(quat))
+        if self.controller.orientation is None:
+            self.controller.orientation = self.robot.forward_kinematics(q, self.frame)[1]
+        return self.controller.orientation
 
 
 def body_error(controller, q, qd, q_d, qd_d) -> tuple[np.ndarray, np.ndarray]:

@@ -28,8 +28,10 @@ inertia Λ(q), which is not constant; the certificate is then for the impedance 
 M given (e.g. the largest Λ along the path for condition (i)), not for the arm itself.
 
 :func:`impedance_energy_excess` and :func:`largest_rise` measure the energy a sampled
-element created over a run; :func:`passivity_run` puts one run's numbers without and with a
-tank, and its certificate, in the shape every experiment's ``metrics["passivity"]`` shares.
+element created over a run (:func:`pose_energy_excess` for a translational and a rotational
+element together, the rotation in the chart of its exact rotation vector);
+:func:`passivity_run` puts one run's numbers without and with a tank, and its certificate,
+in the shape every experiment's ``metrics["passivity"]`` shares.
 
 Reference: K. Kronander and A. Billard, "Stability considerations for variable impedance
 control", IEEE Transactions on Robotics, 2016.
@@ -303,6 +305,59 @@ def impedance_energy_excess(x_err, force, stiffness, tank_energy=None) -> np.nda
         storage = storage + as_float_array("tank_energy", tank_energy, shape=(n,))
     work = np.concatenate([[0.0], np.cumsum(np.einsum("ti,ti->t", force, np.diff(x_err, axis=0)))])
     return work + storage - storage[0]
+
+
+def pose_energy_excess(
+    x_err, rot_err, wrench, stiffness, rotational_stiffness, tank_energy=None
+) -> np.ndarray:
+    """The energy a sampled pose impedance (a translational and a rotational element) created,
+    tick by tick [J]: :func:`impedance_energy_excess` on the stacked error ``[x̃; ẽ]``.
+
+    The rotational element is the one of
+    :class:`~compliant.control.CartesianImpedance`: its torque on the robot
+    ``τ = K_R e_R + D_R (ω_d − ω) = −K_R ẽ − D_R ω̃`` with ẽ = log(R R_dᵀ) = −e_R [rad], the
+    exact rotation vector that takes R_d to R (base frame), and its storage ``½ ẽᵀ K_R ẽ``
+    with the K_R applied at that tick. Its work is counted along the chart of ẽ,
+    ``τ_iᵀ (ẽ_{i+1} − ẽ_i)``: there the spring with a symmetric K_R is the gradient of its
+    storage, so a constant K_R creates nothing but the sampled spring's ``½ Δẽᵀ K_R Δẽ`` a
+    step, exactly as a translational spring (whatever the angle, up to π), while a K_R raised
+    at ẽ ≠ 0 shows its jump ``½ ẽᵀ ΔK_R ẽ``; the damper's displacement in the chart is
+    δt ω̃ to first order in the angle. The translational and rotational parts of E add
+    (block-diagonal storage), and a tank's energy (one tank paying both,
+    :meth:`~compliant.control.energy_tank.EnergyTank.step_pose`) is counted once.
+
+    Parameters
+    ----------
+    x_err : array_like, shape (T + 1, 3)
+        x̃ = x − x_d [m] at the ticks.
+    rot_err : array_like, shape (T + 1, 3)
+        ẽ = log(R R_dᵀ) [rad] at the ticks (``−last_orientation_error`` of the law).
+    wrench : array_like, shape (T, 6)
+        The element's force [N] and torque [N m] on the robot at ticks 0 … T − 1 (the law's
+        ``last_wrench``: without the null-space term or any feed-forward).
+    stiffness : array_like, shape (T + 1, 3, 3)
+        The K applied at each tick [N/m].
+    rotational_stiffness : array_like, shape (T + 1, 3, 3)
+        The K_R applied at each tick [N m/rad].
+    tank_energy : array_like, shape (T + 1,), optional
+        T at each tick after its payment [J].
+
+    Returns
+    -------
+    ndarray, shape (T + 1,)
+        E_k [J], E_0 = 0; :func:`largest_rise` of it is what the element created.
+    """
+    x_err = as_float_array("x_err", x_err, ndim=2)
+    n = x_err.shape[0]
+    if x_err.shape != (n, 3):
+        raise ValueError(f"x_err: expected shape (T + 1, 3), got {x_err.shape}")
+    rot_err = as_float_array("rot_err", rot_err, shape=(n, 3))
+    wrench = as_float_array("wrench", wrench, shape=(n - 1, 6))
+    K = as_float_array("stiffness", stiffness, shape=(n, 3, 3))
+    K_R = as_float_array("rotational_stiffness", rotational_stiffness, shape=(n, 3, 3))
+    blocks = np.zeros((n, 6, 6))
+    blocks[:, :3, :3], blocks[:, 3:, 3:] = K, K_R
+    return impedance_energy_excess(np.hstack([x_err, rot_err]), wrench, blocks, tank_energy)
 
 
 def largest_rise(E) -> float:
