@@ -303,27 +303,28 @@ def track_pose(
     R0 = quat_to_matrix(Q[0])
     if q0 is None:
         q0 = arm.inverse_kinematics(X[0], R0)
+    rotational_tank = tank is not None and tank.rotational_stiffness_floor is not None
+    # The rotational gains go to the law at every tick, unless a tank that pays the
+    # translational stiffness only stands in front of it: then they must be constants (the
+    # controller's), as TankedImpedance refuses a K_R it cannot pay.
+    pass_rot_gains = track_orientation and (tank is None or rotational_tank)
+    if not pass_rot_gains and not (np.all(KRs == KRs[0]) and np.all(DRs == DRs[0])):
+        raise ValueError(
+            "K_R: a varying rotational stiffness needs a tank with a "
+            "rotational_stiffness_floor (or no tank), and track_orientation"
+        )
     arm.reset(q0)
+    constants = {} if pass_rot_gains else {"rotational_stiffness": KRs[0]}
     ctrl = CartesianImpedance(
         arm,
-        rotational_stiffness=KRs[0],
         rotational_damping=DRs[0],
         nullspace_stiffness=nullspace_stiffness,
         nullspace_damping=nullspace_damping,
         posture=arm.q.copy(),
         orientation=R0,
+        **constants,
     )
     law = ctrl if tank is None else TankedImpedance(ctrl, tank)
-    rotational_tank = tank is not None and tank.rotational_stiffness_floor is not None
-    # The rotational gains go to the law at every tick, unless a tank that pays the
-    # translational stiffness only stands in front of it: then they must be constants (the
-    # controller's), as TankedImpedance refuses a K_R it cannot pay.
-    pass_rot_gains = tank is None or rotational_tank
-    if not pass_rot_gains and not (np.all(KRs == KRs[0]) and np.all(DRs == DRs[0])):
-        raise ValueError(
-            "K_R: a varying rotational stiffness needs a tank with a "
-            "rotational_stiffness_floor (or no tank)"
-        )
 
     x_meas, R_meas = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
     wrench, e_rot = np.empty((n, 6)), np.empty((n + 1, 3))
@@ -342,8 +343,7 @@ def track_pose(
         tau = law.torque(q, qd, X[k], V[k], Ks[k], Ds[k], **rot)
         wrench[k], e_rot[k] = law.last_wrench, ctrl.last_orientation_error
         if tank is None:
-            K_app[k] = Ks[k]
-            KR_app[k] = KRs[k] if track_orientation else KRs[0]
+            K_app[k], KR_app[k] = Ks[k], KRs[k]
         else:
             K_app[k] = law.last_stiffness
             KR_app[k] = law.last_rotational_stiffness if rotational_tank else ctrl.K_r
