@@ -138,21 +138,21 @@ import math
 import numpy as np
 
 from compliant.checks import as_float_array, check_choice, check_positive
+from compliant.control.cartesian_impedance import _NONE, _flat
 from compliant.control.nullspace import _sqrt_psd
 from compliant.control.robot import (
-    check_rotation,
     check_spd3,
     gain_matrix,
     orientation_error,
     robot_dynamics,
     state_vector,
 )
-from compliant.manifolds import check_unit_quaternions, quat_to_matrix
 
 #: Default bounds [J]: the lower bound keeps the tank's state away from x_t = 0 (where the
 #: paper's power port is singular); the cap bounds what a long quiet phase can store and later
 #: release.
 ENERGY_MIN = 0.01  # J
+_ZERO3 = np.zeros(3)
 ENERGY_MAX = 1.0  # J
 #: Default η: the sampled spring creates ½ Δx̃ᵀ K Δx̃ a step (it is held over the step while
 #: x̃ moves) and a held damping force sometimes gives energy back; with η = 1 everything the
@@ -399,17 +399,29 @@ class EnergyTank:
                 raise ValueError(f"{name}: expected finite values, got {vec}")
         if not math.isfinite(float(omega_err @ omega_err)):
             raise ValueError(f"omega_err: expected finite values, got {omega_err}")
-        for name, gain, low, semi in (
+        checks = (
             ("K", K, "stiffness_floor", False),
             ("D", D, None, True),
             ("K_R", K_R, "rotational_stiffness_floor", False),
             ("D_R", D_R, None, True),
+        )
+        spd3 = self._spd3
+        margins = (K - self.stiffness_floor, K_R - floor)
+        if (
+            spd3(K, False, 1e-9)
+            or spd3(D, True, 1e-9)
+            or spd3(K_R, False, 1e-9)
+            or spd3(D_R, True, 1e-9)
+            or spd3(margins[0], True, 1e-9)
+            or spd3(margins[1], True, 1e-9)
         ):
-            if not check_spd3(name, gain, allow_semidefinite=semi):
-                raise ValueError(f"{name}: expected finite gains, got NaN or inf")
-            if low is not None:
-                margin = gain - getattr(self, low)
-                check_spd3(f"{name} − {low}", margin, allow_semidefinite=True)
+            # The compiled test found a gain that fails: the Python one names it and raises.
+            for name, gain, low, semi in checks:
+                if not check_spd3(name, gain, allow_semidefinite=semi):
+                    raise ValueError(f"{name}: expected finite gains, got NaN or inf")
+                if low is not None:
+                    margin = gain - getattr(self, low)
+                    check_spd3(f"{name} − {low}", margin, allow_semidefinite=True)
 
         work = 0.0
         if self._last_error is not None:
@@ -541,6 +553,10 @@ class TankedImpedance:
         self.coriolis = check_choice("coriolis", coriolis, ("cancel", "tank", "keep"))
         self.robot, self.frame = controller.robot, controller.frame
         self._dynamics = robot_dynamics(self.robot)
+        from compliant.control import law_kernel  # Numba: loaded with the controller already
+
+        self._kern = law_kernel
+        self._rot_err = np.empty(3)
         self.reset()
 
     @property
@@ -594,15 +610,18 @@ class TankedImpedance:
         if rotational:
             K_R = ctrl.K_r if K_R is None else gain_matrix("K_R", K_R, 3)
             D_R = ctrl.D_r if D_R is None else gain_matrix("D_R", D_R, 3)
+            omega_d = _ZERO3 if omega_d is None else state_vector("omega_d", omega_d, 3)
             R_d = self._desired_rotation(q, R_d, quat_d)
-            omega_d = np.zeros(3) if omega_d is None else state_vector("omega_d", omega_d, 3)
-            targets = {"R_d": R_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
-            finite = finite and math.isfinite(
-                float(K_R.sum() + D_R.sum() + omega_d.sum() + R_d.sum())
+            finite = (
+                finite
+                and R_d is not None
+                and math.isfinite(float(K_R.sum() + D_R.sum() + omega_d.sum()))
             )
+            targets = {"R_d": R_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
         if not finite:
-            # The controller refuses the command and holds (CommandGuard); the tank is left
-            # as it was, since nothing was applied; the warning names the argument given.
+            # The controller refuses the command and holds (CommandGuard), or raises for a
+            # target out of range; the tank is left as it was, since nothing was applied; the
+            # warning or the error names the argument given.
             return ctrl.torque(q, qd, x_d, xd_d, K, D, **given)
         # x and J as the controller reads them this tick (the same values as the single
         # queries; MujocoArm keeps them for the controller's own call).
@@ -611,7 +630,11 @@ class TankedImpedance:
         x_err = x - np.asarray(x_d, float)
         v_err = J[:3] @ qd_arr - np.asarray(xd_d, float)
         if rotational:
-            rot_err = -orientation_error(R_d, R)
+            rot_err = self._rot_err
+            if self._kern.orientation_error(R_d, R, rot_err):
+                rot_err = -rot_err
+            else:  # θ = π: the axis from the eigenvector
+                rot_err = -orientation_error(R_d, R)
             omega_err = J[3:] @ qd_arr - omega_d
             K, D, K_R, D_R = self.tank.step_pose(x_err, v_err, K, D, rot_err, omega_err, K_R, D_R)
             targets["K_R"], targets["D_R"] = K_R, D_R
@@ -634,24 +657,26 @@ class TankedImpedance:
         self.last_coriolis_applied = applied
         return tau
 
-    def _desired_rotation(self, q, R_d, quat_d) -> np.ndarray:
-        """R_d (3, 3) the controller will use this tick, checked (NaN passes, for the
-        controller to refuse): the given one, the quaternion's, or the held orientation
-        (latched from q when none is yet, as the controller's first command does)."""
+    def _desired_rotation(self, q, R_d, quat_d) -> np.ndarray | None:
+        """R_d (3, 3) the controller will use this tick: the given one, the quaternion's, or
+        the held orientation (latched from q when none is yet, as the controller's first
+        command does); None for a target the controller refuses or raises for (checked by
+        the compiled :func:`~compliant.control.law_kernel.target_rotation`, as it does)."""
         if R_d is not None and quat_d is not None:
             raise ValueError("R_d, quat_d: expected one desired orientation, got both")
+        ctrl = self.controller
         if R_d is not None:
-            R_d = as_float_array("R_d", R_d, shape=(3, 3), finite=False)
-            return R_d if not np.isfinite(R_d).all() else check_rotation("R_d", R_d)
-        if quat_d is not None:
-            quat = as_float_array("quat_d", quat_d, shape=(4,), finite=False)
-            if not np.isfinite(quat).all():
-                return np.full((3, 3), np.nan)
-            quat = check_unit_quaternions("quat_d", quat)
-            return quat_to_matrix(quat / np.linalg.norm(quat))
-        if self.controller.orientation is None:
-            self.controller.orientation = self.robot.forward_kinematics(q, self.frame)[1]
-        return self.controller.orientation
+            target = _flat("R_d", R_d, (3, 3))
+        elif quat_d is not None:
+            target = _flat("quat_d", quat_d, (4,))
+        else:
+            target = _NONE
+            if ctrl.orientation is None:
+                ctrl.orientation = self.robot.forward_kinematics(q, self.frame)[1]
+        out = np.empty(9)
+        if self._kern.target_rotation(target, ctrl._held, out) != self._kern.OK:
+            return None
+        return out.reshape(3, 3)
 
 
 def body_error(controller, q, qd, q_d, qd_d) -> tuple[np.ndarray, np.ndarray]:

@@ -141,40 +141,14 @@ def orientation_error(Rd, R, out) -> bool:
 UNIT_TOL = 1e-6
 
 
-@njit(types.int64(_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1), cache=True)
-def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
-    """Check this tick's rotational targets and write them into the law's parameters.
-
-    Parameters
-    ----------
-    target : (9,), (4,) or (0,)
-        R_d row-major, or the unit quaternion q_d [w, x, y, z] (normalised, then turned into
-        R_d; q and −q give one R_d), or nothing: the held orientation.
-    omega_d : (3,) or (0,)
-        ω_d [rad/s], base frame; nothing: 0.
-    K_R, D_R : (9,) or (0,)
-        K_R [N m/rad] and D_R [N m s/rad], row-major, symmetric positive semi-definite;
-        nothing: the law's constants.
-    held : (27,)
-        The held orientation, K_r and D_r (row-major each): what an omitted target is.
-    const : (C_POSTURE + n,)
-        Written (R_d, K_r, D_r, ω_d) only when every target passes.
-
-    Returns
-    -------
-    int
-        OK, or the first of RD_*, QD_*, WD_NONFINITE, KR_*, DR_* that fails (checked in that
-        order); BAD_SHAPE for a length not listed.
-    """
-    nt, nw, nk, nd = target.shape[0], omega_d.shape[0], K_R.shape[0], D_R.shape[0]
-    if not (
-        (nt == 0 or nt == 4 or nt == 9)
-        and (nw == 0 or nw == 3)
-        and (nk == 0 or nk == 9)
-        and (nd == 0 or nd == 9)
-    ):
+@njit(types.int64(_IN1, _IN1, _OUT1), cache=True)
+def target_rotation(target, held, Rd) -> int:
+    """R_d (9,) row-major of a target (9,) rotation, (4,) unit quaternion or (0,) nothing (the
+    first 9 of ``held``), checked as :func:`rotation_targets` checks it: OK, RD_*, QD_* or
+    BAD_SHAPE."""
+    nt = target.shape[0]
+    if not (nt == 0 or nt == 4 or nt == 9) or Rd.shape[0] != 9:
         return BAD_SHAPE
-    Rd = np.empty(9)
     if nt == 9:
         s = 0.0
         for i in range(9):
@@ -216,6 +190,46 @@ def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
     else:
         for i in range(9):
             Rd[i] = held[i]
+    return OK
+
+
+@njit(types.int64(_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1), cache=True)
+def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
+    """Check this tick's rotational targets and write them into the law's parameters.
+
+    Parameters
+    ----------
+    target : (9,), (4,) or (0,)
+        R_d row-major, or the unit quaternion q_d [w, x, y, z] (normalised, then turned into
+        R_d; q and −q give one R_d), or nothing: the held orientation.
+    omega_d : (3,) or (0,)
+        ω_d [rad/s], base frame; nothing: 0.
+    K_R, D_R : (9,) or (0,)
+        K_R [N m/rad] and D_R [N m s/rad], row-major, symmetric positive semi-definite;
+        nothing: the law's constants.
+    held : (27,)
+        The held orientation, K_r and D_r (row-major each): what an omitted target is.
+    const : (C_POSTURE + n,)
+        Written (R_d, K_r, D_r, ω_d) only when every target passes.
+
+    Returns
+    -------
+    int
+        OK, or the first of RD_*, QD_*, WD_NONFINITE, KR_*, DR_* that fails (checked in that
+        order); BAD_SHAPE for a length not listed.
+    """
+    nt, nw, nk, nd = target.shape[0], omega_d.shape[0], K_R.shape[0], D_R.shape[0]
+    if not (
+        (nt == 0 or nt == 4 or nt == 9)
+        and (nw == 0 or nw == 3)
+        and (nk == 0 or nk == 9)
+        and (nd == 0 or nd == 9)
+    ):
+        return BAD_SHAPE
+    Rd = np.empty(9)
+    st = target_rotation(target, held, Rd)
+    if st != OK:
+        return st
     if nw == 3 and not math.isfinite(omega_d[0] + omega_d[1] + omega_d[2]):
         return WD_NONFINITE
     if nk == 9:
