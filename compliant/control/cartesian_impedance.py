@@ -212,7 +212,6 @@ class CartesianImpedance(LatchedTargets):
         # The held orientation, K_r and D_r: what a tick that omits a rotational target uses.
         self._held = np.zeros(27)
         self._held[9:18], self._held[18:] = self.K_r.ravel(), self.D_r.ravel()
-        self._targets_set = False  # the law's parameters hold a tick's own targets
         self._shape = (self.n,)
         self._guard = CommandGuard(robot, "CartesianImpedance")
         self.reset(posture, orientation)
@@ -292,10 +291,7 @@ class CartesianImpedance(LatchedTargets):
             Wrong shapes, K not SPD / D not PSD, R_d not a rotation, quat_d not of unit
             norm, K_R or D_R not symmetric PSD, both R_d and quat_d given (naming which).
         """
-        if (
-            not (R_d is None and quat_d is None and omega_d is None and K_R is None and D_R is None)
-            or self._targets_set
-        ):
+        if not (R_d is None and quat_d is None and omega_d is None and K_R is None and D_R is None):
             return self._pose_tick(q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R)
         if (
             q.__class__ is _ND
@@ -335,9 +331,9 @@ class CartesianImpedance(LatchedTargets):
         return self._law_tick(q, qd, x_d, xd_d, K, D, checked=True)
 
     def _pose_tick(self, q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R):
-        """A tick with rotational targets (or the first without them after one): checked,
-        written into the law's parameters (omitted ones restored to the held values), then
-        the law as for any tick."""
+        """A tick with rotational targets: checked, written into the law's parameters (the
+        omitted ones as the held values), the law as for any tick, then the held values
+        written back."""
         if R_d is not None and quat_d is not None:
             raise ValueError("R_d, quat_d: expected one desired orientation, got both")
         if R_d is not None:
@@ -350,19 +346,24 @@ class CartesianImpedance(LatchedTargets):
             _NONE if K_R is None else _flat("K_R", K_R, (3, 3)),
             _NONE if D_R is None else _flat("D_R", D_R, (3, 3)),
         )
-        if not (
-            q.__class__ is _ND
-            and qd.__class__ is _ND
-            and q.shape == qd.shape == self._shape
-            and self._posture_set
-            and self._orientation is not None
-        ):
-            return self._checked_tick(q, qd, x_d, xd_d, K, D, targets)
-        hold = self._write_targets(q, qd, targets)
-        if hold is not None:
-            return hold
-        tau = self._law_tick(q, qd, x_d, xd_d, K, D)
-        return self._checked_tick(q, qd, x_d, xd_d, K, D) if tau is None else tau
+        try:
+            if not (
+                q.__class__ is _ND
+                and qd.__class__ is _ND
+                and q.shape == qd.shape == self._shape
+                and self._posture_set
+                and self._orientation is not None
+            ):
+                return self._checked_tick(q, qd, x_d, xd_d, K, D, targets)
+            hold = self._write_targets(q, qd, targets)
+            if hold is not None:
+                return hold
+            tau = self._law_tick(q, qd, x_d, xd_d, K, D)
+            return self._checked_tick(q, qd, x_d, xd_d, K, D, targets) if tau is None else tau
+        finally:
+            # Outside a tick the law's parameters are the held ones again, for whatever reads
+            # them next (the next tick, or a compiled skill's tick on this law).
+            self._kern.rotation_targets(_NONE, _NONE, _NONE, _NONE, self._held, self._const)
 
     def _write_targets(self, q, qd, targets) -> np.ndarray | None:
         """Write this tick's rotational targets; the hold torque if one is not finite (a
@@ -370,7 +371,6 @@ class CartesianImpedance(LatchedTargets):
         kern = self._kern
         status = kern.rotation_targets(*targets, self._held, self._const)
         if status == kern.OK:
-            self._targets_set = any(t.size for t in targets)
             return None
         names = {
             kern.RD_NONFINITE: "R_d",
