@@ -223,6 +223,40 @@ def test_step_pose_pays_the_rotational_jump_and_falls_back_to_both_floors():
         EnergyTank(100.0).step_pose(np.zeros(3), np.zeros(3), 100 * I3, I3, rot, rot, I3, I3)
 
 
+def test_tanked_impedance_pays_K_R_from_the_tank_or_applies_the_floor(arm, rng):
+    q, qd = arm.home + rng.normal(scale=0.05, size=7), rng.normal(scale=0.2, size=7)
+    x, R = arm.forward_kinematics(q)
+    R_d = rotation_matrix([0.0, 1.0, 1.0], 0.15) @ R  # ½ ẽᵀ (K_R − 10) ẽ ≈ 0.6 J to pay
+    omega_d = np.array([0.1, 0.0, -0.2])
+    K, D, D_R = 200.0 * np.eye(3), 20.0 * np.eye(3), 2.0 * np.eye(3)
+    K_R = np.diag([40.0, 60.0, 80.0])
+    rot_err = -orientation_error(R_d, R)
+    args = (q, qd, x, np.zeros(3), K, D)
+
+    def tanked(energy):
+        tank = EnergyTank(
+            200.0, energy_max=2.0, energy_initial=energy, rotational_stiffness_floor=10.0
+        )
+        return TankedImpedance(CartesianImpedance(arm, posture=arm.home), tank)
+
+    def law(K_R_applied):
+        return CartesianImpedance(arm, posture=arm.home).torque(
+            *args, R_d=R_d, omega_d=omega_d, K_R=K_R_applied, D_R=D_R
+        )
+
+    rich = tanked(2.0)
+    tau = rich.torque(*args, R_d=R_d, omega_d=omega_d, K_R=K_R, D_R=D_R)
+    np.testing.assert_allclose(tau, law(K_R), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(rich.last_rotation_error, rot_err, atol=1e-12)
+    cost = 0.5 * rot_err @ (K_R - 10.0 * np.eye(3)) @ rot_err
+    assert rich.tank.energy == pytest.approx(2.0 - cost, rel=1e-12)
+    poor = tanked(0.01)  # an empty tank: the floor's torque, nothing drawn
+    tau = poor.torque(*args, R_d=R_d, omega_d=omega_d, K_R=K_R, D_R=D_R)
+    np.testing.assert_allclose(tau, law(10.0 * np.eye(3)), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(poor.last_rotational_stiffness, 10.0 * np.eye(3))
+    assert poor.tank.n_refused == 1 and poor.tank.energy == 0.01
+
+
 def test_pose_energy_excess_shows_a_rotational_rise_and_not_a_constant_spring():
     # ẽ turning out and back by 1 rad at constant K_R: the spring returns what it stored (up
     # to the sampling's ½ Δẽᵀ K Δẽ a step); the same path with K_R doubled at the far end
