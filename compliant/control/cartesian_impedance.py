@@ -12,9 +12,12 @@ that the redundant 7-joint arm does not drift in its self-motion.
 e_R is the exact rotation vector of ``R_d Rᵀ`` (:func:`~compliant.control.robot.orientation_error`,
 any angle up to π), so the rotational spring pulls along the shorter way and does not weaken
 past 90°. There is no feed-forward of the desired angular acceleration ω̇_d (as there is none
-of ẍ_d): the arm's own task inertia stays, as in the report's law, and the lag it costs a
-turning reference is ``Λ_R ω̇_d / K_R`` in the small (measured on the LWR4+ in
-tests/test_orientation_impedance.py).
+of ẍ_d): the arm's own task inertia stays, as in the report's law, and a turning reference
+lags. Measured on the LWR4+ (:func:`compliant.sim.pose_tracking.track_pose`, K = 500 N/m,
+K_R = 50 N m/rad, D_R = 2 N m s/rad, a QuaternionDMP's minimum-jerk turn at a held point):
+at most 2.1 mrad for 50° in 2.5 s, 3.4 mrad for 60° in 2 s, 8.4 mrad for 60° in 1 s. A
+prototype feed-forward ``Jᵀ Λ [0; ω̇_d]`` (Λ = (J M⁻¹ Jᵀ)⁻¹, not built in) took the last from
+7.0 to 4.4 mrad measured after each step.
 """
 
 from __future__ import annotations
