@@ -119,6 +119,24 @@ def _turning_reference(angle_deg=50.0, duration=2.5):
     return pose_reference(tt, np.tile(REPORT_START, (len(tt), 1)), QQ, omega=omega)
 
 
+def test_a_coarse_reference_is_resampled_along_the_geodesic_at_the_ticks():
+    from compliant.sim.pose_tracking import _resample
+
+    t = np.array([0.0, 0.01, 0.02])
+    Q = quat_exp(np.outer([0.0, 0.4, 1.0], [0.0, 0.0, 1.0]))  # about z: 0, 0.4, 1.0 rad
+    Q[1] *= -1.0  # a sign flip: the same rotation
+    ref = pose_reference(t, np.outer(t, [1.0, 0.0, 0.0]), Q, K_R=np.ones((3, 1, 1)) * np.eye(3))
+    n, X, V, QQ, W, _, KR = _resample(ref, 0.001, hold=0.003)
+    assert n == 23
+    angle = 2.0 * np.arctan2(QQ[:, 3], QQ[:, 0])  # the turn about z at each tick
+    expected = np.interp(np.minimum(np.arange(24) * 1e-3, 0.02), t, [0.0, 0.4, 1.0])
+    np.testing.assert_allclose(angle, expected, atol=1e-12)
+    np.testing.assert_allclose(X[:21, 0], np.arange(21) * 1e-3, atol=1e-15)
+    np.testing.assert_array_equal(W[21:], 0.0)  # the hold is at rest
+    np.testing.assert_array_equal(V[21:], 0.0)
+    assert KR.shape == (24, 3, 3)
+
+
 #: Orientation-error bound of the tracking claim [rad] (0.57°): the lag of an impedance
 #: without feed-forward of ω̇_d is about Λ_R ω̇_d / K_R ≈ 0.02 kg m² · 0.95 rad/s² / 50 N m/rad
 #: = 0.4 mrad, and the measured largest error is 2.1 mrad (K = 500 N/m, K_R = 50 N m/rad,
