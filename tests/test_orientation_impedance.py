@@ -33,10 +33,11 @@ def _spd(rng, scale):
     return V @ np.diag(scale * rng.uniform(0.3, 1.0, 3)) @ V.T
 
 
-def _reference_torque(ctrl, arm, q, qd, x_d, xd_d, K, D, R_d, omega_d, K_R, D_R):
+def _reference_torque(ctrl, arm, q, qd, x_d, xd_d, K, D, R_d, omega_d, K_R, D_R, domega_d):
     """Eq. 21–22 with a moving orientation, in NumPy on the arm's single queries:
-    F = [K (x_d − x) + D (ẋ_d − v); K_R log(R_d Rᵀ) + D_R (ω_d − ω)], τ = Jᵀ (F − F0) + n + τ0
-    with the dynamically consistent projection of the posture torque τ0."""
+    F = [K (x_d − x) + D (ẋ_d − v); K_R log(R_d Rᵀ) + D_R (ω_d − ω)],
+    τ = Jᵀ (F − F0 + Λ [0; ω̇_d]) + n + τ0 with the dynamically consistent projection of the
+    posture torque τ0 and Λ = (J M⁻¹ Jᵀ)⁻¹."""
     x, R = arm.forward_kinematics(q)
     J, M, n = arm.jacobian(q), arm.mass_matrix(q), arm.bias(q, qd)
     v = J @ qd
@@ -45,7 +46,8 @@ def _reference_torque(ctrl, arm, q, qd, x_d, xd_d, K, D, R_d, omega_d, K_R, D_R)
     tau0 = ctrl.k_ns * (ctrl.posture - q) - ctrl.d_ns * qd
     Mi = np.linalg.inv(M)
     F0 = np.linalg.lstsq(J @ Mi @ J.T, J @ Mi @ tau0, rcond=1e-12)[0]
-    return J.T @ (F - F0) + n + tau0, F
+    F_ff = np.linalg.inv(J @ Mi @ J.T) @ np.concatenate([np.zeros(3), domega_d])
+    return J.T @ (F - F0 + F_ff) + n + tau0, F
 
 
 def test_compiled_law_is_eq_21_22_with_a_full_K_R_and_a_moving_quaternion(arm, rng):
@@ -59,13 +61,30 @@ def test_compiled_law_is_eq_21_22_with_a_full_K_R_and_a_moving_quaternion(arm, r
         turn = rotation_matrix(rng.normal(size=3), 0.5 * i)
         quat_d = (-1.0) ** i * quat_from_matrix(turn @ TOOL_DOWN)
         omega_d, K_R, D_R = rng.normal(size=3), _spd(rng, 60.0), _spd(rng, 3.0)
-        tau = ctrl.torque(q, qd, x_d, xd_d, K, D, quat_d=quat_d, omega_d=omega_d, K_R=K_R, D_R=D_R)
+        # ω̇_d on every other tick (its feed-forward), none on the others.
+        domega_d = rng.normal(size=3) if i % 2 else None
+        rot = {"omega_d": omega_d, "K_R": K_R, "D_R": D_R, "domega_d": domega_d}
+        tau = ctrl.torque(q, qd, x_d, xd_d, K, D, quat_d=quat_d, **rot)
         R_d = quat_to_matrix(quat_d)
-        expected, F = _reference_torque(ctrl, arm, q, qd, x_d, xd_d, K, D, R_d, omega_d, K_R, D_R)
+        expected, F = _reference_torque(
+            ctrl,
+            arm,
+            q,
+            qd,
+            x_d,
+            xd_d,
+            K,
+            D,
+            R_d,
+            omega_d,
+            K_R,
+            D_R,
+            np.zeros(3) if domega_d is None else domega_d,
+        )
         np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(ctrl.last_wrench, F, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ctrl.last_wrench, F, rtol=1e-9, atol=1e-9)  # no feed-forward
         # The same target as a rotation matrix.
-        again = ctrl.torque(q, qd, x_d, xd_d, K, D, R_d=R_d, omega_d=omega_d, K_R=K_R, D_R=D_R)
+        again = ctrl.torque(q, qd, x_d, xd_d, K, D, R_d=R_d, **rot)
         np.testing.assert_allclose(again, tau, rtol=1e-12, atol=1e-10)
 
 
@@ -107,16 +126,17 @@ def test_a_tick_without_targets_is_the_held_orientation_law_bit_for_bit(arm, rng
 
 
 # --------------------------------------------------------------------------- on the arm
-def _turning_reference(angle_deg=50.0, duration=2.5):
+def _turning_reference(angle_deg=50.0, duration=2.5, feedforward=False):
     """A QuaternionDMP taught a minimum-jerk turn of ``angle_deg`` about a tilted axis from the
-    tool-down pose, rolled out at 1 ms, beside a held position."""
+    tool-down pose, rolled out at 1 ms, beside a held position (with its ω̇ to feed forward)."""
     t = np.linspace(0.0, duration, 251)
     s = t / duration
     angle = np.deg2rad(angle_deg) * (10 * s**3 - 15 * s**4 + 6 * s**5)
     axis = np.array([0.3, -0.4, 1.0]) / np.linalg.norm([0.3, -0.4, 1.0])
     Q = quat_multiply(quat_exp(angle[:, None] * axis), quat_from_matrix(TOOL_DOWN))
-    tt, QQ, omega, _ = QuaternionDMP(n_basis=30).imitate(t, Q).rollout(dt=0.001)
-    return pose_reference(tt, np.tile(REPORT_START, (len(tt), 1)), QQ, omega=omega)
+    tt, QQ, omega, domega = QuaternionDMP(n_basis=30).imitate(t, Q).rollout(dt=0.001)
+    X = np.tile(REPORT_START, (len(tt), 1))
+    return pose_reference(tt, X, QQ, omega=omega, domega=domega if feedforward else None)
 
 
 def test_a_coarse_reference_is_resampled_along_the_geodesic_at_the_ticks():
@@ -126,7 +146,8 @@ def test_a_coarse_reference_is_resampled_along_the_geodesic_at_the_ticks():
     Q = quat_exp(np.outer([0.0, 0.4, 1.0], [0.0, 0.0, 1.0]))  # about z: 0, 0.4, 1.0 rad
     Q[1] *= -1.0  # a sign flip: the same rotation
     ref = pose_reference(t, np.outer(t, [1.0, 0.0, 0.0]), Q, K_R=np.ones((3, 1, 1)) * np.eye(3))
-    n, X, V, QQ, W, _, KR = _resample(ref, 0.001, hold=0.003)
+    n, X, V, QQ, (W, dW), _, KR = _resample(ref, 0.001, hold=0.003)
+    assert dW is None
     assert n == 23
     angle = 2.0 * np.arctan2(QQ[:, 3], QQ[:, 0])  # the turn about z at each tick
     expected = np.interp(np.minimum(np.arange(24) * 1e-3, 0.02), t, [0.0, 0.4, 1.0])
@@ -166,6 +187,16 @@ def test_flange_tracks_a_quaternion_dmp_turn_and_the_controls_do_not(arm):
     for control in (held, free):
         assert not control.failed
         assert control.orientation_error.max() > 5 * ORIENTATION_BOUND
+
+
+def test_the_angular_acceleration_fed_forward_shrinks_the_lag_of_a_fast_turn(arm):
+    # 60° in 1 s (ω̇ up to 2.3 rad/s²): measured 8.4 mrad and 6.7 mm without the feed-forward,
+    # 5.9 mrad and 3.3 mm with it.
+    plain = track_pose(arm, _turning_reference(60.0, 1.0), hold=0.2)
+    fed = track_pose(arm, _turning_reference(60.0, 1.0, feedforward=True), hold=0.2)
+    assert not plain.failed and not fed.failed
+    assert fed.orientation_error.max() < 0.8 * plain.orientation_error.max()
+    assert fed.position_error.max() < 0.6 * plain.position_error.max()
 
 
 def _pumping_reference(duration=1.0):
@@ -303,6 +334,7 @@ def test_bad_rotational_targets_are_refused_naming_the_argument(arm):
         ("quat_d", [np.nan, 0, 0, 1.0]),
         ("R_d", np.full((3, 3), np.nan)),
         ("omega_d", [0.0, np.inf, 0.0]),
+        ("domega_d", [0.0, 0.0, np.nan]),
         ("K_R", np.full((3, 3), np.nan)),
         ("D_R", np.full((3, 3), np.nan)),
     ):
@@ -319,6 +351,7 @@ def test_bad_rotational_targets_are_refused_naming_the_argument(arm):
         ({"K_R": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, "K_R: expected a symm"),
         ({"D_R": -np.eye(3)}, "D_R: expected a positive semi-definite"),
         ({"omega_d": np.zeros(4)}, "omega_d: expected shape"),
+        ({"domega_d": np.zeros(2)}, "domega_d: expected shape"),
         ({"quat_d": np.eye(3)}, "quat_d: expected shape"),
         ({"R_d": np.eye(3), "quat_d": [1.0, 0, 0, 0]}, "R_d, quat_d"),
     ):

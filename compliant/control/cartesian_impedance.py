@@ -11,13 +11,15 @@ that the redundant 7-joint arm does not drift in its self-motion.
 
 e_R is the exact rotation vector of ``R_d Rᵀ`` (:func:`~compliant.control.robot.orientation_error`,
 any angle up to π), so the rotational spring pulls along the shorter way and does not weaken
-past 90°. There is no feed-forward of the desired angular acceleration ω̇_d (as there is none
-of ẍ_d): the arm's own task inertia stays, as in the report's law, and a turning reference
-lags. Measured on the LWR4+ (:func:`compliant.sim.pose_tracking.track_pose`, K = 500 N/m,
-K_R = 50 N m/rad, D_R = 2 N m s/rad, a QuaternionDMP's minimum-jerk turn at a held point):
-at most 2.1 mrad for 50° in 2.5 s, 3.4 mrad for 60° in 2 s, 8.4 mrad for 60° in 1 s. A
-prototype feed-forward ``Jᵀ Λ [0; ω̇_d]`` (Λ = (J M⁻¹ Jᵀ)⁻¹, not built in) took the last from
-7.0 to 4.4 mrad measured after each step.
+past 90°. Without the desired angular acceleration ω̇_d the arm's own task inertia stays, as
+in the report's law (which has no ẍ_d either), and a turning reference lags. Measured on the
+LWR4+ (:func:`compliant.sim.pose_tracking.track_pose`, K = 500 N/m, K_R = 50 N m/rad,
+D_R = 2 N m s/rad, a QuaternionDMP's minimum-jerk turn at a held point): at most 2.1 mrad for
+50° in 2.5 s, 3.4 mrad for 60° in 2 s, 8.4 mrad for 60° in 1 s. Given ω̇_d, the law adds the
+feed-forward ``Jᵀ Λ [0; ω̇_d]`` (Λ = (J M⁻¹ Jᵀ)⁻¹, the task inertia accelerated along the
+turn with no translational acceleration; Khatib 1987), which is not part of the impedance's
+wrench (``last_wrench``) nor of its energy (a source, like the reference's motion); the numbers
+with it are in tests/test_orientation_impedance.py.
 """
 
 from __future__ import annotations
@@ -251,7 +253,20 @@ class CartesianImpedance(LatchedTargets):
             self._const[self._kern.C_POSTURE :] = q
 
     def torque(
-        self, q, qd, x_d, xd_d, K, D, *, R_d=None, quat_d=None, omega_d=None, K_R=None, D_R=None
+        self,
+        q,
+        qd,
+        x_d,
+        xd_d,
+        K,
+        D,
+        *,
+        R_d=None,
+        quat_d=None,
+        omega_d=None,
+        domega_d=None,
+        K_R=None,
+        D_R=None,
     ) -> np.ndarray:
         """Joint torques (n,) [N m] for one control step.
 
@@ -274,6 +289,9 @@ class CartesianImpedance(LatchedTargets):
             The same as a unit quaternion [w, x, y, z] (either sign); not with ``R_d``.
         omega_d : array_like, shape (3,), optional
             Desired angular velocity [rad/s], base frame; default 0.
+        domega_d : array_like, shape (3,), optional
+            Desired angular acceleration [rad/s²], base frame: fed forward through the task
+            inertia, ``Jᵀ Λ [0; ω̇_d]`` (module docstring); default 0 (none).
         K_R : array_like, shape (3, 3), optional
             Rotational stiffness [N m/rad], symmetric positive semi-definite (0 leaves the
             orientation free); may change every step. Default: ``rotational_stiffness``.
@@ -294,8 +312,16 @@ class CartesianImpedance(LatchedTargets):
             Wrong shapes, K not SPD / D not PSD, R_d not a rotation, quat_d not of unit
             norm, K_R or D_R not symmetric PSD, both R_d and quat_d given (naming which).
         """
-        if not (R_d is None and quat_d is None and omega_d is None and K_R is None and D_R is None):
-            return self._pose_tick(q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R)
+        if not (
+            R_d is None
+            and quat_d is None
+            and omega_d is None
+            and domega_d is None
+            and K_R is None
+            and D_R is None
+        ):
+            rates = _rates(omega_d, domega_d)
+            return self._pose_tick(q, qd, x_d, xd_d, K, D, R_d, quat_d, rates, K_R, D_R)
         if (
             q.__class__ is _ND
             and qd.__class__ is _ND
@@ -333,7 +359,7 @@ class CartesianImpedance(LatchedTargets):
                 return hold
         return self._law_tick(q, qd, x_d, xd_d, K, D, checked=True)
 
-    def _pose_tick(self, q, qd, x_d, xd_d, K, D, R_d, quat_d, omega_d, K_R, D_R):
+    def _pose_tick(self, q, qd, x_d, xd_d, K, D, R_d, quat_d, rates, K_R, D_R):
         """A tick with rotational targets: checked, written into the law's parameters (the
         omitted ones as the held values), the law as for any tick, then the held values
         written back."""
@@ -345,7 +371,7 @@ class CartesianImpedance(LatchedTargets):
             target = _NONE if quat_d is None else _flat("quat_d", quat_d, (4,))
         targets = (
             target,
-            _NONE if omega_d is None else _flat("omega_d", omega_d, (3,)),
+            rates,
             _NONE if K_R is None else _flat("K_R", K_R, (3, 3)),
             _NONE if D_R is None else _flat("D_R", D_R, (3, 3)),
         )
@@ -379,6 +405,7 @@ class CartesianImpedance(LatchedTargets):
             kern.RD_NONFINITE: "R_d",
             kern.QD_NONFINITE: "quat_d",
             kern.WD_NONFINITE: "omega_d",
+            kern.DWD_NONFINITE: "domega_d",
             kern.KR_NONFINITE: "K_R",
             kern.DR_NONFINITE: "D_R",
         }
@@ -461,3 +488,12 @@ def _flat(name: str, value, shape: tuple) -> np.ndarray:
     if value.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
     return np.ascontiguousarray(value).reshape(-1)
+
+
+def _rates(omega_d, domega_d) -> np.ndarray:
+    """[ω_d] (3,), [ω_d; ω̇_d] (6,) or nothing (0,), as ``rotation_targets`` takes them."""
+    if domega_d is None:
+        return _NONE if omega_d is None else _flat("omega_d", omega_d, (3,))
+    domega = _flat("domega_d", domega_d, (3,))
+    omega = np.zeros(3) if omega_d is None else _flat("omega_d", omega_d, (3,))
+    return np.concatenate([omega, domega])

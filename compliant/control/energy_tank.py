@@ -580,7 +580,20 @@ class TankedImpedance:
         self.last_coriolis_applied = self.coriolis != "keep"
 
     def torque(
-        self, q, qd, x_d, xd_d, K, D, *, R_d=None, quat_d=None, omega_d=None, K_R=None, D_R=None
+        self,
+        q,
+        qd,
+        x_d,
+        xd_d,
+        K,
+        D,
+        *,
+        R_d=None,
+        quat_d=None,
+        omega_d=None,
+        domega_d=None,
+        K_R=None,
+        D_R=None,
     ) -> np.ndarray:
         """Joint torques (n,) [N m]: :meth:`CartesianImpedance.torque` with the tank's gains.
 
@@ -588,7 +601,9 @@ class TankedImpedance:
         tank's ``stiffness_floor`` (:meth:`EnergyTank.step`), and K_R (default the
         controller's K_r) ⪰ its ``rotational_stiffness_floor`` when it has one. A gain or a
         rotational target holding NaN or inf goes to the controller as it is, which refuses
-        it and holds the arm (counted in :attr:`n_refused`); the tank does not change.
+        it and holds the arm (counted in :attr:`n_refused`); the tank does not change. The
+        feed-forward of ``domega_d`` is the controller's, not paid (a source, like the
+        reference's motion).
 
         Raises
         ------
@@ -603,6 +618,7 @@ class TankedImpedance:
                 "rotational impedance needs EnergyTank(..., rotational_stiffness_floor=)"
             )
         given = {"R_d": R_d, "quat_d": quat_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
+        given["domega_d"] = domega_d
         targets = given
         K = gain_matrix("K", K, 3)
         D = gain_matrix("D", D, 3)
@@ -618,6 +634,7 @@ class TankedImpedance:
                 and math.isfinite(float(K_R.sum() + D_R.sum() + omega_d.sum()))
             )
             targets = {"R_d": R_d, "omega_d": omega_d, "K_R": K_R, "D_R": D_R}
+            targets["domega_d"] = domega_d
         if not finite:
             # The controller refuses the command and holds (CommandGuard), or raises for a
             # target out of range; the tank is left as it was, since nothing was applied; the

@@ -47,10 +47,11 @@ BAD_SHAPE = 7
 
 #: Layout of the law's parameters of :func:`cartesian_impedance` (one flat array): R_d, K_r,
 #: D_r (row-major 3×3 each), k_ns, d_ns, the null-space mode, the rotation error e_R (written
-#: by the law, read after a ROTATION_PI status), the desired angular velocity ω_d [rad/s]
-#: (zero for a held orientation), then the posture (n,). R_d, K_r, D_r and ω_d are this
-#: tick's rotational targets (:func:`rotation_targets` writes them).
-C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_WD, C_POSTURE = 0, 9, 18, 27, 28, 29, 30, 33, 36
+#: by the law, read after a ROTATION_PI status), the desired angular velocity ω_d [rad/s] and
+#: acceleration ω̇_d [rad/s²] (zero for a held orientation), then the posture (n,). R_d, K_r,
+#: D_r, ω_d and ω̇_d are this tick's rotational targets (:func:`rotation_targets` writes them).
+C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_WD, C_DWD = 0, 9, 18, 27, 28, 29, 30, 33, 36
+C_POSTURE = 39
 #: ``C_MODE`` values: no null-space term, the dynamically consistent projector, the
 #: pseudoinverse one (:class:`~compliant.control.CartesianImpedance`'s ``nullspace``).
 MODE_NONE, MODE_DYNAMIC, MODE_PSEUDOINVERSE = 0.0, 1.0, 2.0
@@ -134,7 +135,8 @@ def orientation_error(Rd, R, out) -> bool:
     KR_INVALID,
     DR_NONFINITE,
     DR_INVALID,
-) = range(11, 20)
+    DWD_NONFINITE,
+) = range(11, 21)
 #: Largest |‖q_d‖ − 1| and max |R_d R_dᵀ − I| taken (those of
 #: :func:`~compliant.manifolds.check_unit_quaternions` and
 #: :func:`~compliant.control.robot.check_rotation`).
@@ -202,26 +204,26 @@ def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
     target : (9,), (4,) or (0,)
         R_d row-major, or the unit quaternion q_d [w, x, y, z] (normalised, then turned into
         R_d; q and −q give one R_d), or nothing: the held orientation.
-    omega_d : (3,) or (0,)
-        ω_d [rad/s], base frame; nothing: 0.
+    omega_d : (6,), (3,) or (0,)
+        ω_d [rad/s] then ω̇_d [rad/s²], base frame; (3,): ω_d alone (ω̇_d = 0); nothing: 0.
     K_R, D_R : (9,) or (0,)
         K_R [N m/rad] and D_R [N m s/rad], row-major, symmetric positive semi-definite;
         nothing: the law's constants.
     held : (27,)
         The held orientation, K_r and D_r (row-major each): what an omitted target is.
     const : (C_POSTURE + n,)
-        Written (R_d, K_r, D_r, ω_d) only when every target passes.
+        Written (R_d, K_r, D_r, ω_d, ω̇_d) only when every target passes.
 
     Returns
     -------
     int
-        OK, or the first of RD_*, QD_*, WD_NONFINITE, KR_*, DR_* that fails (checked in that
-        order); BAD_SHAPE for a length not listed.
+        OK, or the first of RD_*, QD_*, WD_NONFINITE, DWD_NONFINITE, KR_*, DR_* that fails
+        (checked in that order); BAD_SHAPE for a length not listed.
     """
     nt, nw, nk, nd = target.shape[0], omega_d.shape[0], K_R.shape[0], D_R.shape[0]
     if not (
         (nt == 0 or nt == 4 or nt == 9)
-        and (nw == 0 or nw == 3)
+        and (nw == 0 or nw == 3 or nw == 6)
         and (nk == 0 or nk == 9)
         and (nd == 0 or nd == 9)
     ):
@@ -230,8 +232,10 @@ def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
     st = target_rotation(target, held, Rd)
     if st != OK:
         return st
-    if nw == 3 and not math.isfinite(omega_d[0] + omega_d[1] + omega_d[2]):
+    if nw >= 3 and not math.isfinite(omega_d[0] + omega_d[1] + omega_d[2]):
         return WD_NONFINITE
+    if nw == 6 and not math.isfinite(omega_d[3] + omega_d[4] + omega_d[5]):
+        return DWD_NONFINITE
     if nk == 9:
         st = spd3_status(K_R.reshape(3, 3), True, 1e-9)
         if st != 0:
@@ -245,7 +249,8 @@ def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
         const[C_KR + i] = K_R[i] if nk == 9 else held[9 + i]
         const[C_DR + i] = D_R[i] if nd == 9 else held[18 + i]
     for i in range(3):
-        const[C_WD + i] = omega_d[i] if nw == 3 else 0.0
+        const[C_WD + i] = omega_d[i] if nw >= 3 else 0.0
+        const[C_DWD + i] = omega_d[3 + i] if nw == 6 else 0.0
     return OK
 
 
@@ -274,6 +279,44 @@ def _solve_spd_or_lstsq(A, b, out) -> None:
     _lstsq(A, x, 1e-12)
     for i in range(n):
         out[i] = x[i, 0]
+
+
+@njit(cache=True)
+def _task_inertia_times(J, M, a, out) -> None:
+    """``out`` ← Λ a with Λ = (J M⁻¹ Jᵀ)⁻¹ the task-space inertia (6×6): Λ⁻¹ from the
+    Cholesky factor of M (least squares where M or Λ⁻¹ is singular to working precision)."""
+    n = J.shape[1]
+    Z = np.empty((n, 6))
+    for i in range(n):
+        for c in range(6):
+            Z[i, c] = J[c, i]
+    L = np.empty((n, n))
+    Mw = M.copy()
+    A = np.empty((6, 6))
+    if _cholesky(Mw, L):
+        for i in range(n):  # Z ← L⁻¹ Jᵀ, then Λ⁻¹ = Zᵀ Z
+            for m in range(i):
+                f = L[i, m]
+                for c in range(6):
+                    Z[i, c] -= f * Z[m, c]
+            f = 1.0 / L[i, i]
+            for c in range(6):
+                Z[i, c] *= f
+        for r in range(6):
+            for c in range(r, 6):
+                s = 0.0
+                for m in range(n):
+                    s += Z[m, r] * Z[m, c]
+                A[r, c] = A[c, r] = s
+    else:
+        _lstsq(Mw, Z, 1e-12)  # Z ← M⁻¹ Jᵀ
+        for r in range(6):
+            for c in range(6):
+                s = 0.0
+                for m in range(n):
+                    s += J[r, m] * Z[m, c]
+                A[r, c] = s
+    _solve_spd_or_lstsq(A, a, out)
 
 
 @njit(cache=True)
@@ -350,7 +393,9 @@ def _task_wrench(J, M, tau0, mode, F0) -> None:
 def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_given, tau, F) -> int:
     """One tick of :class:`~compliant.control.CartesianImpedance` (Eq. 21–22).
 
-    ``τ = n + τ0 + Jᵀ (F − F0)`` with ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r (ω − ω_d)]``,
+    ``τ = n + τ0 + Jᵀ (F − F0 + Λ [0; ω̇_d])`` with
+    ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r (ω − ω_d)]``, Λ = (J M⁻¹ Jᵀ)⁻¹ (the
+    feed-forward computed only for a non-zero ω̇_d),
     ``[v; ω] = J q̇``, the posture torque ``τ0 = k_ns (q_p − q) − d_ns q̇`` and F0 its part seen
     by the task (``_task_wrench``); ``τ = n + Jᵀ F`` without a null-space term.
 
@@ -362,10 +407,12 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
     x, R, J, M, bias : (3,), (3, 3), (6, n), (n, n), (n,)
         The robot at (q, q̇).
     const : (C_POSTURE + n,)
-        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R, ω_d and the posture (``C_*``).
+        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R, ω_d, ω̇_d and the posture
+        (``C_*``).
         e_R is read when ``rot_given`` (after a ROTATION_PI status), else written.
     tau, F : (n,), (6,)
-        Out: the torque [N m] and the wrench [N, N m].
+        Out: the torque [N m] and the impedance's wrench F [N, N m] (without the
+        feed-forward).
 
     Returns
     -------
@@ -428,6 +475,8 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
         )
     k_ns, d_ns, mode = const[C_KNS], const[C_DNS], const[C_MODE]
     dF = np.empty(6)
+    dwd = const[C_DWD : C_DWD + 3]
+    feedforward = dwd[0] != 0.0 or dwd[1] != 0.0 or dwd[2] != 0.0
     if mode != MODE_NONE:
         tau0 = np.empty(n)
         for i in range(n):
@@ -443,6 +492,14 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
             dF[r] = F[r]
         for i in range(n):
             tau[i] = bias[i]
+    if feedforward:  # Λ [0; ω̇_d]: the task inertia accelerated along the turn (not in F)
+        acc = np.zeros(6)
+        for r in range(3):
+            acc[3 + r] = dwd[r]
+        F_ff = np.empty(6)
+        _task_inertia_times(J, M, acc, F_ff)
+        for r in range(6):
+            dF[r] += F_ff[r]
     total = 0.0
     for i in range(n):
         s = 0.0

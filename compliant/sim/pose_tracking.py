@@ -5,7 +5,8 @@
 :class:`~compliant.sim.MujocoArm` on a :class:`PoseReference` — positions x_d(t) [m], unit
 quaternions q_d(t) [w, x, y, z] with their angular velocity ω_d(t) [rad/s], and optionally a
 translational stiffness K(t) [N/m] and a rotational one K_R(t) [N m/rad], full 3×3 each —, for
-instance a :class:`~compliant.models.dmp.QuaternionDMP` rollout beside a position path. It
+instance a :class:`~compliant.models.dmp.QuaternionDMP` rollout beside a position path (its
+ω̇ fed forward when given). It
 records what the run did (:class:`PoseTrackingRun`): the pose, its errors, the law's wrench,
 the gains applied, the tank, the element's energy excess
 (:func:`~compliant.gains.passivity.pose_energy_excess`) and the arm's failure verdict.
@@ -59,6 +60,8 @@ class PoseReference:
         Desired orientation, unit quaternions [w, x, y, z], sign-continuous.
     omega : ndarray, shape (N, 3)
         Desired angular velocity [rad/s], base frame.
+    domega : ndarray, shape (N, 3), or None
+        Desired angular acceleration [rad/s²] (fed forward by the law; None: none).
     K, K_R : ndarray, shape (N, 3, 3), or None
         Translational [N/m] and rotational [N m/rad] stiffness schedules (None: constants).
     """
@@ -68,11 +71,12 @@ class PoseReference:
     dx: np.ndarray
     quat: np.ndarray
     omega: np.ndarray
+    domega: np.ndarray | None = None
     K: np.ndarray | None = None
     K_R: np.ndarray | None = None
 
 
-def pose_reference(t, x, quat, dx=None, omega=None, K=None, K_R=None) -> PoseReference:
+def pose_reference(t, x, quat, dx=None, omega=None, domega=None, K=None, K_R=None) -> PoseReference:
     """Check and complete a full-pose reference.
 
     Parameters
@@ -89,6 +93,9 @@ def pose_reference(t, x, quat, dx=None, omega=None, K=None, K_R=None) -> PoseRef
     omega : array_like, shape (N, 3), optional
         Angular velocities [rad/s], base frame; default from the quaternions
         (:func:`~compliant.manifolds.angular_velocity`).
+    domega : array_like, shape (N, 3), optional
+        Angular accelerations [rad/s²], base frame, fed forward through the task inertia
+        (:meth:`CartesianImpedance.torque`'s ``domega_d``); default none (no feed-forward).
     K, K_R : array_like, shape (N, 3, 3), optional
         Stiffness schedules [N/m], [N m/rad] (symmetric; checked by the law at each tick).
 
@@ -115,9 +122,10 @@ def pose_reference(t, x, quat, dx=None, omega=None, K=None, K_R=None) -> PoseRef
     dx = as_float_array("dx", dx, shape=(n, 3))
     omega = angular_velocity(t, quat) if omega is None else omega
     omega = as_float_array("omega", omega, shape=(n, 3))
+    domega = None if domega is None else as_float_array("domega", domega, shape=(n, 3))
     K = None if K is None else as_float_array("K", K, shape=(n, 3, 3))
     K_R = None if K_R is None else as_float_array("K_R", K_R, shape=(n, 3, 3))
-    return PoseReference(t, x, dx, quat, omega, K, K_R)
+    return PoseReference(t, x, dx, quat, omega, domega, K, K_R)
 
 
 @dataclass(frozen=True)
@@ -202,9 +210,12 @@ def _resample(ref: PoseReference, dt: float, hold: float):
     after = tau > ref.t[-1] + 0.5 * dt  # the hold: at rest
     dx, omega = lin(ref.dx), lin(ref.omega)
     dx[after], omega[after] = 0.0, 0.0
+    domega = None if ref.domega is None else lin(ref.domega)
+    if domega is not None:
+        domega[after] = 0.0
     K = None if ref.K is None else lin(ref.K)
     K_R = None if ref.K_R is None else lin(ref.K_R)
-    return n, lin(ref.x), dx, quat, omega, K, K_R
+    return n, lin(ref.x), dx, quat, (omega, domega), K, K_R
 
 
 def _gain(name: str, value, n: int) -> np.ndarray:
@@ -292,7 +303,7 @@ def track_pose(
         )
     hold = check_positive("hold", hold, allow_zero=True)
     dt = arm.dt
-    n, X, V, Q, W, K_ref, KR_ref = _resample(reference, dt, hold)
+    n, X, V, Q, (W, dW), K_ref, KR_ref = _resample(reference, dt, hold)
     if K is None:
         K = DEFAULT_STIFFNESS if K_ref is None else K_ref
     if K_R is None:
@@ -338,6 +349,8 @@ def track_pose(
         rot = {}
         if track_orientation:
             rot = {"quat_d": Q[k], "omega_d": W[k]}
+            if dW is not None:
+                rot["domega_d"] = dW[k]
             if pass_rot_gains:
                 rot.update(K_R=KRs[k], D_R=DRs[k])
         tau = law.torque(q, qd, X[k], V[k], Ks[k], Ds[k], **rot)
