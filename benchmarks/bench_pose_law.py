@@ -9,6 +9,8 @@ run of its own over the same 3000 ticks, the median per tick (the timer's cost s
 - held: the tick without rotational targets (the law before issue 22 §4, its numbers);
 - pose: the same tick given q_d, ω_d, K_R and D_R (their checks and the compiled
   ``rotation_targets`` added);
+- pose + ω̇_d: with the DMP's ω̇_d too (its feed-forward Jᵀ Λ [0; ω̇_d]: Λ⁻¹ = J M⁻¹ Jᵀ from
+  M's Cholesky factor and one 6×6 solve, compiled);
 - tanked held: the held tick behind ``TankedImpedance`` whose tank pays the translational
   stiffness only (the tank before issue 22 §4);
 - tanked pose: the pose tick behind ``TankedImpedance`` with a rotational floor (the tank's
@@ -41,18 +43,18 @@ from compliant.sim.arm import REPORT_START, TOOL_DOWN  # noqa: E402
 N_STEPS = 3000
 
 
-def turn() -> tuple[np.ndarray, np.ndarray]:
-    """The QuaternionDMP's 50° turn at 1 ms: quaternions (T, 4) and ω (T, 3)."""
+def turn() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The QuaternionDMP's 50° turn at 1 ms: quaternions (T, 4), ω and ω̇ (T, 3)."""
     t = np.linspace(0.0, 2.5, 251)
     s = t / 2.5
     angle = np.deg2rad(50.0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
     axis = np.array([0.3, -0.4, 1.0]) / np.linalg.norm([0.3, -0.4, 1.0])
     Q = quat_multiply(quat_exp(angle[:, None] * axis), quat_from_matrix(TOOL_DOWN))
-    _, QQ, omega, _ = QuaternionDMP(n_basis=30).imitate(t, Q).rollout(dt=0.001)
-    return QQ, omega
+    _, QQ, omega, domega = QuaternionDMP(n_basis=30).imitate(t, Q).rollout(dt=0.001)
+    return QQ, omega, domega
 
 
-def run(arm: MujocoArm, mode: str, Q, W) -> tuple[float, float]:
+def run(arm: MujocoArm, mode: str, Q, W, dW) -> tuple[float, float]:
     """Median seconds per law tick and per ``MujocoArm.step`` of one run in ``mode``."""
     arm.reset(arm.inverse_kinematics(REPORT_START, TOOL_DOWN))
     ctrl = CartesianImpedance(arm, orientation=TOOL_DOWN, posture=arm.q.copy())
@@ -73,6 +75,10 @@ def run(arm: MujocoArm, mode: str, Q, W) -> tuple[float, float]:
         t0 = pc()
         if mode in ("held", "tanked held"):
             tau = law.torque(q, qd, x_d, v_d, K, D)
+        elif mode == "feedforward":
+            tau = law.torque(
+                q, qd, x_d, v_d, K, D, quat_d=Q[i], omega_d=W[i], domega_d=dW[i], K_R=K_R, D_R=D_R
+            )
         else:
             tau = law.torque(q, qd, x_d, v_d, K, D, quat_d=Q[i], omega_d=W[i], K_R=K_R, D_R=D_R)
         t1 = pc()
@@ -95,19 +101,19 @@ def timer_overhead() -> float:
 
 def main() -> None:
     arm = MujocoArm.lwr4()
-    Q, W = turn()
-    modes = ("held", "pose", "tanked held", "tanked")
+    Q, W, dW = turn()
+    modes = ("held", "pose", "feedforward", "tanked held", "tanked")
     for mode in modes:  # load the compiled kernels
-        run(arm, mode, Q[:50], W[:50])
+        run(arm, mode, Q[:50], W[:50], dW[:50])
     best = {}
     for _ in range(3):  # the least disturbed of three runs each (the machine is shared)
         for mode in modes:
-            law, step = run(arm, mode, Q, W)
+            law, step = run(arm, mode, Q, W, dW)
             prev = best.get(mode, (np.inf, np.inf))
             best[mode] = (min(prev[0], law), min(prev[1], step))
     us = 1e6
     held, pose, tanked = best["held"][0], best["pose"][0], best["tanked"][0]
-    tanked_held = best["tanked held"][0]
+    tanked_held, ff = best["tanked held"][0], best["feedforward"][0]
     print(
         "\n".join(
             [
@@ -116,6 +122,8 @@ def main() -> None:
                 f"  held orientation (no rotational targets)     : {held * us:6.2f}",
                 f"  moving q_d, ω_d, full K_R, D_R               : {pose * us:6.2f}"
                 f"   ({pose / held:.2f}x held)",
+                f"  the same with ω̇_d fed forward               : {ff * us:6.2f}"
+                f"   ({ff / held:.2f}x held)",
                 f"  held behind TankedImpedance (translation)    : {tanked_held * us:6.2f}"
                 f"   ({tanked_held / held:.2f}x held)",
                 f"  moving behind TankedImpedance (rot. floor)   : {tanked * us:6.2f}"
