@@ -18,8 +18,9 @@ D_R = 2 N m s/rad, a QuaternionDMP's minimum-jerk turn at a held point): at most
 50° in 2.5 s, 3.4 mrad for 60° in 2 s, 8.4 mrad for 60° in 1 s. Given ω̇_d, the law adds the
 feed-forward ``Jᵀ Λ [0; ω̇_d]`` (Λ = (J M⁻¹ Jᵀ)⁻¹, the task inertia accelerated along the
 turn with no translational acceleration; Khatib 1987), which is not part of the impedance's
-wrench (``last_wrench``) nor of its energy (a source, like the reference's motion); the numbers
-with it are in tests/test_orientation_impedance.py.
+wrench (``last_wrench``) nor of its energy (a source, like the reference's motion): 60° in 1 s
+then lags by 5.9 mrad and 3.3 mm instead of 8.4 mrad and 6.7 mm
+(tests/test_orientation_impedance.py).
 """
 
 from __future__ import annotations
