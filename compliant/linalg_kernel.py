@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
+
 
 @njit(cache=True)
 def cholesky(a, out) -> bool:

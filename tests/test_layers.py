@@ -45,6 +45,7 @@ PACKAGE_LAYER = {
     "gaussian": "numerics",
     "linalg": "numerics",
     "linalg_kernel": "numerics",
+    "kernel_cache": "numerics",
     "manifolds": "numerics",
     "progress": "numerics",
     "results": "numerics",

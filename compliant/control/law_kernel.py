@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit, types
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.linalg_kernel import cholesky as _cholesky
 from compliant.linalg_kernel import solve_symmetric_lstsq as _lstsq
 

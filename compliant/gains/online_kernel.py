@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.linalg_kernel import cholesky as _cholesky
 from compliant.linalg_kernel import solve as _solve
 

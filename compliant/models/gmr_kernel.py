@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.models import riemannian
 
 _SMALL = 1e-8  # as compliant.manifolds._SMALL: below it, series for sin(x)/x

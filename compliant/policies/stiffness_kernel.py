@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numba import njit, types
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.control.law_kernel import cartesian_impedance as _cartesian_impedance
 from compliant.linalg_kernel import eigh_jacobi as _eigh
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from numba import njit, types
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
+
 _IN1 = types.Array(types.float64, 1, "C", readonly=True)
 _OUT1 = types.Array(types.float64, 1, "C")
 

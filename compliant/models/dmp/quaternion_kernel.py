@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
+
 #: Below this half angle [rad] sin(x)/x is its series (as compliant.manifolds.quat_exp).
 _SMALL = 1e-8
 #: Below this angle [rad] the right Jacobian's coefficients are series (as manifolds).
