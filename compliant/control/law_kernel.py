@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit, types
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.linalg_kernel import cholesky as _cholesky
 from compliant.linalg_kernel import solve_symmetric_lstsq as _lstsq
 
@@ -47,8 +48,11 @@ BAD_SHAPE = 7
 
 #: Layout of the law's parameters of :func:`cartesian_impedance` (one flat array): R_d, K_r,
 #: D_r (row-major 3×3 each), k_ns, d_ns, the null-space mode, the rotation error e_R (written
-#: by the law, read after a ROTATION_PI status), then the posture (n,).
-C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_POSTURE = 0, 9, 18, 27, 28, 29, 30, 33
+#: by the law, read after a ROTATION_PI status), the desired angular velocity ω_d [rad/s] and
+#: acceleration ω̇_d [rad/s²] (zero for a held orientation), then the posture (n,). R_d, K_r,
+#: D_r, ω_d and ω̇_d are this tick's rotational targets (:func:`rotation_targets` writes them).
+C_RD, C_KR, C_DR, C_KNS, C_DNS, C_MODE, C_EROT, C_WD, C_DWD = 0, 9, 18, 27, 28, 29, 30, 33, 36
+C_POSTURE = 39
 #: ``C_MODE`` values: no null-space term, the dynamically consistent projector, the
 #: pseudoinverse one (:class:`~compliant.control.CartesianImpedance`'s ``nullspace``).
 MODE_NONE, MODE_DYNAMIC, MODE_PSEUDOINVERSE = 0.0, 1.0, 2.0
@@ -120,6 +124,137 @@ def orientation_error(Rd, R, out) -> bool:
     return True
 
 
+#: Status codes of :func:`rotation_targets`, one per argument at fault (NONFINITE: a command
+#: to refuse; INVALID: a value out of its range, which the caller raises for).
+(
+    RD_NONFINITE,
+    RD_INVALID,
+    QD_NONFINITE,
+    QD_INVALID,
+    WD_NONFINITE,
+    KR_NONFINITE,
+    KR_INVALID,
+    DR_NONFINITE,
+    DR_INVALID,
+    DWD_NONFINITE,
+) = range(11, 21)
+#: Largest |‖q_d‖ − 1| and max |R_d R_dᵀ − I| taken (those of
+#: :func:`~compliant.manifolds.check_unit_quaternions` and
+#: :func:`~compliant.control.robot.check_rotation`).
+UNIT_TOL = 1e-6
+
+
+@njit(types.int64(_IN1, _IN1, _OUT1), cache=True)
+def target_rotation(target, held, Rd) -> int:
+    """R_d (9,) row-major of a target (9,) rotation, (4,) unit quaternion or (0,) nothing (the
+    first 9 of ``held``), checked as :func:`rotation_targets` checks it: OK, RD_*, QD_* or
+    BAD_SHAPE."""
+    nt = target.shape[0]
+    if not (nt == 0 or nt == 4 or nt == 9) or Rd.shape[0] != 9:
+        return BAD_SHAPE
+    if nt == 9:
+        s = 0.0
+        for i in range(9):
+            Rd[i] = target[i]
+            s += target[i]
+        if not math.isfinite(s):
+            return RD_NONFINITE
+        err = 0.0
+        for r in range(3):
+            for c in range(3):
+                d = Rd[3 * r] * Rd[3 * c] + Rd[3 * r + 1] * Rd[3 * c + 1]
+                d += Rd[3 * r + 2] * Rd[3 * c + 2]
+                err = max(err, abs(d - (1.0 if r == c else 0.0)))
+        det = (
+            Rd[0] * (Rd[4] * Rd[8] - Rd[5] * Rd[7])
+            - Rd[1] * (Rd[3] * Rd[8] - Rd[5] * Rd[6])
+            + Rd[2] * (Rd[3] * Rd[7] - Rd[4] * Rd[6])
+        )
+        if err > UNIT_TOL or det <= 0.0:
+            return RD_INVALID
+    elif nt == 4:
+        w, x, y, z = target[0], target[1], target[2], target[3]
+        if not math.isfinite(w + x + y + z):
+            return QD_NONFINITE
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if abs(norm - 1.0) > UNIT_TOL:
+            return QD_INVALID
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        # quat_to_matrix of compliant.manifolds, term by term.
+        Rd[0] = 1.0 - 2.0 * (y * y + z * z)
+        Rd[1] = 2.0 * (x * y - w * z)
+        Rd[2] = 2.0 * (x * z + w * y)
+        Rd[3] = 2.0 * (x * y + w * z)
+        Rd[4] = 1.0 - 2.0 * (x * x + z * z)
+        Rd[5] = 2.0 * (y * z - w * x)
+        Rd[6] = 2.0 * (x * z - w * y)
+        Rd[7] = 2.0 * (y * z + w * x)
+        Rd[8] = 1.0 - 2.0 * (x * x + y * y)
+    else:
+        for i in range(9):
+            Rd[i] = held[i]
+    return OK
+
+
+@njit(types.int64(_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1), cache=True)
+def rotation_targets(target, omega_d, K_R, D_R, held, const) -> int:
+    """Check this tick's rotational targets and write them into the law's parameters.
+
+    Parameters
+    ----------
+    target : (9,), (4,) or (0,)
+        R_d row-major, or the unit quaternion q_d [w, x, y, z] (normalised, then turned into
+        R_d; q and −q give one R_d), or nothing: the held orientation.
+    omega_d : (6,), (3,) or (0,)
+        ω_d [rad/s] then ω̇_d [rad/s²], base frame; (3,): ω_d alone (ω̇_d = 0); nothing: 0.
+    K_R, D_R : (9,) or (0,)
+        K_R [N m/rad] and D_R [N m s/rad], row-major, symmetric positive semi-definite;
+        nothing: the law's constants.
+    held : (27,)
+        The held orientation, K_r and D_r (row-major each): what an omitted target is.
+    const : (C_POSTURE + n,)
+        Written (R_d, K_r, D_r, ω_d, ω̇_d) only when every target passes.
+
+    Returns
+    -------
+    int
+        OK, or the first of RD_*, QD_*, WD_NONFINITE, DWD_NONFINITE, KR_*, DR_* that fails
+        (checked in that order); BAD_SHAPE for a length not listed.
+    """
+    nt, nw, nk, nd = target.shape[0], omega_d.shape[0], K_R.shape[0], D_R.shape[0]
+    if not (
+        (nt == 0 or nt == 4 or nt == 9)
+        and (nw == 0 or nw == 3 or nw == 6)
+        and (nk == 0 or nk == 9)
+        and (nd == 0 or nd == 9)
+    ):
+        return BAD_SHAPE
+    Rd = np.empty(9)
+    st = target_rotation(target, held, Rd)
+    if st != OK:
+        return st
+    if nw >= 3 and not math.isfinite(omega_d[0] + omega_d[1] + omega_d[2]):
+        return WD_NONFINITE
+    if nw == 6 and not math.isfinite(omega_d[3] + omega_d[4] + omega_d[5]):
+        return DWD_NONFINITE
+    if nk == 9:
+        st = spd3_status(K_R.reshape(3, 3), True, 1e-9)
+        if st != 0:
+            return KR_NONFINITE if st == 1 else KR_INVALID
+    if nd == 9:
+        st = spd3_status(D_R.reshape(3, 3), True, 1e-9)
+        if st != 0:
+            return DR_NONFINITE if st == 1 else DR_INVALID
+    for i in range(9):
+        const[C_RD + i] = Rd[i]
+        const[C_KR + i] = K_R[i] if nk == 9 else held[9 + i]
+        const[C_DR + i] = D_R[i] if nd == 9 else held[18 + i]
+    for i in range(3):
+        const[C_WD + i] = omega_d[i] if nw >= 3 else 0.0
+        const[C_DWD + i] = omega_d[3 + i] if nw == 6 else 0.0
+    return OK
+
+
 @njit(cache=True)
 def _solve_spd_or_lstsq(A, b, out) -> None:
     """``out`` ← A⁻¹ b for a symmetric positive definite A (Cholesky of its lower triangle);
@@ -145,6 +280,44 @@ def _solve_spd_or_lstsq(A, b, out) -> None:
     _lstsq(A, x, 1e-12)
     for i in range(n):
         out[i] = x[i, 0]
+
+
+@njit(cache=True)
+def _task_inertia_times(J, M, a, out) -> None:
+    """``out`` ← Λ a with Λ = (J M⁻¹ Jᵀ)⁻¹ the task-space inertia (6×6): Λ⁻¹ from the
+    Cholesky factor of M (least squares where M or Λ⁻¹ is singular to working precision)."""
+    n = J.shape[1]
+    Z = np.empty((n, 6))
+    for i in range(n):
+        for c in range(6):
+            Z[i, c] = J[c, i]
+    L = np.empty((n, n))
+    Mw = M.copy()
+    A = np.empty((6, 6))
+    if _cholesky(Mw, L):
+        for i in range(n):  # Z ← L⁻¹ Jᵀ, then Λ⁻¹ = Zᵀ Z
+            for m in range(i):
+                f = L[i, m]
+                for c in range(6):
+                    Z[i, c] -= f * Z[m, c]
+            f = 1.0 / L[i, i]
+            for c in range(6):
+                Z[i, c] *= f
+        for r in range(6):
+            for c in range(r, 6):
+                s = 0.0
+                for m in range(n):
+                    s += Z[m, r] * Z[m, c]
+                A[r, c] = A[c, r] = s
+    else:
+        _lstsq(Mw, Z, 1e-12)  # Z ← M⁻¹ Jᵀ
+        for r in range(6):
+            for c in range(6):
+                s = 0.0
+                for m in range(n):
+                    s += J[r, m] * Z[m, c]
+                A[r, c] = s
+    _solve_spd_or_lstsq(A, a, out)
 
 
 @njit(cache=True)
@@ -221,7 +394,9 @@ def _task_wrench(J, M, tau0, mode, F0) -> None:
 def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_given, tau, F) -> int:
     """One tick of :class:`~compliant.control.CartesianImpedance` (Eq. 21–22).
 
-    ``τ = n + τ0 + Jᵀ (F − F0)`` with ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r ω]``,
+    ``τ = n + τ0 + Jᵀ (F − F0 + Λ [0; ω̇_d])`` with
+    ``F = [K (x_d − x) − D (v − ẋ_d); K_r e_R − D_r (ω − ω_d)]``, Λ = (J M⁻¹ Jᵀ)⁻¹ (the
+    feed-forward computed only for a non-zero ω̇_d),
     ``[v; ω] = J q̇``, the posture torque ``τ0 = k_ns (q_p − q) − d_ns q̇`` and F0 its part seen
     by the task (``_task_wrench``); ``τ = n + Jᵀ F`` without a null-space term.
 
@@ -233,10 +408,12 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
     x, R, J, M, bias : (3,), (3, 3), (6, n), (n, n), (n,)
         The robot at (q, q̇).
     const : (C_POSTURE + n,)
-        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R and the posture (``C_*``). e_R is
-        read when ``rot_given`` (after a ROTATION_PI status), else written.
+        R_d, K_r, D_r, k_ns, d_ns, the null-space mode, e_R, ω_d, ω̇_d and the posture
+        (``C_*``).
+        e_R is read when ``rot_given`` (after a ROTATION_PI status), else written.
     tau, F : (n,), (6,)
-        Out: the torque [N m] and the wrench [N, N m].
+        Out: the torque [N m] and the impedance's wrench F [N, N m] (without the
+        feed-forward).
 
     Returns
     -------
@@ -279,8 +456,11 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
         for m in range(n):
             s += J[r, m] * qd[m]
         w[r] = s
+    wd = const[C_WD : C_WD + 3]
     for r in range(3):
         w[r] -= xd_d[r]
+        # ω − ω_d: exactly ω for a held orientation (ω_d = 0), today's numbers.
+        w[3 + r] -= wd[r]
     for r in range(3):
         F[r] = (
             K[r, 0] * (x_d[0] - x[0])
@@ -296,6 +476,8 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
         )
     k_ns, d_ns, mode = const[C_KNS], const[C_DNS], const[C_MODE]
     dF = np.empty(6)
+    dwd = const[C_DWD : C_DWD + 3]
+    feedforward = dwd[0] != 0.0 or dwd[1] != 0.0 or dwd[2] != 0.0
     if mode != MODE_NONE:
         tau0 = np.empty(n)
         for i in range(n):
@@ -311,6 +493,14 @@ def cartesian_impedance(q, qd, x_d, xd_d, K, D, x, R, J, M, bias, const, rot_giv
             dF[r] = F[r]
         for i in range(n):
             tau[i] = bias[i]
+    if feedforward:  # Λ [0; ω̇_d]: the task inertia accelerated along the turn (not in F)
+        acc = np.zeros(6)
+        for r in range(3):
+            acc[3 + r] = dwd[r]
+        F_ff = np.empty(6)
+        _task_inertia_times(J, M, acc, F_ff)
+        for r in range(6):
+            dF[r] += F_ff[r]
     total = 0.0
     for i in range(n):
         s = 0.0
