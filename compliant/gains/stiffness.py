@@ -12,11 +12,17 @@ N/m, σ ∈ [1, 4] and its centre, by 52.1 N/m at σ_min — 247.9 → 300 — a
 σ_max), and a stiffness that jumps is a force that jumps. By default the tanh segment is
 rescaled so that it meets both saturations, ``form="continuous"``; ``form="report"`` keeps
 Eq. 19 as printed. See :class:`StiffnessMap`.
+
+**Rotations** (issue 22). The same map turns an orientation covariance — of the rotation vector
+in the tangent space at the mean orientation, rad² — into a rotational stiffness in N·m/rad,
+with its own range (:class:`RotationalStiffnessMap`); :func:`pose_stiffness` maps a GMR output
+covariance on R³ × S³ into translational and rotational stiffness and damping.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -269,7 +275,7 @@ class StiffnessMap:
 
     def __repr__(self) -> str:
         return (
-            f"StiffnessMap(s_min={self.s_min:g}, s_max={self.s_max:g}, "
+            f"{type(self).__name__}(s_min={self.s_min:g}, s_max={self.s_max:g}, "
             f"sigma_min={self.sigma_min:g}, sigma_max={self.sigma_max:g}, k0={self.k0:g}, "
             f"centre={self.centre!r}, form={self.form!r})"
         )
@@ -320,3 +326,180 @@ def _check_cov(cov, name: str = "cov") -> np.ndarray:
     if cov.shape[1] != cov.shape[2] or cov.shape[1] == 0:
         raise ValueError(f"{name}: expected square matrices (N, d, d), got shape {cov.shape}")
     return cov
+
+
+# ------------------------------------------------------------------------------ rotations
+#: The rotational map's defaults: s ∈ [3, 20] N·m/rad, σ ∈ [1°, 10°] in rad (see
+#: :class:`RotationalStiffnessMap`).
+ROTATIONAL_STIFFNESS = (3.0, 20.0, math.radians(1.0), math.radians(10.0))
+
+
+class RotationalStiffnessMap(StiffnessMap):
+    """Eq. 16–20 for orientations: an orientation covariance [rad²] → a rotational stiffness
+    [N·m/rad] and damping [N·m·s/rad].
+
+    The map is :class:`StiffnessMap`'s, unchanged — the same eigen-decomposition (Eq. 17–18),
+    the same tanh of Eq. 19–20 and, by default, the same continuous form (``form="continuous"``)
+    — on the covariance of the rotation vector in the tangent space at the mean orientation:
+    the orientation block of a GMR on R³ × S³ (``cov[:, 3:6, 3:6]`` of
+    ``gmm.regress([0], ...).predict(t)`` for outputs [x, q, …], :mod:`compliant.manifolds`),
+    whose σ are angles in rad about base-frame axes. K_rot = E S Eᵀ keeps that covariance's
+    principal axes: stiff about the axes the demonstrations agreed on, compliant about the ones
+    they varied on. What makes it rotational is its units, its ranges and its checks.
+
+    Parameters
+    ----------
+    s_min, s_max : float
+        Rotational stiffness bounds [N·m/rad], ``0 ≤ s_min < s_max``.
+    sigma_min, sigma_max : float
+        Angular standard deviations [rad] at which the stiffness saturates at ``s_max`` and
+        ``s_min``; ``sigma_min < sigma_max < π`` (the log map's range: a larger σ of the
+        rotation vector means nothing).
+    k0, centre, form
+        As in :class:`StiffnessMap` (k0 in N·m/rad per rad; its default,
+        2 s_max / (σ_max − σ_min), is 255 N·m/rad² with the defaults below).
+
+    Notes
+    -----
+    Defaults, and why:
+
+    * ``sigma_min`` = 1°: the orientation floor of the full-pose minimal intervention
+      (:data:`compliant.gains.pose_intervention.ROTATIONAL_FLOORS`): below it an agreement of
+      the demonstrations is not believed, so the stiffness saturates at ``s_max``.
+    * ``sigma_max`` = 10°: orientations that varied this much are not held (a tray's yaw
+      varies by tens of degrees between goals; its tilt by a few).
+    * ``s_min, s_max`` = 3, 20 N·m/rad: the translational range of the report's arm (50–300
+      N/m) at a 25 cm lever (× 0.0625 m²/rad: 3.1–18.8), within what a torque-controlled arm
+      renders (the LWR4+'s Cartesian impedance accepts up to 300 N·m/rad; libfranka's
+      Cartesian impedance example holds a Panda at 10 N·m/rad beside 150 N/m).
+
+    :meth:`damping` is the unit-inertia critical damping 2√s [N·m·s/rad per √(kg·m²)];
+    :func:`pose_stiffness` scales it by an apparent inertia.
+    """
+
+    def __init__(
+        self,
+        s_min: float = ROTATIONAL_STIFFNESS[0],
+        s_max: float = ROTATIONAL_STIFFNESS[1],
+        sigma_min: float = ROTATIONAL_STIFFNESS[2],
+        sigma_max: float = ROTATIONAL_STIFFNESS[3],
+        k0: float | None = None,
+        centre: str = "report",
+        form: str = "continuous",
+    ):
+        super().__init__(s_min, s_max, sigma_min, sigma_max, k0=k0, centre=centre, form=form)
+        if not self.sigma_max < math.pi:
+            raise ValueError(
+                f"sigma_max: expected an angle below π rad (the rotation vector's range), "
+                f"got {sigma_max}"
+            )
+
+    def decompose(self, cov, rescale: bool = False):
+        """As :meth:`StiffnessMap.decompose`, for orientation covariances (N, 3, 3) [rad²]."""
+        cov = _check_cov(cov)
+        if cov.shape[1:] != (3, 3):
+            raise ValueError(
+                "cov: expected covariances of the rotation vector [rad²], shape (N, 3, 3) or "
+                f"(3, 3), got {cov.shape} (the orientation block of the GMR's covariance)"
+            )
+        return super().decompose(cov, rescale=rescale)
+
+
+class PoseStiffness(NamedTuple):
+    """Translational and rotational stiffness and damping along a reproduction.
+
+    Attributes
+    ----------
+    K_trans : ndarray, shape (N, 3, 3) [N/m]
+    K_rot : ndarray, shape (N, 3, 3) [N·m/rad]
+    D_trans : ndarray, shape (N, 3, 3) [N·s/m]
+    D_rot : ndarray, shape (N, 3, 3) [N·m·s/rad]
+    """
+
+    K_trans: np.ndarray
+    K_rot: np.ndarray
+    D_trans: np.ndarray
+    D_rot: np.ndarray
+
+
+def pose_stiffness(
+    cov,
+    translational: StiffnessMap,
+    rotational: RotationalStiffnessMap | None = None,
+    *,
+    rescale_translation: bool = False,
+    rescale_rotation: bool = False,
+    mass: float = 1.0,
+    inertia: float = 1.0,
+) -> PoseStiffness:
+    """Eq. 16–20 on R³ × S³: stiffness and damping from a GMR output covariance of [x, q].
+
+    The covariance is in the tangent space at the mean pose, [x (3) m, θ (3) rad] with θ the
+    base-frame rotation vector (what :class:`~compliant.models.GMR` on R³ × S³ returns). Its
+    position block gives K_trans through ``translational`` and its orientation block K_rot
+    through ``rotational``, each as Eq. 17–18 (K = E S Eᵀ with Σ̂'s principal directions):
+    stiff where the demonstrations agreed, compliant where they varied. The cross-covariance
+    between position and orientation is not used: an eigen-direction that mixes metres and
+    radians has no standard deviation in one unit, so Eq. 19 has nothing to map it by.
+
+    The damping shares each stiffness's eigenvectors with eigenvalues ``2√(m s_i)``, the
+    critical damping of the apparent ``mass`` [kg] (translation) and ``inertia`` [kg·m²]
+    (rotation); with the defaults (1 kg, 1 kg·m²) ``D_trans`` is
+    ``translational.damping(K_trans)`` exactly (§2.3).
+
+    Parameters
+    ----------
+    cov : array_like, shape (N, 6, 6) or (6, 6)
+        Symmetric positive semi-definite covariances of [x, θ] [m², m·rad, rad²].
+    translational : StiffnessMap
+        σ in m (or rescaled units with ``rescale_translation``) → N/m.
+    rotational : RotationalStiffnessMap, optional
+        σ in rad (or rescaled) → N·m/rad; ``RotationalStiffnessMap()`` by default.
+    rescale_translation, rescale_rotation : bool
+        Rescale each block's σ over the whole array onto its map's ``[sigma_min, sigma_max]``
+        (:meth:`StiffnessMap.rescale`, the report's Fig. 5d procedure).
+    mass, inertia : float
+        Positive apparent mass [kg] and rotational inertia [kg·m²] of the damping.
+
+    Returns
+    -------
+    PoseStiffness
+        (N, 3, 3) arrays, or (3, 3) for a single (6, 6) covariance.
+
+    Raises
+    ------
+    ValueError
+        Naming ``cov`` (shape, not symmetric, a negative variance), ``mass`` or ``inertia``;
+        ``TypeError`` naming a map of the wrong kind (``translational`` must be a
+        :class:`StiffnessMap` that is not rotational, ``rotational`` a
+        :class:`RotationalStiffnessMap`).
+    """
+    single = np.ndim(cov) == 2
+    cov = _check_cov(cov)
+    if cov.shape[1:] != (6, 6):
+        raise ValueError(
+            f"cov: expected covariances of [x (3) m, θ (3) rad], shape (N, 6, 6), got {cov.shape}"
+        )
+    rotational = RotationalStiffnessMap() if rotational is None else rotational
+    # The two maps read σ in different units; swapping them is a silent factor of the lever.
+    if not isinstance(translational, StiffnessMap) or isinstance(
+        translational, RotationalStiffnessMap
+    ):
+        raise TypeError(
+            f"translational: expected a StiffnessMap (σ in m), got {type(translational).__name__}"
+        )
+    if not isinstance(rotational, RotationalStiffnessMap):
+        raise TypeError(
+            f"rotational: expected a RotationalStiffnessMap (σ in rad), got "
+            f"{type(rotational).__name__}"
+        )
+    mass = check_positive("mass", mass)
+    inertia = check_positive("inertia", inertia)
+    cov = _symmetric(cov)
+    K_trans = translational(cov[:, :3, :3], rescale=rescale_translation)
+    K_rot = rotational(cov[:, 3:, 3:], rescale=rescale_rotation)
+    # E 2√(m s) Eᵀ is the unit-mass damping of m K (same eigenvectors, eigenvalues m s).
+    D_trans = translational.damping(K_trans if mass == 1.0 else mass * K_trans)
+    D_rot = rotational.damping(K_rot if inertia == 1.0 else inertia * K_rot)
+    out = PoseStiffness(K_trans, K_rot, D_trans, D_rot)
+    return PoseStiffness(*(a[0] for a in out)) if single else out

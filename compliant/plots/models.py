@@ -14,27 +14,18 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.patches import Ellipse
 
 from compliant.data import DemoSet
 from compliant.gains.stiffness import StiffnessMap
-from compliant.models import DMP, GMM, LPVDS, SEDS, STABLE_DS, TPGMM, TPHSMM
+from compliant.models import DMP, GMM, LPVDS, SEDS, STABLE_DS, TPGMM, TPHSMM, QuaternionDMP
 from compliant.plots import captioned
+from compliant.plots.ellipses import component_ellipses as _ellipses
+from compliant.plots.ellipses import gaussian_ellipse as _ellipse
 from compliant.results import ExperimentResult
 from compliant.skills import DEFAULT_STIFFNESS, info_array, info_paths
 
 #: Time step [s] and longest duration [s] of the SEDS motion drawn by :func:`seds_figure`.
 MOTION_DT, MOTION_MAX = 0.01, 30.0
-
-
-def _ellipse(ax, mean, cov, n_std: float = 1.0, **kwargs) -> None:
-    """Draw the n_std-σ ellipse of a 2-D Gaussian (mean (2,), cov (2, 2)) on ``ax``."""
-    lam, vec = np.linalg.eigh(cov)
-    lam = np.sqrt(np.maximum(lam, 0.0))
-    angle = np.degrees(np.arctan2(vec[1, 1], vec[0, 1]))  # of the major axis
-    ax.add_patch(
-        Ellipse(mean, 2 * n_std * lam[1], 2 * n_std * lam[0], angle=angle, fill=False, **kwargs)
-    )
 
 
 def _object_outline(ax, scene, pose, color: str, style: str = "-") -> None:
@@ -66,21 +57,6 @@ def plot_dims(names: list[str]) -> tuple[int, int]:
     return 0, 1
 
 
-def _ellipses(ax, means, covs, i: int, j: int, priors=None):
-    sel = np.ix_([i, j], [i, j])
-    for k, (m, c) in enumerate(zip(means, covs, strict=True)):
-        _ellipse(ax, m[[i, j]], c[sel], color=f"C{k % 10}", lw=1.5)
-        label = f"{k}" if priors is None else f"{k} ({priors[k]:.2f})"
-        ax.annotate(label, m[[i, j]], fontsize=7, ha="center", va="center")
-    # Ellipses are patches: autoscale needs their extent.
-    sd = np.sqrt(np.maximum(np.stack([np.diagonal(c[sel]) for c in covs]), 0.0))
-    lo = (means[:, [i, j]] - 2 * sd).min(axis=0)
-    hi = (means[:, [i, j]] + 2 * sd).max(axis=0)
-    pad = 0.05 * np.maximum(hi - lo, 1e-9)
-    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-    ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
-
-
 def _density_1d(ax, priors, means, covs, name: str):
     sd = np.sqrt(covs[:, 0, 0])
     x = np.linspace((means[:, 0] - 3 * sd).min(), (means[:, 0] + 3 * sd).max(), 400)
@@ -94,7 +70,12 @@ def _density_1d(ax, priors, means, covs, name: str):
 
 
 def gmm_figure(gmm: GMM) -> Figure:
-    """Component ellipses (1σ) of a GMM in its first two position dimensions."""
+    """Component ellipses (1σ) of a GMM in its first two position dimensions; on R^d × S³
+    also its orientation (:func:`compliant.plots.orientation.pose_mixture_figure`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(gmm):
+        return orientation.pose_mixture_figure(gmm)
     names = _dim_names(gmm, gmm.n_features_in_)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     if gmm.n_features_in_ == 1:
@@ -110,14 +91,24 @@ def gmm_figure(gmm: GMM) -> Figure:
 
 
 def tpgmm_figure(tp: TPGMM) -> Figure:
-    """Component ellipses (1σ) of a TP-GMM in each frame's own coordinates."""
+    """Component ellipses (1σ) of a TP-GMM in each frame's own coordinates; on R^d × S³ also
+    its orientation in the first demonstration's frames (:mod:`compliant.plots.orientation`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(tp):
+        return orientation.pose_mixture_figure(tp)
     title = f"TP-GMM, K = {len(tp.priors_)}, P = {tp.n_frames_}: components (1σ) per frame"
     return _per_frame_figure(tp, tp.priors_, title)
 
 
 def tphsmm_figure(hsmm: TPHSMM) -> Figure:
     """State ellipses (1σ) of a TP-HSMM in each frame's own coordinates, labelled with each
-    state's share of the samples (its TP-GMM weight)."""
+    state's share of the samples (its TP-GMM weight); on R^d × S³ also the states' orientations
+    in the first demonstration's frames (:mod:`compliant.plots.orientation`)."""
+    from compliant.plots import orientation
+
+    if orientation.has_orientation(hsmm):
+        return orientation.pose_mixture_figure(hsmm)
     title = (
         f"TP-HSMM, K = {len(hsmm.priors_)}, P = {hsmm.n_frames_}: states (1σ) per frame "
         "(label: share of samples)"
@@ -290,7 +281,13 @@ def dmp_figure(dmp: DMP) -> Figure:
 
 
 def demos_figure(demos: DemoSet) -> Figure:
-    """Positions of every demonstration (x_1 against x_0, or x_0 against t) and speeds."""
+    """Positions of every demonstration (x_1 against x_0, or x_0 against t) and speeds; with an
+    orientation also the tool's axes along the paths, the rotation vectors and the angular
+    speeds (:func:`compliant.plots.orientation.demos_orientation_figure`)."""
+    if demos.has_quat:
+        from compliant.plots.orientation import demos_orientation_figure
+
+        return demos_orientation_figure(demos)
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
     for n, demo in enumerate(demos):
         if demos.n_dims >= 2:
@@ -315,7 +312,7 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
 
     Parameters
     ----------
-    model : GMM, TPGMM, TPHSMM, SEDS, LPVDS, DMP or DemoSet
+    model : GMM, TPGMM, TPHSMM, SEDS, LPVDS, DMP, QuaternionDMP or DemoSet
     start : array_like, shape (d,), optional
         SEDS and LPVDS only: start of the drawn motion [m].
     stiffness : bool
@@ -335,6 +332,10 @@ def model_figure(model, start=None, stiffness: bool = True) -> Figure:
         return gmm_figure(model)
     if isinstance(model, DMP):
         return dmp_figure(model)
+    if isinstance(model, QuaternionDMP):
+        from compliant.plots.orientation import quaternion_dmp_figure
+
+        return quaternion_dmp_figure(model)
     if isinstance(model, DemoSet):
         return demos_figure(model)
     raise ValueError(f"model: no figure for a {type(model).__name__}")
