@@ -401,7 +401,6 @@ def fit_lpvds(
     """
     X, lengths = demos.stack(("x",))
     dX, _ = demos.stack(("dx",))
-    d = demos.n_dims
     model = LPVDS(
         n_components=n_components,
         target=target,
@@ -409,7 +408,7 @@ def fit_lpvds(
         max_components=max_components,
         random_state=random_state,
     ).fit(X, dX, lengths)
-    k = len(model.priors_)
+    d = demos.n_dims
     info: dict[str, Any] = {
         "fields": ["x", "dx"],
         "dims": [f"x_{i}" for i in range(d)] + [f"dx_{i}" for i in range(d)],
@@ -419,17 +418,24 @@ def fit_lpvds(
             if model.bic_ is None
             else {"selected_by": "BIC elbow of a GMM on x", "bic": model.bic_.tolist()}
         ),
+        **demo_info(demos, source),
+        "velocities": str(velocities),
+        "target_m": model.target_.tolist(),
+        "velocity_agreement_cosine": mean_cosine(model.predict(X), dX),
     }
-    info.update(demo_info(demos, source))
-    info["velocities"] = str(velocities)
-    info["target_m"] = model.target_.tolist()
+    return FitReport(model, info, _lpvds_lines(model, info, len(demos), len(X)))
+
+
+def _lpvds_lines(model: LPVDS, info: dict, n_demos: int, n_samples: int) -> list[str]:
+    """The printed report of :func:`fit_lpvds` (a warning also kept in ``info``)."""
+    k, d = model.A_.shape[:2]
     lines = []
     if model.bic_ is not None:
         lines.append(
             f"K = {k} at the elbow of the BIC curve (candidates 1–{len(model.bic_)}: GMM on x)"
         )
     lines.append(
-        f"fitted LPV-DS with K={k} on {len(demos)} demonstrations, {len(X)} samples, d={d}; "
+        f"fitted LPV-DS with K={k} on {n_demos} demonstrations, {n_samples} samples, d={d}; "
         f"velocities from the {info['velocities']}; {model.fit_time_:.2f} s"
     )
     lines.append(
@@ -439,8 +445,7 @@ def fit_lpvds(
         f"of the estimated P): max eig(A_kᵀP + P A_k) = "
         f"{model.lyapunov_eigenvalues_.max():.3g} 1/s, rate {model.stability_rate_:.3g} 1/s"
     )
-    agreement = mean_cosine(model.predict(X), dX)
-    info["velocity_agreement_cosine"] = agreement
+    agreement = info["velocity_agreement_cosine"]
     lines.append(
         f"the fitted velocities at the demonstrated positions point as the demonstrated ones "
         f"with mean cosine {agreement:.3f} (1: the same directions, −1: opposite)"
@@ -452,7 +457,7 @@ def fit_lpvds(
         )
         info.setdefault("warnings", []).append(sentence)
         lines.append(f"warning: {sentence}")
-    return FitReport(model, info, lines)
+    return lines
 
 
 def fit_dmp(
