@@ -28,9 +28,10 @@ The fit has the three steps of the paper:
    non-linear solver. Here the concave reward is dropped, which leaves a **convex** problem
    with a global optimum found by an interior-point solver (module function :func:`estimate_P`):
    minimise the mean squared positive part of the normalised ``ψ_i / (|x_i − x*| |ẋ_i|)``
-   (a cosine in P's metric, so every sample weighs the same) plus ``μ |P − I|²_F``, which picks
-   the isotropic P (SEDS's V) among equally good ones, subject to ``trace P = d`` (V's scale is
-   arbitrary) and ``P ≽ p_min I`` (a bounded condition number).
+   (divided by the Euclidean norms, so that every sample weighs the same whatever its distance
+   and speed) plus ``μ |P − I|²_F / d`` (μ = 1e-3, strictly convex: the optimum is unique and
+   leans to the isotropic P, SEDS's V, among equally good ones), subject to ``trace P = d``
+   (V's scale is arbitrary) and ``P ≽ p_min I`` (a bounded condition number).
 3. **A_k by a semidefinite program** (:func:`estimate_A`): minimise the mean squared velocity
    error on the demonstrations subject to the K LMIs above (``cvxpy`` with the open
    interior-point solver Clarabel), ``b_k = −A_k x*`` — for P̂ and two blends of it with I,
