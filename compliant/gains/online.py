@@ -286,30 +286,7 @@ class OnlineReference:
         self._r_u = np.ascontiguousarray(mi.r_u, dtype=float)  # (d,)
         self._feedforward = bool(mi.feedforward)
         self._Q = np.zeros((n, n))
-        # Symmetric vectorisation: x = the upper triangle of X (row-major). The Lyapunov
-        # operator L(X) = AcᵀX + XAc on it is an (n(n+1)/2)² matrix whose entries are entries
-        # of Ac: for X = E_kl + E_lk (E_kk if k = l), (AcᵀX + XAc)_ij = Ac_ki δ_lj + Ac_li δ_kj
-        # + δ_ik Ac_lj + δ_il Ac_kj (the second and fourth terms only for k < l).
-        iu = np.triu_indices(n)
-        pos = np.empty((n, n), dtype=np.int64)
-        pos[iu] = np.arange(len(iu[0]))
-        pos[iu[1], iu[0]] = np.arange(len(iu[0]))
-        self._sym_flat = pos.ravel()  # X.ravel() = x[_sym_flat]
-        self._iu_flat = (iu[0] * n + iu[1]).astype(np.int64)
-        i, j = iu[0][:, None], iu[1][:, None]
-        k, m = iu[0][None, :], iu[1][None, :]
-        off = k < m
-        pad = n * n  # index of a zero appended to Ac's entries
-        self._lyap_index = np.ascontiguousarray(
-            np.stack(
-                [
-                    np.where(m == j, k * n + i, pad),
-                    np.where(off & (k == j), m * n + i, pad),
-                    np.where(i == k, m * n + j, pad),
-                    np.where(off & (i == m), k * n + j, pad),
-                ]
-            ).astype(np.int64)
-        )
+        self._lyap_index, self._sym_flat, self._iu_flat = lyapunov_tables(n)
 
     # ------------------------------------------------------------------- reference
     def _check_frames(self, A, b):
@@ -524,6 +501,43 @@ class OnlineReference:
         """Forget the warm start (the next tick solves Eq. 8 cold)."""
         self._state[:] = 0
         self._score[:] = np.inf
+
+
+def lyapunov_tables(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index tables of the symmetric Lyapunov operator on n states, for the kernels'
+    :func:`~compliant.gains.online_kernel.refresh` and ``lyapunov_step``.
+
+    Symmetric vectorisation: x = the upper triangle of X (row-major). The operator
+    L(X) = AcᵀX + XAc on it is an (n(n+1)/2)² matrix whose entries are entries of Ac: for
+    X = E_kl + E_lk (E_kk if k = l), (AcᵀX + XAc)_ij = Ac_ki δ_lj + Ac_li δ_kj + δ_ik Ac_lj
+    + δ_il Ac_kj (the second and fourth terms only for k < l).
+
+    Returns
+    -------
+    lyap_index : ndarray, shape (4, m, m), m = n(n+1)/2
+        Where each of the four terms reads Ac (flattened, n² pointing at an appended zero).
+    sym_flat : ndarray, shape (n²,)
+        X.ravel() = x[sym_flat].
+    iu_flat : ndarray, shape (m,)
+        x = X.ravel()[iu_flat].
+    """
+    iu = np.triu_indices(n)
+    pos = np.empty((n, n), dtype=np.int64)
+    pos[iu] = np.arange(len(iu[0]))
+    pos[iu[1], iu[0]] = np.arange(len(iu[0]))
+    i, j = iu[0][:, None], iu[1][:, None]
+    k, m = iu[0][None, :], iu[1][None, :]
+    off = k < m
+    pad = n * n  # index of a zero appended to Ac's entries
+    lyap_index = np.stack(
+        [
+            np.where(m == j, k * n + i, pad),
+            np.where(off & (k == j), m * n + i, pad),
+            np.where(i == k, m * n + j, pad),
+            np.where(off & (i == m), k * n + j, pad),
+        ]
+    ).astype(np.int64)
+    return np.ascontiguousarray(lyap_index), pos.ravel(), (iu[0] * n + iu[1]).astype(np.int64)
 
 
 def law_sensitivity(mi: MinimalIntervention, S, zeta, zeta_bar, dzeta_bar) -> tuple:

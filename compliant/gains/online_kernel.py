@@ -644,7 +644,7 @@ def tick(
     and the caller solves S, :func:`remember` s it and calls :func:`law`."""
     lam, eta, log_prior = model
     Amat, g, reg, block, r_u = gains
-    perm, lyap_index, sym_flat, iu_flat, weights = index
+    perm = index[0]
     h, rtol, max_iter, refresh2, decay, feedforward = settings
     status = frame_rows(A, perm, known, rows, stale)
     if status != OK:
@@ -663,14 +663,64 @@ def tick(
     if q_min < 0.0:
         return COV_NOT_PD
     counts[TICKS] += 1
+    if not warm_solve(
+        Q,
+        q_min,
+        S,
+        hist,
+        score,
+        preds,
+        lu,
+        piv,
+        state,
+        counts,
+        Amat,
+        g,
+        index,
+        rtol,
+        max_iter,
+        refresh2,
+        decay,
+    ):
+        return COLD
+    d = r_u.shape[0]
+    out[d:] = zeta_bar
+    return law(S, zeta, zeta_bar, dzeta_bar, rate, Amat, g, feedforward != 0.0, r_u, out[:d])
+
+
+@njit(cache=True)
+def warm_solve(
+    Q,
+    q_min,
+    S,
+    hist,
+    score,
+    preds,
+    lu,
+    piv,
+    state,
+    counts,
+    Amat,
+    g,
+    index,
+    rtol,
+    max_iter,
+    refresh2,
+    decay,
+) -> bool:
+    """S ← the Riccati solution for ``Q`` by the warm iteration of a tick: the best prediction
+    from the ring, the Lyapunov factors formed when not valid, :func:`warm_riccati`, the
+    predictions scored and S remembered. False when Eq. 8 must be solved cold (no past
+    solution, no convergence or no certificate); ``index`` as for :func:`tick`."""
+    _, lyap_index, sym_flat, iu_flat, weights = index
     count = state[RING_COUNT]
     if count == 0:
-        return COLD
+        return False
     predict(hist, weights, count, state[RING_HEAD], score, preds, S)
     if not state[LU_VALID]:
         counts[REFRESHES] += 1
         if not refresh(S, Amat, g, lyap_index, lu, piv):
-            return COLD
+            return False
         state[LU_VALID] = 1
     if not warm_riccati(
         S,
@@ -688,9 +738,7 @@ def tick(
         refresh2,
         counts[ITERATIONS : REFRESHES + 1],
     ):
-        return COLD
+        return False
     score_predictions(preds, count, S, score, decay)
     remember(S, hist, state)
-    d = r_u.shape[0]
-    out[d:] = zeta_bar
-    return law(S, zeta, zeta_bar, dzeta_bar, rate, Amat, g, feedforward != 0.0, r_u, out[:d])
+    return True

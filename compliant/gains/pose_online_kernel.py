@@ -1,0 +1,615 @@
+"""Compiled kernels of :class:`~compliant.gains.pose_online.PoseOnlineReference` (issue 22, §6).
+
+One full-pose tick in one Numba call (:func:`tick`): the frames from the measured poses, the
+product of Eq. 1 on R¹⁶ × S³ for every component (iterated in the tangent space, warm-started
+from the last tick's product), GMR at the phase (the compiled GMR of
+:func:`compliant.models.gmr_kernel.predict`), the reference's rate, and the warm Riccati solve
+and law of :mod:`compliant.gains.online_kernel` for each block of the law. The algorithm, and
+why each shortcut is exact, is in :mod:`compliant.gains.pose_online`'s docstring; the functions
+return a status code instead of raising, so that the caller names the argument at fault.
+
+Index conventions. The model's ambient columns are [t, x (3), q (4), ẋ, ω, f, τ] (20); here
+the tangent coordinates are ordered [o, t] with o = [x, e_R, ẋ, ω, f, τ] (18: the law's tangent
+order) and t last, so that the Cholesky factor of a product's precision holds the conditional of
+o given t (as in :func:`compliant.gains.online_kernel.product_gmr`). Everything up to the
+reference is computed in the coordinates of frame 0 (its rotation and origin factored out: the
+product and GMR are equivariant under a common rigid motion), then turned back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from compliant.gains.online_kernel import (
+    COV_NOT_PD,
+    NONFINITE_ZETA,
+    OK,
+    PRODUCT_NOT_PD,
+    law,
+    state_cost,
+    warm_solve,
+)
+from compliant.linalg_kernel import cholesky as _cholesky
+from compliant.models.gmr_kernel import _qexp, _qlog_rel, _qmul, _transport
+from compliant.models.gmr_kernel import predict as _gmr_predict
+
+#: Status codes besides online_kernel's: a position (or quaternion) of the poses that is not
+#: finite, a quaternion whose norm is off 1 by more than the caller's tolerance.
+NONFINITE_POSE, NOT_UNIT_POSE, NOT_UNIT_ZETA = 8, 9, 10
+#: Tangent coordinates (kernel order) and their ambient columns (the model's order).
+N_TAN, N_AMB = 19, 20
+#: A component whose gate weight, relative to the largest, is below e^this at φ and φ ± h is
+#: left out (as online_kernel.NEGLIGIBLE_LOG_WEIGHT: its share of ζ̄ and Σ̂ is below 1e-25).
+NEGLIGIBLE_LOG_WEIGHT = -57.5
+#: Slots of the product's counters: ticks, iterations, ticks on which a component's product
+#: stopped at the iteration limit.
+P_TICKS, P_ITERATIONS, P_UNCONVERGED = 0, 1, 2
+
+
+@njit(cache=True)
+def _rotation(q, R) -> None:
+    """R (3, 3) of the unit quaternion q (w first)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[0, 1] = 2.0 * (x * y - w * z)
+    R[0, 2] = 2.0 * (x * z + w * y)
+    R[1, 0] = 2.0 * (x * y + w * z)
+    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[1, 2] = 2.0 * (y * z - w * x)
+    R[2, 0] = 2.0 * (x * z - w * y)
+    R[2, 1] = 2.0 * (y * z + w * x)
+    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True)
+def check_poses(positions, quats, unit_tol, q_out) -> int:
+    """Finite positions (P, 3) and unit quaternions (P, 4) within ``unit_tol``; q_out ← the
+    quaternions normalised with w ≥ 0 (q and −q are one rotation). Returns OK,
+    NONFINITE_POSE + 16 j or NOT_UNIT_POSE + 16 j for pose j."""
+    for j in range(positions.shape[0]):
+        s = 0.0
+        for i in range(3):
+            if not np.isfinite(positions[j, i]):
+                return NONFINITE_POSE + 16 * j
+        for i in range(4):
+            v = quats[j, i]
+            if not np.isfinite(v):
+                return NONFINITE_POSE + 16 * j
+            s += v * v
+        norm = np.sqrt(s)
+        if abs(norm - 1.0) > unit_tol:
+            return NOT_UNIT_POSE + 16 * j
+        sign = -1.0 if quats[j, 0] < 0.0 else 1.0
+        for i in range(4):
+            q_out[j, i] = sign * quats[j, i] / norm
+    return OK
+
+
+@njit(cache=True)
+def factors(positions, quats, means, lam, fmeans, fprec) -> None:
+    """Each frame's view of each component in frame 0's coordinates: fmeans (P, K, 20) ← the
+    frame's pose relative to frame 0 acting on the local means (a point by R p + t, the
+    quaternion by q_rel ⊗ q, the vectors by R), fprec (P, K, 19, 19) ← the local precisions
+    turned by blkdiag(R × 6, 1) (the lower triangle; frame 0's are its own)."""
+    p, k = means.shape[0], means.shape[1]
+    R0 = np.empty((3, 3))
+    R = np.empty((3, 3))
+    q0c = np.empty(4)
+    qrel = np.empty(4)
+    shift = np.empty(3)
+    tmp = np.empty((N_TAN, N_TAN))
+    _rotation(quats[0], R0)
+    q0c[0] = quats[0, 0]
+    for i in range(1, 4):
+        q0c[i] = -quats[0, i]
+    for j in range(p):
+        _qmul(q0c, quats[j], qrel)
+        _rotation(qrel, R)
+        for a in range(3):  # R0ᵀ (p_j − p_0)
+            s = 0.0
+            for m in range(3):
+                s += R0[m, a] * (positions[j, m] - positions[0, m])
+            shift[a] = s
+        for c in range(k):
+            mu = means[j, c]
+            out = fmeans[j, c]
+            out[0] = mu[0]
+            for a in range(3):
+                s = shift[a]
+                for m in range(3):
+                    s += R[a, m] * mu[1 + m]
+                out[1 + a] = s
+            _qmul(qrel, mu[4:8], out[4:8])
+            for blk in range(4):
+                base = 8 + 3 * blk
+                for a in range(3):
+                    s = 0.0
+                    for m in range(3):
+                        s += R[a, m] * mu[base + m]
+                    out[base + a] = s
+            L = lam[j, c]
+            P = fprec[j, c]
+            if j == 0:
+                for r in range(N_TAN):
+                    for m in range(r + 1):
+                        P[r, m] = L[r, m]
+                continue
+            # tmp = L Ãᵀ, then P = Ã tmp (rows and columns in 3-blocks; t, the last, alone)
+            for r in range(N_TAN):
+                for blk in range(6):
+                    for a in range(3):
+                        s = 0.0
+                        for m in range(3):
+                            s += L[r, 3 * blk + m] * R[a, m]
+                        tmp[r, 3 * blk + a] = s
+                tmp[r, 18] = L[r, 18]
+            for blk in range(6):
+                for a in range(3):
+                    r = 3 * blk + a
+                    for m in range(r + 1):
+                        s = 0.0
+                        for i in range(3):
+                            s += R[a, i] * tmp[3 * blk + i, m]
+                        P[r, m] = s
+            for m in range(N_TAN):
+                P[18, m] = tmp[18, m]
+
+
+@njit(cache=True)
+def _log(base, x, e, r) -> None:
+    """e (19, kernel order) ← log_base(x) on R¹⁶ × S³ (ambient, the model's order)."""
+    for a in range(3):
+        e[a] = x[1 + a] - base[1 + a]
+    _qlog_rel(x[4:8], base[4:8], r)
+    for a in range(3):
+        e[3 + a] = r[a]
+    for a in range(12):
+        e[6 + a] = x[8 + a] - base[8 + a]
+    e[18] = x[0] - base[0]
+
+
+@njit(cache=True)
+def _start(fmeans, traces, c, mu) -> None:
+    """mu ← the chordal mean of component c's factors weighted by 1/tr Σ_j (where
+    :func:`compliant.models.riemannian.product` starts)."""
+    p = fmeans.shape[0]
+    mu[:] = 0.0
+    total = 0.0
+    for j in range(p):
+        total += 1.0 / traces[j, c]
+    q_ref = fmeans[0, c, 4:8]
+    for j in range(p):
+        w = 1.0 / traces[j, c] / total
+        x = fmeans[j, c]
+        dot = 0.0
+        for i in range(4):
+            dot += x[4 + i] * q_ref[i]
+        sign = -1.0 if dot < 0.0 else 1.0
+        for a in range(N_AMB):
+            mu[a] += w * (sign * x[a] if 4 <= a < 8 else x[a])
+    norm = np.sqrt(mu[4] ** 2 + mu[5] ** 2 + mu[6] ** 2 + mu[7] ** 2)
+    for i in range(4):
+        mu[4 + i] /= norm
+
+
+@njit(cache=True)
+def product_step(fmeans, fprec, c, mu, L, w) -> float:
+    """One iteration of Eq. 1 on the manifold for component c at the estimate ``mu`` (20,):
+    each factor's mean as log_μ(m_j) and its precision transported from T_mj to T_μ (only the
+    rotation rows and columns move), the Euclidean product there (information form), and
+    μ ← exp_μ(δ). L (19, 19) ← the Cholesky factor of the summed precision at the old μ, w ←
+    L⁻¹η. Returns ‖δ‖ (−1 when the precision is not positive definite)."""
+    p = fmeans.shape[0]
+    lam = np.zeros((N_TAN, N_TAN))
+    eta = np.zeros(N_TAN)
+    e = np.empty(N_TAN)
+    r = np.empty(3)
+    T = np.empty((3, 3))
+    Pt = np.empty((N_TAN, N_TAN))
+    col = np.empty(3)
+    for j in range(p):
+        m = fmeans[j, c]
+        _log(mu, m, e, r)
+        _transport(m[4:8], mu[4:8], T)
+        P = fprec[j, c]
+        for a in range(N_TAN):  # the full symmetric matrix from its lower triangle
+            for b in range(a + 1):
+                Pt[a, b] = P[a, b]
+                Pt[b, a] = P[a, b]
+        for b in range(N_TAN):  # rows 3–5: T P
+            for a in range(3):
+                s = 0.0
+                for i in range(3):
+                    s += T[a, i] * Pt[3 + i, b]
+                col[a] = s
+            for a in range(3):
+                Pt[3 + a, b] = col[a]
+        for a in range(N_TAN):  # columns 3–5: (T P) Tᵀ
+            for b in range(3):
+                s = 0.0
+                for i in range(3):
+                    s += Pt[a, 3 + i] * T[b, i]
+                col[b] = s
+            for b in range(3):
+                Pt[a, 3 + b] = col[b]
+        for a in range(N_TAN):
+            s = 0.0
+            for b in range(N_TAN):
+                s += Pt[a, b] * e[b]
+                if b <= a:
+                    lam[a, b] += Pt[a, b]
+            eta[a] += s
+    if not _cholesky(lam, L):
+        return -1.0
+    for a in range(N_TAN):  # w = L⁻¹η, δ = L⁻ᵀw
+        s = eta[a]
+        for b in range(a):
+            s -= L[a, b] * w[b]
+        w[a] = s / L[a, a]
+    delta = np.empty(N_TAN)
+    for a in range(N_TAN - 1, -1, -1):
+        s = w[a]
+        for b in range(a + 1, N_TAN):
+            s -= L[b, a] * delta[b]
+        delta[a] = s / L[a, a]
+    # μ ← exp_μ(δ)
+    for a in range(3):
+        mu[1 + a] += delta[a]
+    q = np.empty(4)
+    ex = np.empty(4)
+    _qexp(delta[3:6], ex)
+    _qmul(ex, mu[4:8], q)
+    norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    for i in range(4):
+        mu[4 + i] = q[i] / norm
+    for a in range(12):
+        mu[8 + a] += delta[6 + a]
+    mu[0] += delta[18]
+    s = 0.0
+    for a in range(N_TAN):
+        s += delta[a] * delta[a]
+    return np.sqrt(s)
+
+
+@njit(cache=True)
+def _gate(log_prior, mu, L, c, t) -> float:
+    """log π_c + log N(t | μ_t, Σ_tt) + ½ log 2π of component c (Σ_tt = 1 / l_tt²)."""
+    l_tt = L[c, 18, 18]
+    z = (t - mu[c, 0]) * l_tt
+    return log_prior[c] + np.log(l_tt) - 0.5 * z * z
+
+
+@njit(cache=True)
+def products(fmeans, fprec, traces, log_prior, phase, h, warm, mu, Ls, ws, need, tol, limit, cnt):
+    """Eq. 1 on the manifold for every component, then which components GMR needs at
+    ``phase`` and ``phase ± h``: one step for all (from the last tick's products when ``warm``,
+    else from the chordal start), then the steps to convergence (‖δ‖ < ``tol``, at most
+    ``limit``) for those whose gate weight is not negligible. ``mu`` (K, 20), ``Ls`` (K, 19, 19)
+    and ``ws`` (K, 19) ← the products, their precisions' Cholesky factors and L⁻¹η; ``need``
+    (K,) ← which count. Returns OK or PRODUCT_NOT_PD."""
+    k = mu.shape[0]
+    steps = np.empty(k)
+    for c in range(k):
+        if not warm:
+            _start(fmeans, traces, c, mu[c])
+        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c])
+        if steps[c] < 0.0:
+            return PRODUCT_NOT_PD
+        cnt[P_ITERATIONS] += 1
+    logw = np.empty(k)
+    need[:] = False
+    for i in range(3):
+        t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
+        top = -np.inf
+        for c in range(k):
+            logw[c] = _gate(log_prior, mu, Ls, c, t)
+            top = max(top, logw[c])
+        for c in range(k):
+            if logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
+                need[c] = True
+    unconverged = False
+    for c in range(k):
+        if not need[c]:
+            continue
+        n = 1
+        while steps[c] >= tol and n < limit:
+            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c])
+            if steps[c] < 0.0:
+                return PRODUCT_NOT_PD
+            n += 1
+        cnt[P_ITERATIONS] += n - 1
+        if steps[c] >= tol:
+            unconverged = True
+        if mu[c, 4] < 0.0:  # canonical, as the reference's product returns it
+            for i in range(4):
+                mu[c, 4 + i] = -mu[c, 4 + i]
+    cnt[P_TICKS] += 1
+    if unconverged:
+        cnt[P_UNCONVERGED] += 1
+    return OK
+
+
+@njit(cache=True)
+def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
+    """The GMR arrays of :func:`compliant.models.gmr_kernel.predict` for the needed components
+    (the first n rows): the gate of t (centre, L2, l, log π + log_norm), the tangent conditional
+    means v = W (t − μ_t) side by side and the conditional covariances C = Λ_oo⁻¹ =
+    L_oo⁻ᵀL_oo⁻¹ (Bishop 2006, Eq. 2.73–2.75). Returns n."""
+    centre, L2, l_off, log_w0 = gate_args
+    k = mu.shape[0]
+    n = 0
+    total = 0.0
+    for c in range(k):
+        if need[c]:
+            total += mu[c, 0]
+            n += 1
+    centre[0] = total / n
+    Linv = np.empty((18, 18))
+    half = np.sqrt(0.5)
+    row = 0
+    for c in range(k):
+        if not need[c]:
+            continue
+        L = Ls[c]
+        l_tt = L[18, 18]
+        L2[0, row] = half * l_tt
+        l_off[row] = half * l_tt * (mu[c, 0] - centre[0])
+        log_w0[row] = log_prior[c] + np.log(l_tt) - 0.5 * np.log(2.0 * np.pi)
+        for a in range(18):
+            for b in range(18):
+                if b > a:
+                    Linv[a, b] = 0.0
+                    continue
+                s = 1.0 if a == b else 0.0
+                for m in range(b, a):
+                    s -= L[a, m] * Linv[m, b]
+                Linv[a, b] = s / L[a, a]
+        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ; C = L_oo⁻ᵀ L_oo⁻¹
+            s = 0.0
+            for m in range(a, 18):
+                s -= Linv[m, a] * L[18, m]
+            W2[0, 18 * row + a] = s
+            b2[18 * row + a] = -s * mu[c, 0]
+            for b in range(a + 1):
+                s = 0.0
+                for m in range(a, 18):
+                    s += Linv[m, a] * Linv[m, b]
+                C[row, a, b] = s
+                C[row, b, a] = s
+        for a in range(19):
+            mu_out[row, a] = mu[c, 1 + a]
+        row += 1
+    return n
+
+
+@njit(cache=True)
+def _rates(phase, h, n, gate_args, W2, b2, mu_out, dzeta) -> None:
+    """dzeta[6:] ← the central difference in φ of the GMR means of [ẋ, ω, f, τ] (Euclidean:
+    Σ_k h_k(t) (μ_k,out + W_k t + b_k)), from the gate at φ ± h."""
+    centre, L2, l_off, log_w0 = gate_args
+    mean = np.zeros((2, 12))
+    logw = np.empty(n)
+    for i in range(2):
+        t = phase - h if i == 0 else phase + h
+        top = -np.inf
+        for c in range(n):
+            z = (t - centre[0]) * L2[0, c] - l_off[c]
+            logw[c] = log_w0[c] - z * z
+            top = max(top, logw[c])
+        total = 0.0
+        for c in range(n):
+            logw[c] = np.exp(logw[c] - top)
+            total += logw[c]
+        for c in range(n):
+            wc = logw[c] / total
+            for a in range(12):
+                j = 18 * c + 6 + a
+                mean[i, a] += wc * (mu_out[c, 7 + a] + W2[0, j] * t + b2[j])
+    for a in range(12):
+        dzeta[6 + a] = (mean[1, a] - mean[0, a]) / (2.0 * h)
+
+
+@njit(cache=True)
+def _turn_back(positions, quats, ref, cov_in, zeta_bar, cov, dzeta) -> None:
+    """The reference from frame 0's coordinates to the base frame: x̄ = R₀x̄' + p₀,
+    q̄ = q₀ ⊗ q̄', every vector (and the rows of ζ̄̇) by R₀, Σ̂ = T Σ̂' Tᵀ with
+    T = blkdiag(R₀ × 6)."""
+    R0 = np.empty((3, 3))
+    _rotation(quats[0], R0)
+    for blk in range(5):  # x, ẋ, ω, f, τ of the ambient reference
+        base = 0 if blk == 0 else 4 + 3 * blk
+        for a in range(3):
+            s = positions[0, a] if blk == 0 else 0.0
+            for m in range(3):
+                s += R0[a, m] * ref[base + m]
+            zeta_bar[base + a] = s
+    _qmul(quats[0], ref[3:7], zeta_bar[3:7])
+    if zeta_bar[3] < 0.0:
+        for i in range(4):
+            zeta_bar[3 + i] = -zeta_bar[3 + i]
+    tmp = np.empty((18, 18))
+    v = np.empty(3)
+    for blk in range(6):
+        for a in range(3):
+            s = 0.0
+            for m in range(3):
+                s += R0[a, m] * dzeta[3 * blk + m]
+            v[a] = s
+        for a in range(3):
+            dzeta[3 * blk + a] = v[a]
+    for r in range(18):
+        for blk in range(6):
+            for a in range(3):
+                s = 0.0
+                for m in range(3):
+                    s += cov_in[r, 3 * blk + m] * R0[a, m]
+                tmp[r, 3 * blk + a] = s
+    for blk in range(6):
+        for a in range(3):
+            r = 3 * blk + a
+            for m in range(18):
+                s = 0.0
+                for i in range(3):
+                    s += R0[a, i] * tmp[3 * blk + i, m]
+                cov[r, m] = s
+
+
+@njit(cache=True)
+def reference(
+    positions, quats, phase, model, product_state, gmr_args, layout, settings, zeta_bar, cov, dzeta
+) -> int:
+    """ζ̄ (19,), Σ̂ (18, 18) and ζ̄̇ (18,) at ``phase`` for the frames of the poses (``quats``
+    canonical, :func:`check_poses`): the factors, the products on the manifold, GMR at the
+    phase by :func:`compliant.models.gmr_kernel.predict` and the rates, turned back to the base
+    frame. ``model`` = (means, lam, traces, log_prior); ``product_state`` = (fmeans, fprec,
+    mu, Ls, ws, need, warm (1,), counts (3,)); ``gmr_args`` = (centre, L2, l, log_w0, W2, b2,
+    mu_out, C, mean (1, 19), cov (1, 18, 18)); ``settings`` = (h, product tol, product limit,
+    moment iterations, moment tol)."""
+    means, lam, traces, log_prior = model
+    fmeans, fprec, mu, Ls, ws, need, warm, pcounts = product_state
+    centre, L2, l_off, log_w0, W2, b2, mu_out, C, g_mean, g_cov = gmr_args
+    e_amb, e_tan, q_amb, q_tan = layout
+    h, tol, limit, moment_iter, moment_tol = settings
+    factors(positions, quats, means, lam, fmeans, fprec)
+    status = products(
+        fmeans,
+        fprec,
+        traces,
+        log_prior,
+        phase,
+        h,
+        warm[0] != 0,
+        mu,
+        Ls,
+        ws,
+        need,
+        tol,
+        int(limit),
+        pcounts,
+    )
+    if status != OK:
+        warm[0] = 0
+        return status
+    warm[0] = 1
+    gate_args = (centre, L2, l_off, log_w0)
+    n = _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C)
+    X = np.empty((1, 1))
+    X[0, 0] = phase
+    _gmr_predict(
+        X,
+        centre,
+        L2[:, :n],
+        l_off[:n],
+        log_w0[:n],
+        W2[:, : 18 * n],
+        b2[: 18 * n],
+        mu_out[:n],
+        C[:n],
+        e_amb,
+        e_tan,
+        q_amb,
+        q_tan,
+        False,
+        int(moment_iter),
+        moment_tol,
+        g_mean,
+        g_cov,
+    )
+    ref = g_mean[0]
+    for a in range(3):  # the pose part of ζ̄̇: the regressed velocities [x̄̇, ω̄]
+        dzeta[a] = ref[7 + a]
+        dzeta[3 + a] = ref[10 + a]
+    _rates(phase, h, n, gate_args, W2, b2, mu_out, dzeta)
+    _turn_back(positions, quats, ref, g_cov[0], zeta_bar, cov, dzeta)
+    return OK
+
+
+@njit(cache=True)
+def chart(zeta, zeta_bar, unit_tol, z, zb) -> int:
+    """The measured state and the reference in the reference's chart (18,): z ← [x, log(q̄, q),
+    ẋ, ω, f, τ], zb ← [x̄, 0, x̄̇, ω̄, f̄, τ̄]. NONFINITE_ZETA or NOT_UNIT_ZETA for a bad
+    ``zeta``."""
+    s = 0.0
+    for a in range(19):
+        if not np.isfinite(zeta[a]):
+            return NONFINITE_ZETA
+    for i in range(4):
+        s += zeta[3 + i] * zeta[3 + i]
+    norm = np.sqrt(s)
+    if abs(norm - 1.0) > unit_tol:
+        return NOT_UNIT_ZETA
+    q = np.empty(4)
+    for i in range(4):
+        q[i] = zeta[3 + i] / norm
+    r = np.empty(3)
+    _qlog_rel(q, zeta_bar[3:7], r)
+    for a in range(3):
+        z[a] = zeta[a]
+        zb[a] = zeta_bar[a]
+        z[3 + a] = r[a]
+        zb[3 + a] = 0.0
+    for a in range(12):
+        z[6 + a] = zeta[7 + a]
+        zb[6 + a] = zeta_bar[7 + a]
+    return OK
+
+
+@njit(cache=True)
+def laws(cov, z, zb, dzeta, rate, blocks, riccati, index, settings, cold, u) -> int:
+    """For each block b of the law (its tangent indices ``idx[b]``, its commands ``part[b]``):
+    Q = ((Σ̂ + reg) ∘ mask)⁻¹ on the block, the warm Riccati solve of
+    :func:`compliant.gains.online_kernel.warm_solve` and Eq. 7 and 9 (``online_kernel.law``)
+    into u[part[b]]; ``cold[b]`` ← 1 where the warm solve could not answer (Q is then set and
+    the caller solves the block cold). ``blocks`` = (idx, part, Amat, g, reg, mask, r_u),
+    ``riccati`` = (Q, S, hist, score, preds, lu, piv, state, counts), ``settings`` = (rtol,
+    max_iter, refresh2, decay, feedforward)."""
+    idx, part, Amat, g, reg, mask, r_u = blocks
+    Q, S, hist, score, preds, lu, piv, state, counts = riccati
+    rtol, max_iter, refresh2, decay, feedforward = settings
+    nb, n = idx.shape
+    d = part.shape[1]
+    cb = np.empty((n, n))
+    zz = np.empty(n)
+    zzb = np.empty(n)
+    dz = np.empty(n)
+    ub = np.empty(d)
+    for b in range(nb):
+        for r in range(n):
+            zz[r] = z[idx[b, r]]
+            zzb[r] = zb[idx[b, r]]
+            dz[r] = dzeta[idx[b, r]]
+            for m in range(n):
+                cb[r, m] = cov[idx[b, r], idx[b, m]]
+        q_min = state_cost(cb, reg[b], mask[b], Q[b])
+        if q_min < 0.0:
+            return COV_NOT_PD
+        counts[b, 0] += 1
+        if not warm_solve(
+            Q[b],
+            q_min,
+            S[b],
+            hist[b],
+            score[b],
+            preds[b],
+            lu[b],
+            piv[b],
+            state[b],
+            counts[b],
+            Amat,
+            g[b],
+            index,
+            rtol,
+            max_iter,
+            refresh2,
+            decay,
+        ):
+            cold[b] = 1
+            continue
+        cold[b] = 0
+        status = law(S[b], zz, zzb, dz, rate, Amat, g[b], feedforward != 0.0, r_u[b], ub)
+        if status != OK:
+            return status
+        for a in range(d):
+            u[part[b, a]] = ub[a]
+    return OK
