@@ -71,13 +71,14 @@ from __future__ import annotations
 import numpy as np
 
 from compliant import gaussian
-from compliant.checks import check_int, check_positive
+from compliant.checks import as_float_array, check_int, check_positive
 from compliant.gains.online import (
     _EXTRAPOLATE,
     _ORDER,
     _SCORE_DECAY,
     _check_phase,
     _checked,
+    law_sensitivity,
     lyapunov_tables,
 )
 from compliant.gains.pose_intervention import (
@@ -86,6 +87,9 @@ from compliant.gains.pose_intervention import (
     TANGENT_DIM,
     TRANSLATION,
     PoseMinimalIntervention,
+    _check_state,
+    pose_error,
+    tangent_reference,
 )
 from compliant.linalg import solve_care
 from compliant.manifolds import UNIT_TOL, check_unit_quaternions
@@ -220,10 +224,7 @@ class PoseOnlineReference:
 
     def _precompute_blocks(self) -> None:
         mi = self.mi
-        if mi.couple_rotation:
-            laws, idx, part = (mi.full,), [np.arange(18)], [np.arange(6)]
-        else:
-            laws, idx, part = mi.blocks, [TRANSLATION, ROTATION], [np.arange(3), np.arange(3, 6)]
+        laws, idx, part = law_blocks(mi)
         self._laws = laws
         nb, n, d = len(laws), len(idx[0]), len(part[0])
         g, masks = np.zeros((nb, n)), np.ones((nb, n, n))
@@ -407,6 +408,62 @@ class PoseOnlineReference:
         state, score = self._riccati_state[7], self._riccati_state[3]
         state[:] = 0
         score[:] = np.inf
+
+
+def law_blocks(mi: PoseMinimalIntervention):
+    """The blocks of the full-pose law, each a :class:`MinimalIntervention` on its tangent
+    coordinates: ([x, ẋ, f], [e_R, ω, τ]) and commands ([0:3], [3:6]) when
+    ``couple_rotation=False``, else the one 18-state law.
+
+    Returns
+    -------
+    laws : tuple of MinimalIntervention
+    idx : list of ndarray
+        Each block's indices among the 18 tangent coordinates [x, e_R, ẋ, ω, f, τ].
+    part : list of ndarray
+        Each block's indices among the 6 commands.
+    """
+    if mi.couple_rotation:
+        return (mi.full,), [np.arange(18)], [np.arange(6)]
+    return mi.blocks, [TRANSLATION, ROTATION], [np.arange(3), np.arange(3, 6)]
+
+
+def pose_law_sensitivity(mi: PoseMinimalIntervention, zeta, zeta_bar, dzeta_bar, S) -> list:
+    """:func:`~compliant.gains.online.law_sensitivity` of each block of the full-pose law, in
+    the chart at the reference: the first-order error budget of a tick's u, block by block.
+
+    Parameters
+    ----------
+    mi : PoseMinimalIntervention
+    zeta, zeta_bar : array_like, shape (19,)
+        The measured state and the reference [x, q, ẋ, ω, f, τ].
+    dzeta_bar : array_like, shape (18,)
+        ζ̄̇ in the reference's chart.
+    S : array_like, shape (n_blocks, n, n)
+        Each block's Riccati solution (:attr:`PoseOnlineReference.S`'s layout).
+
+    Returns
+    -------
+    list of (s_S, s_ref, s_rate)
+        Per block (:func:`law_blocks` order): |δu_b| ≤ s_S ‖δS_b‖_F + s_ref ‖δζ̄_b‖ +
+        s_rate ‖δζ̄̇_b‖ to first order, ζ̄_b and ζ̄̇_b in the chart (for the rotation, δζ̄'s
+        orientation part is log(q̄, q̄ + δ)).
+    """
+    if not isinstance(mi, PoseMinimalIntervention):
+        raise TypeError(f"mi: expected a PoseMinimalIntervention, got {type(mi).__name__}")
+    zeta = _check_state("zeta", zeta, ndim=1)
+    zeta_bar = _check_state("zeta_bar", zeta_bar, ndim=1)
+    dzeta_bar = as_float_array("dzeta_bar", dzeta_bar, shape=(TANGENT_DIM,))
+    laws, idx, _ = law_blocks(mi)
+    n = len(idx[0])
+    S = as_float_array("S", S, shape=(len(laws), n, n))
+    z = tangent_reference(zeta)
+    z[3:6] = pose_error(zeta, zeta_bar)[3:6]
+    zb = tangent_reference(zeta_bar)
+    return [
+        law_sensitivity(law, S[b], z[i], zb[i], dzeta_bar[i])
+        for b, (law, i) in enumerate(zip(laws, idx, strict=True))
+    ]
 
 
 def pose_frame_reference(model: TPGMM, A, b, phase: float, h: float = 1e-3):
