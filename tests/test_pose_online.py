@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from compliant import TPGMM
 from compliant.data.frame import Frame
+from compliant.data.synthetic import TRAY_GOAL, TRAY_START, level_tray_transport
 from compliant.gains import PoseMinimalIntervention
 from compliant.gains.pose_intervention import pose_error, pose_floors
 from compliant.gains.pose_online import (
@@ -23,7 +24,6 @@ from compliant.manifolds import (
     Euclidean,
     Product,
     UnitQuaternion,
-    angular_velocity,
     quat_to_matrix,
 )
 
@@ -32,8 +32,6 @@ MI_FLOORS = np.array([1e-6] * 3 + [9e-4] * 3 + [0.04] * 3)  # policies.transport
 DURATION, N = 2.0, 60
 #: The objects' yaws of the demonstrations [rad]: start in ±0.4, goal in [−0.3, 0.5].
 START_YAWS, GOAL_YAWS = np.linspace(-0.4, 0.4, 6), np.linspace(0.5, -0.3, 6)
-START, GOAL = np.array([0.5, -0.3, 0.1]), np.array([0.5, 0.3, 0.1])
-GRASP = np.array([-0.1, 0.0, 0.05])  # the hand in the object's frame [m]
 
 
 def yaw(theta):
@@ -49,40 +47,13 @@ def expanded(positions, quats):
     return np.stack([f.A for f in fr]), np.stack([f.b for f in fr])
 
 
-def demonstration(rng, ps, ys, pg, yg):
-    """A tray carried level from the start object to the goal object (a 15 cm lift, the hand
-    tilted 0.1 rad in roll in the object's frame), with noise and recorded sign flips."""
-    t = np.linspace(0.0, DURATION, N)
-    s = np.clip(t / (0.85 * DURATION), 0.0, 1.0)
-    s = s**3 * (10 - 15 * s + 6 * s**2)
-    Rs, Rg = Rotation.from_euler("z", ys), Rotation.from_euler("z", yg)
-    x = np.outer(1 - s, ps + Rs.apply(GRASP)) + np.outer(s, pg + Rg.apply(GRASP))
-    x[:, 2] += 0.15 * np.sin(np.pi * s)
-    x += 0.002 * rng.standard_normal(x.shape)
-    hand = Rotation.from_euler("x", 0.1)
-    turn = ((Rg * hand) * (Rs * hand).inv()).as_rotvec()
-    R = Rotation.from_rotvec(s[:, None] * turn) * (Rs * hand)
-    R = Rotation.from_rotvec(np.deg2rad(0.5) * rng.standard_normal((N, 3))) * R
-    q = R.as_quat(scalar_first=True) * np.where(rng.random(N) < 0.3, -1.0, 1.0)[:, None]
-    carry = np.sin(np.pi * s)[:, None]
-    f = carry * [2.0, -1.0, -5.0] + 0.1 * rng.standard_normal((N, 3))
-    torque = np.cross(R.apply([0.05, 0.0, 0.0]), f) + 0.01 * rng.standard_normal((N, 3))
-    X = np.column_stack([t, x, q, np.gradient(x, t, axis=0), angular_velocity(t, q), f, torque])
-    A, b = expanded([ps, pg], [yaw(ys), yaw(yg)])
-    return X, np.repeat(A[None], N, 0), np.repeat(b[None], N, 0)
-
-
 @pytest.fixture(scope="module")
 def model():
-    rng = np.random.default_rng(0)
-    parts = [
-        demonstration(
-            rng, START + 0.05 * rng.standard_normal(3), ys, GOAL + 0.05 * rng.standard_normal(3), yg
-        )
-        for ys, yg in zip(START_YAWS, GOAL_YAWS, strict=True)
-    ]
-    X, A, b = (np.concatenate([p[i] for p in parts]) for i in range(3))
-    return TPGMM(6, reg=1e-5, manifold=M, random_state=0).fit(X, A, b, [N] * len(parts))
+    demos = level_tray_transport(START_YAWS, GOAL_YAWS, N, random_state=0, duration=DURATION)
+    X, lengths = demos.stack(POSE_FIELDS)
+    return TPGMM(6, reg=1e-5, manifold=M, random_state=0).fit(
+        X, *demos.stack_frames(POSE_FIELDS), lengths
+    )
 
 
 def law(couple_rotation=False):
@@ -94,7 +65,7 @@ def law(couple_rotation=False):
 def random_poses(rng, beyond=False):
     """Both objects' poses; with ``beyond``, the goal's yaw 0.9–1.5 rad from the demonstrated
     range's nearest end (the goal yaws were within [−0.3, 0.5])."""
-    pos = np.stack([START, GOAL]) + 0.05 * rng.standard_normal((2, 3))
+    pos = np.stack([TRAY_START, TRAY_GOAL]) + 0.05 * rng.standard_normal((2, 3))
     goal_yaw = 0.5 + rng.uniform(0.9, 1.5) if beyond else rng.uniform(-0.3, 0.5)
     return pos, np.stack([yaw(rng.uniform(-0.4, 0.4)), yaw(goal_yaw)])
 

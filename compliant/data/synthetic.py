@@ -13,6 +13,14 @@ import numpy as np
 from compliant.checks import as_generator, check_int, check_positive
 from compliant.data.demonstration import Demonstration, DemoSet
 from compliant.data.frame import Frame
+from compliant.manifolds import (
+    quat_conjugate,
+    quat_exp,
+    quat_from_matrix,
+    quat_log,
+    quat_multiply,
+    quat_to_matrix,
+)
 
 GRAVITY = 9.81  # m/s²
 
@@ -321,3 +329,81 @@ def point_to_point_3d(
             start + s * (POINT_TO_POINT_GOAL - start) + np.sin(np.pi * s) * (1.0 - s) * bulge
         )
     return _demos_from_paths(t, paths)
+
+
+# ------------------------------------------------------------ the full pose (issue 22, §6)
+#: Nominal start and goal object positions [m] of :func:`level_tray_transport`, and the hand's
+#: grasp point in the object's frame [m].
+TRAY_START, TRAY_GOAL = np.array([0.5, -0.3, 0.1]), np.array([0.5, 0.3, 0.1])
+TRAY_GRASP = np.array([-0.1, 0.0, 0.05])
+
+
+def _tray_demo(t, rng, start, start_yaw, goal, goal_yaw) -> Demonstration:
+    duration = t[-1]
+    s = _min_jerk(np.clip(t / (0.85 * duration), 0.0, 1.0))
+    Rs, Rg = _rot_z(np.array(start_yaw)), _rot_z(np.array(goal_yaw))
+    x = np.outer(1 - s, start + Rs @ TRAY_GRASP) + np.outer(s, goal + Rg @ TRAY_GRASP)
+    x[:, 2] += 0.15 * np.sin(np.pi * s)
+    x += 0.002 * rng.standard_normal(x.shape)
+    roll = np.array([np.cos(0.05), np.sin(0.05), 0.0, 0.0])  # the hand 0.1 rad in roll
+    q0, q1 = (quat_multiply(quat_from_matrix(R), roll) for R in (Rs, Rg))
+    q = quat_multiply(quat_exp(s[:, None] * quat_log(quat_multiply(q1, quat_conjugate(q0)))), q0)
+    q = quat_multiply(quat_exp(np.deg2rad(0.5) * rng.standard_normal((len(t), 3))), q)
+    q *= np.where(rng.random(len(t)) < 0.3, -1.0, 1.0)[:, None]  # recorded sign flips
+    carry = np.sin(np.pi * s)[:, None]
+    f = carry * [2.0, -1.0, -5.0] + 0.1 * rng.standard_normal((len(t), 3))
+    lever = np.einsum("nij,j->ni", quat_to_matrix(q), [0.05, 0.0, 0.0])
+    torque = np.cross(lever, f) + 0.01 * rng.standard_normal((len(t), 3))
+    frames = [Frame.from_pose(start, Rs), Frame.from_pose(goal, Rg)]
+    return Demonstration(t, x, f=f, frames=frames, quat=q, torque=torque)
+
+
+def level_tray_transport(
+    start_yaws=(-0.4, -0.24, -0.08, 0.08, 0.24, 0.4),
+    goal_yaws=(0.5, 0.34, 0.18, 0.02, -0.14, -0.3),
+    n_steps: int = 60,
+    random_state=0,
+    *,
+    duration: float = 2.0,
+) -> DemoSet:
+    """Full-pose two-frame transport demonstrations: a tray carried level (issue 22, §5-like).
+
+    A kinematic stand-in for the full-pose model and its online tick (tests, benchmarks).
+    Demonstration n takes the hand from its grasp point :data:`TRAY_GRASP` on the start object
+    (at :data:`TRAY_START` + 5 cm noise, yawed by ``start_yaws[n]``) to the same point on the goal
+    object (:data:`TRAY_GOAL` + 5 cm, ``goal_yaws[n]``) in a minimum-jerk 85 % of the time with a
+    15 cm lift, the hand 0.1 rad in roll in the object's frame and its yaw turning with the
+    objects' (the rotation interpolated along the geodesic): yaw is where the demonstrations
+    differ, roll and pitch agree (0.5° noise per axis). Quaternion signs flip at random (30 % of
+    the samples; :class:`Demonstration` makes them continuous). Force: [2, −1, −5] N times
+    sin(π s) + 0.1 N noise; torque: a 5 cm lever along the hand's x crossed with it, + 0.01 N·m.
+
+    Parameters
+    ----------
+    start_yaws, goal_yaws : sequence of float
+        The objects' yaws [rad], one per demonstration.
+    n_steps : int
+        Time steps per demonstration, uniform over [0, ``duration``] [s].
+    random_state : None, int or numpy.random.Generator
+
+    Returns
+    -------
+    DemoSet
+        With x, dx, quat (w first), omega (from the quaternions), f, torque and the frames
+        ``[start, goal]`` as :meth:`Frame.from_pose`.
+    """
+    start_yaws = np.asarray(start_yaws, dtype=float)
+    goal_yaws = np.asarray(goal_yaws, dtype=float)
+    if start_yaws.shape != goal_yaws.shape or start_yaws.ndim != 1:
+        raise ValueError(
+            f"goal_yaws: expected one per start yaw {start_yaws.shape}, got {goal_yaws.shape}"
+        )
+    n_steps = check_int("n_steps", n_steps, minimum=3)
+    t = np.linspace(0.0, check_positive("duration", duration), n_steps)
+    rng = as_generator(random_state)
+    demos = []
+    for ys, yg in zip(start_yaws, goal_yaws, strict=True):
+        start = TRAY_START + 0.05 * rng.standard_normal(3)
+        goal = TRAY_GOAL + 0.05 * rng.standard_normal(3)
+        demos.append(_tray_demo(t, rng, start, ys, goal, yg))
+    return DemoSet(demos)
