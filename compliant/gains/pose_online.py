@@ -189,9 +189,21 @@ class PoseOnlineReference:
             np.zeros((k, n_amb)),
             np.zeros((k, n_tan, n_tan)),
             np.zeros((k, n_tan)),
-            np.zeros(k, dtype=np.bool_),
-            np.zeros(1, dtype=np.int64),  # warm: the products of a last tick are there
-            np.zeros(3, dtype=np.int64),  # product ticks, iterations, unconverged
+            np.zeros(k, dtype=np.bool_),  # need
+            np.zeros(k, dtype=np.bool_),  # candidates
+            np.zeros(2, dtype=np.int64),  # the products of a last tick are there; the cycle
+            np.zeros((p, 7)),  # the frames' relative poses at the last full pass
+            np.zeros(4, dtype=np.int64),  # product ticks, iterations, unconverged, full passes
+            (
+                np.zeros((n_tan, n_tan)),
+                np.zeros((n_tan, n_tan)),
+                *(np.zeros(n_tan) for _ in range(3)),
+                np.zeros((3, 3)),
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(4),
+                np.zeros(4),
+            ),
         )
         t_out = TANGENT_DIM
         self._gmr_args = (
@@ -205,6 +217,7 @@ class PoseOnlineReference:
             np.zeros((k, t_out, t_out)),
             np.zeros((1, AMBIENT_DIM)),
             np.zeros((1, t_out, t_out)),
+            np.zeros((p, 7)),
         )
         # The output [x, q, ẋ, ω, f, τ]: Euclidean ambient and tangent columns, the quaternion.
         e_amb = np.r_[0:3, 7:19].astype(np.int64)
@@ -270,19 +283,22 @@ class PoseOnlineReference:
             float(mi.feedforward),
         )
         self._cold = np.zeros(nb, dtype=np.int64)
+        self._cold_status = self._rk.COLD
         self._z, self._zb = np.zeros(TANGENT_DIM), np.zeros(TANGENT_DIM)
+        self._buffers = (self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb)
 
     # -------------------------------------------------------------------- queries
     @property
     def stats(self) -> dict:
         """Counts of the ticks, the product's iterations and the Riccati's (module notes)."""
-        pc = self._product_state[-1]
+        pc = self._product_state[9]
         rc = self._riccati_state[-1].sum(axis=0)
         rk = self._rk
         return {
             "ticks": int(pc[0]),
             "product_iterations": int(pc[1]),
             "product_unconverged": int(pc[2]),
+            "full_passes": int(pc[3]),
             "iterations": int(rc[rk.ITERATIONS]),
             "refreshes": int(rc[rk.REFRESHES]),
             "solves": int(rc[rk.SOLVES]),
@@ -341,22 +357,23 @@ class PoseOnlineReference:
         rates as for :meth:`OnlineReference.command` (ω̄ like x̄̇).
         """
         zeta = _checked("zeta", zeta, (AMBIENT_DIM,))
-        positions, quats = self._check_poses(positions, quaternions)
-        phase = _check_phase(phase)
-        self._reference(positions, quats, phase)
-        kern = self._kernel
-        status = kern.chart(zeta, self._zeta_bar, UNIT_TOL, self._z, self._zb)
-        if status == kern.NOT_UNIT_ZETA:
-            check_unit_quaternions("zeta (columns 3–6)", zeta[3:7][None])
-        if status:
-            raise ValueError(_ERRORS[status])
+        positions = _checked("positions", positions, (self._p, 3))
+        quaternions = _checked("quaternions", quaternions, (self._p, 4))
+        rate = float(rate)
         u = np.empty(6)
-        status = kern.laws(
-            self._cov,
-            self._z,
-            self._zb,
-            self._dzeta,
-            float(rate),
+        status = self._kernel.tick(
+            zeta,
+            positions,
+            quaternions,
+            _check_phase(phase),
+            rate,
+            UNIT_TOL,
+            self._model_args,
+            self._product_state,
+            self._gmr_args,
+            self._layout,
+            self._ref_settings,
+            self._buffers,
             self._blocks,
             self._riccati_state,
             self._index,
@@ -364,12 +381,21 @@ class PoseOnlineReference:
             self._cold,
             u,
         )
-        if status:
-            raise ValueError(_ERRORS[status])
-        if self._cold.any():
-            self._solve_cold(float(rate), u)
+        if status == self._cold_status:
+            self._solve_cold(rate, u)
+        elif status:
+            self._raise(status, zeta, positions, quaternions)
         self.last_reference = self._zeta_bar.copy()
         return u
+
+    def _raise(self, status, zeta, positions, quaternions):
+        """The error a tick's status stands for, naming the argument."""
+        kern = self._kernel
+        if status % 16 in (kern.NONFINITE_POSE, kern.NOT_UNIT_POSE) and status >= 8:
+            self._check_poses(positions, quaternions)  # raises naming the pose
+        if status == kern.NOT_UNIT_ZETA:
+            check_unit_quaternions("zeta (columns 3–6)", zeta[3:7][None])
+        raise ValueError(_ERRORS[status])
 
     def _solve_cold(self, rate, u) -> None:
         """The blocks the warm solve could not answer: S by ``solve_care``, the ring restarted
@@ -404,7 +430,7 @@ class PoseOnlineReference:
     def reset(self) -> None:
         """Forget the warm starts (the next tick's products start from the chordal mean and its
         Riccati equations are solved cold)."""
-        self._product_state[6][:] = 0
+        self._product_state[7][:] = 0
         state, score = self._riccati_state[7], self._riccati_state[3]
         state[:] = 0
         score[:] = np.inf

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from compliant.gains.online_kernel import (
+    COLD,
     COV_NOT_PD,
     NONFINITE_ZETA,
     OK,
@@ -43,8 +44,13 @@ N_TAN, N_AMB = 19, 20
 #: left out (as online_kernel.NEGLIGIBLE_LOG_WEIGHT: its share of ζ̄ and Σ̂ is below 1e-25).
 NEGLIGIBLE_LOG_WEIGHT = -57.5
 #: Slots of the product's counters: ticks, iterations, ticks on which a component's product
-#: stopped at the iteration limit.
-P_TICKS, P_ITERATIONS, P_UNCONVERGED = 0, 1, 2
+#: stopped at the iteration limit, full passes (every component stepped).
+P_TICKS, P_ITERATIONS, P_UNCONVERGED, P_FULL = 0, 1, 2, 3
+#: A warm tick steps only the components whose last gate weight is within
+#: NEGLIGIBLE_LOG_WEIGHT − SKIP_MARGIN [nats] of the largest (and one more, in turn), unless a
+#: frame's pose relative to frame 0 moved by more than JUMP_ANGLE [rad] or JUMP_SHIFT [m] since
+#: the last full pass (pose_online's module docstring).
+SKIP_MARGIN, JUMP_ANGLE, JUMP_SHIFT = 20.0, 0.1, 0.05
 
 
 @njit(cache=True)
@@ -87,40 +93,47 @@ def check_poses(positions, quats, unit_tol, q_out) -> int:
 
 
 @njit(cache=True)
-def factors(positions, quats, means, lam, fmeans, fprec) -> None:
-    """Each frame's view of each component in frame 0's coordinates: fmeans (P, K, 20) ← the
-    frame's pose relative to frame 0 acting on the local means (a point by R p + t, the
-    quaternion by q_rel ⊗ q, the vectors by R), fprec (P, K, 19, 19) ← the local precisions
-    turned by blkdiag(R × 6, 1) (the lower triangle; frame 0's are its own)."""
-    p, k = means.shape[0], means.shape[1]
+def relative_poses(positions, quats, rel) -> None:
+    """rel (P, 7) ← each frame's pose relative to frame 0: [q₀* ⊗ q_j, R₀ᵀ(p_j − p₀)]."""
     R0 = np.empty((3, 3))
-    R = np.empty((3, 3))
     q0c = np.empty(4)
-    qrel = np.empty(4)
-    shift = np.empty(3)
-    tmp = np.empty((N_TAN, N_TAN))
     _rotation(quats[0], R0)
     q0c[0] = quats[0, 0]
     for i in range(1, 4):
         q0c[i] = -quats[0, i]
-    for j in range(p):
-        _qmul(q0c, quats[j], qrel)
-        _rotation(qrel, R)
-        for a in range(3):  # R0ᵀ (p_j − p_0)
+    for j in range(positions.shape[0]):
+        _qmul(q0c, quats[j], rel[j, :4])
+        for a in range(3):
             s = 0.0
             for m in range(3):
                 s += R0[m, a] * (positions[j, m] - positions[0, m])
-            shift[a] = s
+            rel[j, 4 + a] = s
+
+
+@njit(cache=True)
+def factors(rel, means, lam, cand, fmeans, fprec) -> None:
+    """Each frame's view of the components ``cand`` (K,) marks, in frame 0's coordinates:
+    fmeans (P, K, 20) ← the frame's pose relative to frame 0 (``rel``) acting on the local
+    means (a point by R p + t, the quaternion by q_rel ⊗ q, the vectors by R), fprec
+    (P, K, 19, 19) ← the local precisions turned by blkdiag(R × 6, 1) (the lower triangle;
+    frame 0's are its own)."""
+    p, k = means.shape[0], means.shape[1]
+    R = np.empty((3, 3))
+    tmp = np.empty((N_TAN, N_TAN))
+    for j in range(p):
+        _rotation(rel[j, :4], R)
         for c in range(k):
+            if not cand[c]:
+                continue
             mu = means[j, c]
             out = fmeans[j, c]
             out[0] = mu[0]
             for a in range(3):
-                s = shift[a]
+                s = rel[j, 4 + a]
                 for m in range(3):
                     s += R[a, m] * mu[1 + m]
                 out[1 + a] = s
-            _qmul(qrel, mu[4:8], out[4:8])
+            _qmul(rel[j, :4], mu[4:8], out[4:8])
             for blk in range(4):
                 base = 8 + 3 * blk
                 for a in range(3):
@@ -194,20 +207,17 @@ def _start(fmeans, traces, c, mu) -> None:
 
 
 @njit(cache=True)
-def product_step(fmeans, fprec, c, mu, L, w) -> float:
+def product_step(fmeans, fprec, c, mu, L, w, work) -> float:
     """One iteration of Eq. 1 on the manifold for component c at the estimate ``mu`` (20,):
     each factor's mean as log_μ(m_j) and its precision transported from T_mj to T_μ (only the
     rotation rows and columns move), the Euclidean product there (information form), and
     μ ← exp_μ(δ). L (19, 19) ← the Cholesky factor of the summed precision at the old μ, w ←
-    L⁻¹η. Returns ‖δ‖ (−1 when the precision is not positive definite)."""
+    L⁻¹η; ``work`` = (lam, Pt (19, 19), eta, e, delta (19,), T (3, 3), r, col (3,), q, ex (4,)),
+    buffers. Returns ‖δ‖ (−1 when the precision is not positive definite)."""
     p = fmeans.shape[0]
-    lam = np.zeros((N_TAN, N_TAN))
-    eta = np.zeros(N_TAN)
-    e = np.empty(N_TAN)
-    r = np.empty(3)
-    T = np.empty((3, 3))
-    Pt = np.empty((N_TAN, N_TAN))
-    col = np.empty(3)
+    lam, Pt, eta, e, delta, T, r, col, q, ex = work
+    lam[:, :] = 0.0
+    eta[:] = 0.0
     for j in range(p):
         m = fmeans[j, c]
         _log(mu, m, e, r)
@@ -247,7 +257,6 @@ def product_step(fmeans, fprec, c, mu, L, w) -> float:
         for b in range(a):
             s -= L[a, b] * w[b]
         w[a] = s / L[a, a]
-    delta = np.empty(N_TAN)
     for a in range(N_TAN - 1, -1, -1):
         s = w[a]
         for b in range(a + 1, N_TAN):
@@ -256,8 +265,6 @@ def product_step(fmeans, fprec, c, mu, L, w) -> float:
     # μ ← exp_μ(δ)
     for a in range(3):
         mu[1 + a] += delta[a]
-    q = np.empty(4)
-    ex = np.empty(4)
     _qexp(delta[3:6], ex)
     _qmul(ex, mu[4:8], q)
     norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
@@ -281,20 +288,76 @@ def _gate(log_prior, mu, L, c, t) -> float:
 
 
 @njit(cache=True)
-def products(fmeans, fprec, traces, log_prior, phase, h, warm, mu, Ls, ws, need, tol, limit, cnt):
-    """Eq. 1 on the manifold for every component, then which components GMR needs at
-    ``phase`` and ``phase ± h``: one step for all (from the last tick's products when ``warm``,
-    else from the chordal start), then the steps to convergence (‖δ‖ < ``tol``, at most
-    ``limit``) for those whose gate weight is not negligible. ``mu`` (K, 20), ``Ls`` (K, 19, 19)
-    and ``ws`` (K, 19) ← the products, their precisions' Cholesky factors and L⁻¹η; ``need``
-    (K,) ← which count. Returns OK or PRODUCT_NOT_PD."""
+def _jumped(rel, rel_full) -> bool:
+    """Whether a frame's pose relative to frame 0 moved by more than JUMP_ANGLE [rad] or
+    JUMP_SHIFT [m] since ``rel_full`` (the last tick that stepped every component)."""
+    for j in range(rel.shape[0]):
+        dot = 0.0
+        for i in range(4):
+            dot += rel[j, i] * rel_full[j, i]
+        if 2.0 * np.arccos(min(abs(dot), 1.0)) > JUMP_ANGLE:
+            return True
+        s = 0.0
+        for a in range(3):
+            d = rel[j, 4 + a] - rel_full[j, 4 + a]
+            s += d * d
+        if s > JUMP_SHIFT * JUMP_SHIFT:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _candidates(log_prior, mu, Ls, phase, h, cycle, cand) -> None:
+    """cand ← the components whose gate weight at φ, φ ± h, by their last product (at most K
+    ticks old: component ``cycle`` is stepped whatever its weight), is within
+    NEGLIGIBLE_LOG_WEIGHT − SKIP_MARGIN of the largest."""
     k = mu.shape[0]
+    logw = np.empty(k)
+    cand[:] = False
+    cand[cycle] = True
+    for i in range(3):
+        t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
+        top = -np.inf
+        for c in range(k):
+            logw[c] = _gate(log_prior, mu, Ls, c, t)
+            top = max(top, logw[c])
+        for c in range(k):
+            if logw[c] - top > NEGLIGIBLE_LOG_WEIGHT - SKIP_MARGIN:
+                cand[c] = True
+
+
+@njit(cache=True)
+def products(rel, model, product_state, phase, h, tol, limit):
+    """Eq. 1 on the manifold for the components GMR needs at ``phase`` and ``phase ± h``.
+
+    A full pass (the first tick, or a frame that jumped, :func:`_jumped`) takes one step for
+    every component from the chordal start; a warm tick one step, from the last tick's
+    product, for the candidates of :func:`_candidates`. Then those whose gate weight is not
+    negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). ``model`` = (means,
+    lam, traces, log_prior); ``product_state`` = (fmeans, fprec, mu (K, 20), Ls (K, 19, 19),
+    ws (K, 19), need (K,), cand (K,), warm (2,): [products there, the cycle], rel_full (P, 7),
+    counts (4,), work). Returns OK or PRODUCT_NOT_PD."""
+    means, lam, traces, log_prior = model
+    fmeans, fprec, mu, Ls, ws, need, cand, warm, rel_full, cnt, work = product_state
+    k = mu.shape[0]
+    full = warm[0] == 0 or _jumped(rel, rel_full)
+    if full:
+        cand[:] = True
+        rel_full[:, :] = rel
+        cnt[P_FULL] += 1
+    else:
+        _candidates(log_prior, mu, Ls, phase, h, warm[1], cand)
+        warm[1] = (warm[1] + 1) % k
+    factors(rel, means, lam, cand, fmeans, fprec)
     steps = np.empty(k)
     for c in range(k):
-        if not warm:
+        if not cand[c]:
+            continue
+        if full:
             _start(fmeans, traces, c, mu[c])
-        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c])
+        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work)
         if steps[c] < 0.0:
+            warm[0] = 0
             return PRODUCT_NOT_PD
         cnt[P_ITERATIONS] += 1
     logw = np.empty(k)
@@ -303,10 +366,11 @@ def products(fmeans, fprec, traces, log_prior, phase, h, warm, mu, Ls, ws, need,
         t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
         top = -np.inf
         for c in range(k):
-            logw[c] = _gate(log_prior, mu, Ls, c, t)
-            top = max(top, logw[c])
+            if cand[c]:
+                logw[c] = _gate(log_prior, mu, Ls, c, t)
+                top = max(top, logw[c])
         for c in range(k):
-            if logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
+            if cand[c] and logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
                 need[c] = True
     unconverged = False
     for c in range(k):
@@ -314,8 +378,9 @@ def products(fmeans, fprec, traces, log_prior, phase, h, warm, mu, Ls, ws, need,
             continue
         n = 1
         while steps[c] >= tol and n < limit:
-            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c])
+            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work)
             if steps[c] < 0.0:
+                warm[0] = 0
                 return PRODUCT_NOT_PD
             n += 1
         cnt[P_ITERATIONS] += n - 1
@@ -324,6 +389,7 @@ def products(fmeans, fprec, traces, log_prior, phase, h, warm, mu, Ls, ws, need,
         if mu[c, 4] < 0.0:  # canonical, as the reference's product returns it
             for i in range(4):
                 mu[c, 4 + i] = -mu[c, 4 + i]
+    warm[0] = 1
     cnt[P_TICKS] += 1
     if unconverged:
         cnt[P_UNCONVERGED] += 1
@@ -462,36 +528,18 @@ def reference(
     """ζ̄ (19,), Σ̂ (18, 18) and ζ̄̇ (18,) at ``phase`` for the frames of the poses (``quats``
     canonical, :func:`check_poses`): the factors, the products on the manifold, GMR at the
     phase by :func:`compliant.models.gmr_kernel.predict` and the rates, turned back to the base
-    frame. ``model`` = (means, lam, traces, log_prior); ``product_state`` = (fmeans, fprec,
-    mu, Ls, ws, need, warm (1,), counts (3,)); ``gmr_args`` = (centre, L2, l, log_w0, W2, b2,
-    mu_out, C, mean (1, 19), cov (1, 18, 18)); ``settings`` = (h, product tol, product limit,
-    moment iterations, moment tol)."""
-    means, lam, traces, log_prior = model
-    fmeans, fprec, mu, Ls, ws, need, warm, pcounts = product_state
-    centre, L2, l_off, log_w0, W2, b2, mu_out, C, g_mean, g_cov = gmr_args
+    frame. ``model`` and ``product_state`` as for :func:`products`; ``gmr_args`` = (centre,
+    L2, l, log_w0, W2, b2, mu_out, C, mean (1, 19), cov (1, 18, 18), rel (P, 7)) buffers;
+    ``settings`` = (h, product tol, product limit, moment iterations, moment tol)."""
+    mu, Ls, need = product_state[2], product_state[3], product_state[5]
+    centre, L2, l_off, log_w0, W2, b2, mu_out, C, g_mean, g_cov, rel = gmr_args
     e_amb, e_tan, q_amb, q_tan = layout
     h, tol, limit, moment_iter, moment_tol = settings
-    factors(positions, quats, means, lam, fmeans, fprec)
-    status = products(
-        fmeans,
-        fprec,
-        traces,
-        log_prior,
-        phase,
-        h,
-        warm[0] != 0,
-        mu,
-        Ls,
-        ws,
-        need,
-        tol,
-        int(limit),
-        pcounts,
-    )
+    relative_poses(positions, quats, rel)
+    status = products(rel, model, product_state, phase, h, tol, int(limit))
     if status != OK:
-        warm[0] = 0
         return status
-    warm[0] = 1
+    log_prior = model[3]
     gate_args = (centre, L2, l_off, log_w0)
     n = _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C)
     X = np.empty((1, 1))
@@ -561,9 +609,9 @@ def laws(cov, z, zb, dzeta, rate, blocks, riccati, index, settings, cold, u) -> 
     Q = ((Σ̂ + reg) ∘ mask)⁻¹ on the block, the warm Riccati solve of
     :func:`compliant.gains.online_kernel.warm_solve` and Eq. 7 and 9 (``online_kernel.law``)
     into u[part[b]]; ``cold[b]`` ← 1 where the warm solve could not answer (Q is then set and
-    the caller solves the block cold). ``blocks`` = (idx, part, Amat, g, reg, mask, r_u),
-    ``riccati`` = (Q, S, hist, score, preds, lu, piv, state, counts), ``settings`` = (rtol,
-    max_iter, refresh2, decay, feedforward)."""
+    the caller solves the block cold; the return is then COLD). ``blocks`` = (idx, part,
+    Amat, g, reg, mask, r_u), ``riccati`` = (Q, S, hist, score, preds, lu, piv, state,
+    counts), ``settings`` = (rtol, max_iter, refresh2, decay, feedforward)."""
     idx, part, Amat, g, reg, mask, r_u = blocks
     Q, S, hist, score, preds, lu, piv, state, counts = riccati
     rtol, max_iter, refresh2, decay, feedforward = settings
@@ -574,6 +622,7 @@ def laws(cov, z, zb, dzeta, rate, blocks, riccati, index, settings, cold, u) -> 
     zzb = np.empty(n)
     dz = np.empty(n)
     ub = np.empty(d)
+    result = OK
     for b in range(nb):
         for r in range(n):
             zz[r] = z[idx[b, r]]
@@ -605,6 +654,7 @@ def laws(cov, z, zb, dzeta, rate, blocks, riccati, index, settings, cold, u) -> 
             decay,
         ):
             cold[b] = 1
+            result = COLD
             continue
         cold[b] = 0
         status = law(S[b], zz, zzb, dz, rate, Amat, g[b], feedforward != 0.0, r_u[b], ub)
@@ -612,4 +662,54 @@ def laws(cov, z, zb, dzeta, rate, blocks, riccati, index, settings, cold, u) -> 
             return status
         for a in range(d):
             u[part[b, a]] = ub[a]
-    return OK
+    return result
+
+
+@njit(cache=True)
+def tick(
+    zeta,
+    positions,
+    quats_in,
+    phase,
+    rate,
+    unit_tol,
+    model,
+    product_state,
+    gmr_args,
+    layout,
+    ref_settings,
+    buffers,
+    blocks,
+    riccati,
+    index,
+    law_settings,
+    cold,
+    u,
+) -> int:
+    """One tick of :class:`~compliant.gains.pose_online.PoseOnlineReference` in one call:
+    :func:`check_poses`, :func:`reference`, :func:`chart` and :func:`laws` (``buffers`` =
+    (quats, zeta_bar, cov, dzeta, z, zb)). Returns the first status that is not OK; blocks
+    left to solve cold are marked in ``cold``."""
+    quats, zeta_bar, cov, dzeta, z, zb = buffers
+    status = check_poses(positions, quats_in, unit_tol, quats)
+    if status != OK:
+        return status
+    status = reference(
+        positions,
+        quats,
+        phase,
+        model,
+        product_state,
+        gmr_args,
+        layout,
+        ref_settings,
+        zeta_bar,
+        cov,
+        dzeta,
+    )
+    if status != OK:
+        return status
+    status = chart(zeta, zeta_bar, unit_tol, z, zb)
+    if status != OK:
+        return status
+    return laws(cov, z, zb, dzeta, rate, blocks, riccati, index, law_settings, cold, u)

@@ -1,0 +1,241 @@
+"""The full-pose online transport tick (issue 22, §6), timed as a loop runs it, against the
+uncompiled path and the position-only tick in the same run, from the same poses.
+
+Measured in one run: 6 full-pose demonstrations of a tray carried level between two objects
+whose yaws differ across them (``compliant.data.synthetic.level_tray_transport``: start yaws in
+±0.4 rad, goal yaws in [−0.3, 0.5] rad, 250 samples over 2.5 s, seed 0), a TP-GMM on
+[t, x, q, ẋ, ω, f, τ] (R¹⁶ × S³, K = 12, P = 2, seed 0), ``PoseMinimalIntervention`` as the
+transport uses it (r = 0.01, Rᵘ and Rᵛ by ``pose_input_weights``, floors
+``pose_floors(MI_FLOORS)``, ``couple_force=False``, translation and rotation decoupled). The
+phase runs at 1 kHz from 0.25 s for 2000 ticks while the goal slides 5 cm along y and turns by
+10°; the loop reads both objects' poses (positions and unit quaternions) at every tick with
+white noise of 0, (1 mm, 0.5° in yaw) and (5 mm, 2°) — the poses of
+``bench_online_transport.measured_poses`` — for a goal yaw inside the demonstrated range
+(0.2 rad) and one beyond it (1.3 rad, 0.8 rad past the largest). A whole tick is
+
+    measured positions, quaternions → PoseOnlineReference.command (the frames, Eq. 1 on the
+    manifold for every component, GMR at the phase, ζ̄̇, the two warm Riccati solves, the law)
+    → u = [linear, angular acceleration];
+
+the reference tick is the same from the same poses by the uncompiled path, on every 7th tick:
+``Frame.from_pose(p, R(q)).expand(POSE_FIELDS)``, ``pose_frame_reference`` (TP-GMM's product on
+the manifold and its GMR) and ``PoseMinimalIntervention.command`` (cold ``solve_care`` for both
+blocks). The position-only tick (``frames_for`` + ``OnlineReference.command``, the transport's
+model of ``bench_online_transport``) runs on the same measured poses.
+
+Accuracy on the checked ticks: ζ̄ against the reference's (relative), and u within the
+first-order budget of each block of the law (``pose_law_sensitivity``: s_S (rtol‖S*‖ + the
+reference solve's error + how far S* moves with the tick's Σ̂) + s_ζ̄‖δζ̄‖ + s_ζ̄̇‖δζ̄̇‖, S* the
+Riccati solution of the reference's Q refined by Newton steps), printed as the largest ratio
+|Δu| / budget (≤ 1) beside |Δu|/|u|.
+
+Goal of the issue: ≤ 100 µs median for the whole tick. Wall times on a machine shared with other
+jobs: the load average is printed at the start and the end; compare the ratios.
+
+    python benchmarks/bench_pose_online.py
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # before numpy loads its BLAS
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from bench_online_transport import (  # noqa: E402
+    EVERY,
+    N_TICKS,
+    NOISE,
+    exact_riccati,
+    line,
+    load,
+    measured_poses,
+    ticks,
+)
+from bench_online_transport import setup as position_setup  # noqa: E402
+
+from compliant.data.frame import Frame  # noqa: E402
+from compliant.data.synthetic import TRAY_GOAL, TRAY_START, level_tray_transport  # noqa: E402
+from compliant.gains import OnlineReference, PoseMinimalIntervention  # noqa: E402
+from compliant.gains.pose_intervention import (  # noqa: E402
+    pose_error,
+    pose_floors,
+    pose_input_weights,
+)
+from compliant.gains.pose_online import (  # noqa: E402
+    POSE_FIELDS,
+    PoseOnlineReference,
+    law_blocks,
+    pose_frame_reference,
+    pose_law_sensitivity,
+)
+from compliant.manifolds import Euclidean, Product, UnitQuaternion, quat_to_matrix  # noqa: E402
+from compliant.models import TPGMM  # noqa: E402
+from compliant.policies.transport import MI_FLOORS, frames_for  # noqa: E402
+from compliant.sim.transport import Pose  # noqa: E402
+
+#: The goal object's yaw [rad]: inside the demonstrated goal yaws [−0.3, 0.5] and beyond them.
+GOAL_YAWS = {"inside": 0.2, "beyond": 1.3}
+START_YAW, PHASE0 = 0.1, 0.25
+
+
+def setup():
+    demos = level_tray_transport(n_steps=250, duration=2.5, random_state=0)
+    X, lengths = demos.stack(POSE_FIELDS)
+    M = Product(Euclidean(4), UnitQuaternion(), Euclidean(12))
+    tp = TPGMM(n_components=12, reg=1e-5, manifold=M, random_state=0).fit(
+        X, *demos.stack_frames(POSE_FIELDS), lengths
+    )
+    r_u, r_v, _ = pose_input_weights(
+        0.01,
+        [d.t for d in demos],
+        [d.dx for d in demos],
+        [d.omega for d in demos],
+        [d.f for d in demos],
+        [d.torque for d in demos],
+    )
+    mi = PoseMinimalIntervention(
+        r=0.01, r_u=r_u, r_v=r_v, reg=pose_floors(MI_FLOORS), couple_force=False
+    )
+    return tp, mi
+
+
+def as_arrays(poses):
+    """positions (P, 3) and unit quaternions (P, 4) of a tick's Pose objects (yaw about z)."""
+    pos = np.stack([p.position for p in poses])
+    yaw = np.array([p.yaw for p in poses])
+    quats = np.zeros((len(poses), 4))
+    quats[:, 0], quats[:, 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+    return pos, quats
+
+
+def expanded(pos, quats):
+    fr = [
+        Frame.from_pose(p, quat_to_matrix(q)).expand(POSE_FIELDS)
+        for p, q in zip(pos, quats, strict=True)
+    ]
+    return np.stack([f.A for f in fr]), np.stack([f.b for f in fr])
+
+
+def state(tp, pos, quats):
+    """A measured state off the reference at the first tick: 1 cm, 0.1 rad, velocities and
+    wrenches off."""
+    zeta = pose_frame_reference(tp, *expanded(pos, quats), PHASE0)[0].copy()
+    zeta[:3] += [0.01, -0.005, 0.008]
+    half = 0.05  # 0.1 rad about x, composed on the left
+    q = zeta[3:7]
+    zeta[3:7] = [
+        np.cos(half) * q[0] - np.sin(half) * q[1],
+        np.cos(half) * q[1] + np.sin(half) * q[0],
+        np.cos(half) * q[2] - np.sin(half) * q[3],
+        np.cos(half) * q[3] + np.sin(half) * q[2],
+    ]
+    zeta[7:] += np.repeat([0.05, 0.1, 1.0, 0.1], 3)
+    return zeta
+
+
+def accuracy(mi, rtol, zeta, u, own, ref):
+    """(largest |Δu_b|/budget_b, |Δu|/|u|) of a tick against the reference path."""
+    laws, idx, part = law_blocks(mi)
+    stars, extra = [], []
+    for law_b, i in zip(laws, idx, strict=True):
+        Q_ref, S_ref = law_b._solve(ref[1][np.ix_(i, i)][None])
+        Q_own, _ = law_b._solve(own[1][np.ix_(i, i)][None])
+        star = exact_riccati(law_b, Q_ref[0])
+        stars.append(star)
+        extra.append(
+            np.linalg.norm(S_ref[0] - star) + np.linalg.norm(exact_riccati(law_b, Q_own[0]) - star)
+        )
+    sens = pose_law_sensitivity(mi, zeta, ref[0], ref[2], np.stack(stars))
+    dref, drate = pose_error(own[0], ref[0]), own[2] - ref[2]
+    u_ref = mi.command(zeta, *ref)
+    worst = 0.0
+    for b, (i, p) in enumerate(zip(idx, part, strict=True)):
+        s_S, s_ref, s_rate = sens[b]
+        budget = (
+            s_S * (rtol * np.linalg.norm(stars[b]) + extra[b])
+            + s_ref * np.linalg.norm(dref[i])
+            + s_rate * np.linalg.norm(drate[i])
+        )
+        worst = max(worst, np.linalg.norm(u[p] - u_ref[p]) / budget)
+    return worst, np.linalg.norm(u - u_ref) / np.linalg.norm(u_ref)
+
+
+def run(tp, mi, position, which, noise):
+    start = Pose(TRAY_START.copy(), START_YAW)
+    goal = Pose(TRAY_GOAL.copy(), GOAL_YAWS[which])
+    measured = measured_poses(start, goal, N_TICKS, noise)
+    arrays = [as_arrays(p) for p in measured]
+    phase = PHASE0 + np.arange(N_TICKS) * 1e-3
+    zeta = state(tp, *arrays[0])
+    online = PoseOnlineReference(tp, mi)
+    u_on = np.empty((N_TICKS, 6))
+    kept = {}
+
+    t_tick = np.empty(N_TICKS)
+    for i in range(N_TICKS):
+        pos, quats = arrays[i]
+        begin = time.perf_counter()
+        u_on[i] = online.command(zeta, pos, quats, phase[i])
+        t_tick[i] = time.perf_counter() - begin
+        if i % EVERY == 0:
+            kept[i] = (online.last_reference, online._cov.copy(), online._dzeta.copy())
+    checked = sorted(kept)
+
+    def ref_tick(j):
+        i = checked[j]
+        mi.command(zeta, *pose_frame_reference(tp, *expanded(*arrays[i]), phase[i]))
+
+    t_ref = ticks(ref_tick, len(checked))
+    p_tp, p_mi, p_zeta = position
+    p_online = OnlineReference(p_tp, p_mi)
+    t_pos = ticks(lambda i: p_online.command(p_zeta, *frames_for(*measured[i]), phase[i]), N_TICKS)
+    worst = u_rel = z_rel = 0.0
+    for i in checked:
+        ref = pose_frame_reference(tp, *expanded(*arrays[i]), phase[i])
+        z_rel = max(z_rel, np.linalg.norm(kept[i][0] - ref[0]) / np.linalg.norm(ref[0]))
+        w, r = accuracy(mi, online.rtol, zeta, u_on[i], kept[i], ref)
+        worst, u_rel = max(worst, w), max(u_rel, r)
+    st = online.stats
+    label = "no noise" if noise[0] == 0 else f"{noise[0] * 1e3:g} mm / {np.rad2deg(noise[1]):g}°"
+    print(f"-- goal yaw {GOAL_YAWS[which]:g} rad ({which} the demonstrated range), noise {label}")
+    line("reference: Frame.expand + pose_frame_reference + command", t_ref, None)
+    line("whole pose tick: PoseOnlineReference.command", t_tick, t_ref)
+    ratio = np.median(t_tick) / np.median(t_pos)
+    line("position-only tick: frames_for + OnlineReference.command", t_pos, t_ref)
+    print(f"{'':60s}pose tick / position-only tick: {ratio:.2f}")
+    n = st["ticks"]
+    print(
+        f"{'':60s}per tick {st['product_iterations'] / n:.1f} product iterations (K = "
+        f"{tp.n_components}), {st['product_unconverged']} ticks unconverged; "
+        f"{st['iterations'] / n:.2f} Riccati iterations and {st['refreshes'] / n:.3f} LU "
+        f"refactorisations (two 9-state blocks), {st['solves']} cold"
+    )
+    print(
+        f"{'':60s}|Δζ̄|/|ζ̄| ≤ {z_rel:.1e}; |Δu|/|u| ≤ {u_rel:.1e}; |Δu|/budget ≤ {worst:.2g}; "
+        f"{len(checked)} ticks"
+    )
+
+
+def main() -> None:
+    tp, mi = setup()
+    _, _, p_tp, p_mi, poses, p_zeta = position_setup()
+    pos, quats = as_arrays((Pose(TRAY_START, START_YAW), Pose(TRAY_GOAL, 0.2)))
+    PoseOnlineReference(tp, mi).command(state(tp, pos, quats), pos, quats, PHASE0)  # compile
+    OnlineReference(p_tp, p_mi).command(p_zeta, *frames_for(*poses), 2.0)
+    print(
+        f"full-pose TP-GMM K = {tp.n_components}, P = {tp.n_frames_}, D = {tp.n_features_in_} "
+        f"(tangent 19); {N_TICKS} ticks at 1 kHz (reference: every {EVERY}th); {load()}"
+    )
+    for which in GOAL_YAWS:
+        for noise in NOISE:
+            run(tp, mi, (p_tp, p_mi, p_zeta), which, noise)
+    print(f"at the end: {load()}")
+    print("goal: ≤ 100 µs median for the whole full-pose tick (poses in, u out)")
+
+
+if __name__ == "__main__":
+    main()
