@@ -210,7 +210,8 @@ def run(tp, mi, position, which, noise):
     n = st["ticks"]
     print(
         f"{'':60s}per tick {st['product_iterations'] / n:.1f} product iterations (K = "
-        f"{tp.n_components}), {st['product_unconverged']} ticks unconverged; "
+        f"{tp.n_components}), {st['full_passes']} full passes, "
+        f"{st['product_unconverged']} ticks unconverged; "
         f"{st['iterations'] / n:.2f} Riccati iterations and {st['refreshes'] / n:.3f} LU "
         f"refactorisations (two 9-state blocks), {st['solves']} cold"
     )

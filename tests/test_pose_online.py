@@ -178,7 +178,10 @@ def test_warm_ticks_along_a_turning_goal_stay_within_the_budget(model):
                 assert du <= budget + 1e-13 * size
     stats = online.stats
     assert stats["solves"] == 2  # the first tick, cold for both blocks
-    assert stats["product_iterations"] < 8 * n * model.n_components
+    # a full pass (every component stepped) on the first tick and per 0.1 rad the goal turned
+    # relative to the start (measured 3), warm products otherwise
+    assert stats["full_passes"] <= 4
+    assert stats["product_unconverged"] == 0
 
 
 def test_the_previous_ticks_reference_would_fail_the_budget(model):

@@ -112,13 +112,14 @@ accelerations against the expected force and torque, and the expected wrench's r
 
 The online tick
 ---------------
-:meth:`PoseMinimalIntervention.command` solves one step in NumPy. The compiled tick of
-:class:`~compliant.gains.online.OnlineReference` is for the 9-state law; the full pose would
-need: the product of Eq. 1 iterated on the manifold (the quaternion block's frame acts as a
-4×4 left multiplication, b = 0), the manifold GMR on t (the Fréchet mean of the conditional
-means and the transported covariances), the 18-state Riccati warm solve (a Lyapunov system on
-171 unknowns, or two of 45 when ``couple_rotation=False`` — the 9-state kernel applied twice)
-and the log map in the law. Not built here.
+:meth:`PoseMinimalIntervention.command` solves one step in NumPy (a cold Riccati solve per
+block). The compiled tick for frames that move is
+:class:`~compliant.gains.pose_online.PoseOnlineReference`: from the measured poses of the
+objects, the product of Eq. 1 iterated on the manifold, the manifold GMR at the phase, each
+block's warm-started Riccati solve (the 9-state kernel of
+:class:`~compliant.gains.online.OnlineReference` applied twice when ``couple_rotation=False``,
+once on 18 states otherwise) and this law in one call, equal to this command within a stated
+first-order budget.
 
 References
 ----------

@@ -29,11 +29,21 @@ covariance, the transport being orthogonal); the Euclidean product in informatio
 step δ and μ ← exp_μ(δ), until ‖δ‖ < :data:`riemannian.PRODUCT_TOL` (1e-10 rad / data units).
 The reference starts from the factors' chordal mean; a tick starts from the last tick's product
 (the first tick from the chordal mean), so that it converges to the same fixed point in fewer
-steps. The answers of the two iterations differ by what each tolerance leaves, about
-tol·ρ/(1 − ρ) for the iteration's contraction ρ (below 1e-9 on the tests' and the benchmark's
-poses, a yaw beyond the demonstrations included). Every component takes one step; only those
-whose gate weight at φ and φ ± h is not negligible (relative weight above e^−57.5, a share below
-1e-25) iterate to convergence and enter GMR.
+steps. The answers of the two iterations differ by what each tolerance leaves (from a warm start the
+step shrinks by ~1e-6 per iteration: 1e-3 → 3e-9 → 1e-13 on the benchmark's noisy poses, so both
+stop within ~1e-13 of the fixed point).
+
+*Which components.* GMR at φ needs only the components whose gate weight at φ and φ ± h is not
+negligible (relative weight above e^−57.5, a share below 1e-25; as
+:data:`compliant.gains.online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to convergence. A *full
+pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a frame's pose relative
+to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass) takes one step for every
+component first and judges the gate on it. A warm tick steps only the candidates: the
+components whose gate weight by their last product is within 20 nats of that bound, and one
+more in turn, so that no component's gate is more than K ticks old. This is a heuristic (the
+product's t-marginal moves with the frames, slowly: a component would have to gain 20 nats of
+gate weight between two of its evaluations, with frames that moved less than the jump bounds);
+the tests and the benchmark compare the ticks' references against the full reference path.
 
 *GMR on t* at φ is :func:`compliant.models.gmr_kernel.predict` (the weighted Fréchet mean of the
 conditional means on S³, the conditional covariances transported to it) on the conditionals of
@@ -133,7 +143,8 @@ class PoseOnlineReference:
     stats : dict
         ``ticks``; the product's ``product_iterations`` (over all components) and
         ``product_unconverged`` (ticks on which a needed component's product stopped at the
-        iteration limit); the Riccati's ``iterations``, ``refreshes`` and cold ``solves``
+        iteration limit), ``full_passes`` (ticks that stepped every component); the
+        Riccati's ``iterations``, ``refreshes`` and cold ``solves``
         summed over the blocks.
 
     Notes
