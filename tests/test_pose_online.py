@@ -280,3 +280,16 @@ def test_a_model_or_law_that_is_not_the_full_pose_is_refused(model):
         PoseOnlineReference(flat, law())
     with pytest.raises(TypeError, match="mi: expected a PoseMinimalIntervention"):
         PoseOnlineReference(model, object())
+
+
+def test_level_tray_transport_varies_yaw_and_keeps_the_tray_level():
+    demos = level_tray_transport(START_YAWS, GOAL_YAWS, N, random_state=0, duration=DURATION)
+    ends = np.stack(
+        [Rotation.from_quat(d.quat[-1], scalar_first=True).as_euler("xyz") for d in demos]
+    )
+    # roll and pitch agree (the hand's 0.1 rad roll, 0.5° noise), yaw follows the goal object
+    assert np.ptp(ends[:, 0]) < np.deg2rad(3) and np.ptp(ends[:, 1]) < np.deg2rad(3)
+    np.testing.assert_allclose(ends[:, 2], GOAL_YAWS, atol=np.deg2rad(3))
+    assert sum(d.quat_sign_changes for d in demos) > 0  # recorded flips, made continuous
+    with pytest.raises(ValueError, match="goal_yaws"):
+        level_tray_transport(START_YAWS, GOAL_YAWS[:3])
