@@ -27,6 +27,7 @@ from compliant.gains.online_kernel import (
     NONFINITE_ZETA,
     OK,
     PRODUCT_NOT_PD,
+    _lower_inverse,
     law,
     state_cost,
     warm_solve,
@@ -422,15 +423,7 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
         L2[0, row] = half * l_tt
         l_off[row] = half * l_tt * (mu[c, 0] - centre[0])
         log_w0[row] = log_prior[c] + np.log(l_tt) - 0.5 * np.log(2.0 * np.pi)
-        for a in range(18):
-            for b in range(18):
-                if b > a:
-                    Linv[a, b] = 0.0
-                    continue
-                s = 1.0 if a == b else 0.0
-                for m in range(b, a):
-                    s -= L[a, m] * Linv[m, b]
-                Linv[a, b] = s / L[a, a]
+        _lower_inverse(L, 18, Linv)  # L_oo⁻¹
         for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ; C = L_oo⁻ᵀ L_oo⁻¹
             s = 0.0
             for m in range(a, 18):
