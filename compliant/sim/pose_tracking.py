@@ -254,6 +254,7 @@ def track_pose(
     track_orientation: bool = True,
     nullspace_stiffness: float = 10.0,
     nullspace_damping: float = 1.0,
+    rotational_inertia: float = ROTATIONAL_INERTIA,
 ) -> PoseTrackingRun:
     """Play a full-pose reference on ``arm`` with the Cartesian impedance, tick by tick.
 
@@ -272,7 +273,7 @@ def track_pose(
         Rotational stiffness [N m/rad]; default the reference's K_R schedule, else
         :data:`DEFAULT_ROTATIONAL_STIFFNESS`.
     D_R : same forms, optional
-        Rotational damping [N m s/rad]; default 2 √(K_R I_R), I_R = :data:`ROTATIONAL_INERTIA`.
+        Rotational damping [N m s/rad]; default 2 √(K_R I_R), I_R = ``rotational_inertia``.
     tank : EnergyTank, optional
         Every tick's gains go through it (:class:`TankedImpedance`); with a
         ``rotational_stiffness_floor`` it pays K_R's changes too. Its ``dt`` must be the
@@ -286,6 +287,9 @@ def track_pose(
         constant R_d, ω_d = 0, the first K_R and D_R as constants).
     nullspace_stiffness, nullspace_damping : float
         The posture impedance towards q0 [N m/rad, N m s/rad].
+    rotational_inertia : float
+        I_R [kg m²] of the default rotational damping (:data:`ROTATIONAL_INERTIA`; a light
+        wrist such as the WAM's needs its own).
 
     Returns
     -------
@@ -302,6 +306,7 @@ def track_pose(
             "(build one with pose_reference)"
         )
     hold = check_positive("hold", hold, allow_zero=True)
+    rotational_inertia = check_positive("rotational_inertia", rotational_inertia)
     dt = arm.dt
     n, X, V, Q, (W, dW), K_ref, KR_ref = _resample(reference, dt, hold)
     if K is None:
@@ -310,7 +315,7 @@ def track_pose(
         K_R = DEFAULT_ROTATIONAL_STIFFNESS if KR_ref is None else KR_ref
     Ks, KRs = _gain("K", K, n + 1), _gain("K_R", K_R, n + 1)
     Ds = 2.0 * _sqrt_psd(Ks) if D is None else _gain("D", D, n + 1)
-    DRs = 2.0 * _sqrt_psd(KRs * ROTATIONAL_INERTIA) if D_R is None else _gain("D_R", D_R, n + 1)
+    DRs = 2.0 * _sqrt_psd(KRs * rotational_inertia) if D_R is None else _gain("D_R", D_R, n + 1)
     R0 = quat_to_matrix(Q[0])
     if q0 is None:
         q0 = arm.inverse_kinematics(X[0], R0)
