@@ -65,6 +65,7 @@ from compliant.policies.transport_controllers import partner_follower
 # Its old private name, for `compliant.export` and the tests that import it from here.
 from compliant.policies.transport_controllers import transport_plan as _transport_plan  # noqa: F401
 from compliant.results import ExperimentResult
+from compliant.sim.pose_skill import is_pose_skill, run_pose_skill
 from compliant.sim.seds_on_arm import (
     DEFAULT_IMPULSE_DURATION,
     DEFAULT_STIFFNESS,
@@ -121,12 +122,14 @@ __all__ = [
     "frames_info",
     "info_array",
     "info_paths",
+    "is_pose_skill",
     "load_demos",
     "load_model",
     "partner_follower",
     "pose",
     "pose_from_info",
     "run_failure",
+    "run_pose_on_arm",
     "run_seds_on_arm",
     "run_tpgmm_on_arm",
     "seds_reference",
@@ -657,6 +660,44 @@ def run_seds_on_arm(
         unknown arm or a user's MJCF that fails its checks.
     """
     return run_seds_skill(seds, smap, start, impulse, duration, quick, robot, tank)
+
+
+def run_pose_on_arm(model, quick: bool = False, robot="lwr4", tank: bool = False):
+    """Run a learned full-pose skill on a simulated arm: position and orientation tracked by
+    the Cartesian impedance (issue 22 §4; :mod:`compliant.sim.pose_skill`).
+
+    Parameters
+    ----------
+    model : GMM or QuaternionDMP
+        A GMM on R¹ × R³ × S³ (``fit gmm --fields t,x,quat``, positions and flange
+        orientations in the arm's base frame): GMR on t gives x̄(t), q̄(t) and Σ̂(t), the
+        stiffness K(t) comes from its position block (the SEDS skill's map, σ rescaled along
+        the path) and K_R(t) from its orientation block (``RotationalStiffnessMap()``). A
+        QuaternionDMP: its rollout is the orientation, the flange's position is held at the
+        arm's home, K and K_R are constants (the file stores no schedule).
+    quick : bool
+        Hold the last pose 0.3 s instead of 1 s.
+    robot : {"lwr4", "wam"} or path
+        As :func:`run_seds_on_arm`; on the WAM K_R is scaled by 0.1 for its light wrist.
+    tank : bool
+        Pay every change of K and K_R from an energy tank (floors 50 N/m and 3 N·m/rad);
+        its record is ``metrics["tank"]["run"]``.
+
+    Returns
+    -------
+    ExperimentResult
+        ``name="simulate"``; metrics ``position_error_max_m``, ``orientation_error_max_deg``
+        (and RMS, final), ``reference_turn_deg``, the stiffness ranges, ``energy_excess_J``,
+        ``diverged``, ``failure``, ``settings``; claims: the orientation followed within 5°
+        along the run, and the last pose reached (5 mm, 2°); void when the run failed.
+
+    Raises
+    ------
+    ValueError
+        Naming ``MODEL`` for a model that is not a full-pose skill (or whose poses the arm
+        cannot reach), ``robot`` for an unknown arm, ``tank`` for a non-bool.
+    """
+    return run_pose_skill(model, quick, robot, tank)
 
 
 def run_tpgmm_on_arm(

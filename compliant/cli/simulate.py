@@ -56,11 +56,16 @@ PARTNER_KEYS = {
 
 def add_parser(sub) -> None:
     sim = sub.add_parser("simulate", help="run a learned skill on the simulated arm")
-    add_model_argument(sim, "a SEDS, LPVDS or TPGMM .npz written by compliant fit")
+    add_model_argument(
+        sim,
+        "a SEDS, LPVDS or TPGMM .npz written by compliant fit, or a full-pose skill: a GMM fitted "
+        "with --fields t,x,quat or a QuaternionDMP (fit dmp --fields quat)",
+    )
     sim.add_argument(
         "--robot",
         default="lwr4",
-        help="lwr4: the built-in KUKA LWR4+ (default); for seds and lpvds also wam (the Barrett "
+        help="lwr4: the built-in KUKA LWR4+ (default); for seds, lpvds and full-pose skills also "
+        "wam (the Barrett "
         "WAM) or ARM.xml, your own MJCF arm (a site named 'flange', a torque motor and limits "
         "on every joint, home: the keyframe 'home', else qpos0)",
     )
@@ -73,6 +78,7 @@ def add_parser(sub) -> None:
         help="seds: on pays every stiffness change from an energy tank that the damping fills "
         "(Ferraguti et al. 2013), falling back to SMIN when it is empty; tpgmm: the same on "
         "the MI impedance of both controllers, falling back to the plan's smallest stiffness; "
+        "full-pose skills: the same on K and K_R (floors 50 N/m and 3 N m/rad); "
         "default off, the report's law as printed",
     )
     add_pose_options(sim)
@@ -153,7 +159,10 @@ def _simulation(args: argparse.Namespace, model):
     """The simulation ``simulate`` runs, as a function of no argument, after checking every
     option against the model's kind (SEDS or LPV-DS, or TP-GMM)."""
     from compliant.models import STABLE_DS, TPGMM, TPHSMM
+    from compliant.skills import is_pose_skill
 
+    if is_pose_skill(model):
+        return _pose_job(args, model)
     if isinstance(model, TPHSMM):
         # The HSMM's activation does not follow a partner in closed loop (TransportSkill).
         raise ValueError(
@@ -166,9 +175,27 @@ def _simulation(args: argparse.Namespace, model):
     if isinstance(model, TPGMM):
         return _transport_job(args, model)
     raise ValueError(
-        f"MODEL: simulate runs a SEDS or LPV-DS (+ stiffness) or a TP-GMM skill; {args.path!r} "
-        "holds "
-        f"a {type(model).__name__}"
+        "MODEL: simulate runs a SEDS or LPV-DS (+ stiffness), a TP-GMM, a full-pose GMM "
+        f"(fit gmm --fields t,x,quat) or a QuaternionDMP skill; {args.path!r} holds a "
+        f"{type(model).__name__}"
+        + (" without orientation" if type(model).__name__ == "GMM" else "")
+    )
+
+
+def _pose_job(args: argparse.Namespace, model):
+    """``skills.run_pose_on_arm`` with simulate's options, checked: only --robot, --tank and
+    --quick are a full-pose skill's."""
+    from compliant import skills
+    from compliant.sim.user_arm import TASK_DOF, load_arm
+
+    others = ("impulse", "impulse_duration", "start", "duration", "stiffness", "partner")
+    for option in (*others, "start_pose", "goal_pose"):
+        if getattr(args, option) is not None:
+            flag = _SIMULATE_OPTIONS.get(option, f"--{option.replace('_', '-')}")
+            raise ValueError(f"{flag}: not an option of a full-pose GMM or QuaternionDMP skill")
+    load_arm(args.robot, argument="--robot", task_dof=TASK_DOF)
+    return partial(
+        skills.run_pose_on_arm, model, quick=args.quick, robot=args.robot, tank=args.tank == "on"
     )
 
 

@@ -477,10 +477,15 @@ def simulation_figures(result: ExperimentResult, note: str = "") -> dict[str, Fi
 
     SEDS runs: ``path`` (top view and positions over time), ``stiffness`` (tracking error and
     the stiffness eigenvalues), ``impulse`` (deviation from the free run, with a push).
-    TP-GMM runs: ``paths`` (hand, reference and object) and ``forces``. ``note`` (a
+    TP-GMM runs: ``paths`` (hand, reference and object) and ``forces``. Full-pose runs:
+    ``orientation`` (orientation, its error and K_R along the run). ``note`` (a
     sentence, e.g. which of two skills ran) is added to every caption.
     """
-    if "log" in result.data:
+    if "orientation_error" in result.data:  # a full-pose skill (compliant.sim.pose_skill)
+        from compliant.plots.orientation import pose_run_figures
+
+        figures = pose_run_figures(result.data)
+    elif "log" in result.data:
         figures = _transport_run_figures(result.data)
     else:
         figures = _seds_run_figures(result.data)

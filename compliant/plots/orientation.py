@@ -461,3 +461,41 @@ def demos_orientation_figure(demos) -> Figure:
         f"The demonstrations' paths {tools}their speeds, the rotation vector of each "
         "demonstration's orientation q(t) in the base frame and the angular speeds.",
     )
+
+
+def pose_run_figures(data: dict) -> dict[str, Figure]:
+    """Figures of a full-pose ``simulate`` run (:mod:`compliant.sim.pose_skill`): ``orientation``
+    — the flange's rotation vector against the reference's (top), the orientation error with
+    the claim's bound (middle) and the eigenvalues of the K_R applied (bottom)."""
+    t = data["t"]
+    fig, (top, mid, bottom) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    r, r_d = np.degrees(data["rotation_vector"]), np.degrees(data["rotation_vector_d"])
+    for i, colour in enumerate(AXIS_COLOURS):
+        top.plot(t, r_d[:, i], ":", color=colour, lw=1.8, label=f"reference r_{'xyz'[i]}")
+        top.plot(t, r[:, i], color=colour, lw=1, label=f"flange r_{'xyz'[i]}")
+    top.set(
+        ylabel="rotation vector [deg]",
+        title="Flange orientation about the reference's first, base-frame axes",
+    )
+    top.legend(fontsize=7, ncol=3)
+    mid.plot(t, np.degrees(data["orientation_error"]), color="C3", lw=1.2, label="error")
+    mid.axhline(np.degrees(data["orientation_bound"]), color="k", ls="--", lw=1, label="bound")
+    mid.set(ylabel="orientation error [deg]", title="Angle between flange and reference")
+    mid.legend(fontsize=8)
+    s = data["rotational_stiffness_eigenvalues"]
+    for i in range(s.shape[1]):
+        bottom.plot(t, s[:, i], lw=1.2, label=f"eigenvalue {i + 1}")
+    bottom.set(
+        xlabel="t [s]", ylabel="eigenvalues of K_R [N m/rad]", title="Rotational stiffness applied"
+    )
+    bottom.legend(fontsize=8)
+    for ax in (top, mid, bottom):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    caption = (
+        "The flange's orientation as the rotation vector from the reference's first "
+        "orientation (base-frame axes) against the reference's (dotted, top), "
+        "the angle between them with the claim's bound (dashed, middle), and the eigenvalues "
+        "of the rotational stiffness K_R the law applied along the run (bottom)."
+    )
+    return {"orientation": captioned(fig, caption)}

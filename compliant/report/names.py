@@ -9,6 +9,7 @@ from collections.abc import Sequence
 UNIT_SUFFIXES = {
     "_N_per_m": "N/m",
     "_N_s_per_m": "N·s/m",
+    "_Nm_per_rad": "N·m/rad",
     "_Nm": "N·m",
     "_Nps": "N/s",
     "_Ns": "N·s",
@@ -27,6 +28,7 @@ UNIT_SUFFIXES = {
     "_s": "s",
     "_rad": "rad",
     "_deg": "°",
+    "_kg_m2": "kg·m²",
     "_kg": "kg",
     "_Hz": "Hz",
     "_J_per_kg": "J/kg",

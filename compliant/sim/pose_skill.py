@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from compliant.gains.stiffness import RotationalStiffnessMap, StiffnessMap, pose_stiffness
-from compliant.manifolds import UnitQuaternion, quat_log_continuous, quat_to_matrix
+from compliant.manifolds import UnitQuaternion, quat_to_matrix
 from compliant.models import GMM, QuaternionDMP
 from compliant.results import Claim, ExperimentResult, failure_sentence, void_claims
 from compliant.sim.pose_tracking import ROTATIONAL_INERTIA, pose_reference, track_pose
@@ -77,6 +77,7 @@ DMP_ROTATIONAL_STIFFNESS = RotationalStiffnessMap().s_max
 WRISTS = {"wam": (0.1, 3.9e-4)}
 #: Tank bounds [J] and start (those of the SEDS skill's tank).
 TANK_ENERGY = (0.01, 1.0, 0.01)
+S3 = UnitQuaternion()
 
 
 def is_pose_skill(model) -> bool:
@@ -271,7 +272,7 @@ def scores(run, failure: list[str]) -> tuple[dict[str, Any], list[Claim]]:
         "final_orientation_error_deg": math.degrees(float(angle[-1])),
         "reference_turn_deg": math.degrees(float(angle_between(run.quat_d[0], run.quat_d[-1]))),
         "stiffness_eigenvalue_range_N_per_m": [float(k.min()), float(k.max())],
-        "rotational_stiffness_eigenvalue_range_N_m_per_rad": [float(kr.min()), float(kr.max())],
+        "rotational_stiffness_eigenvalue_range_Nm_per_rad": [float(kr.min()), float(kr.max())],
         "energy_excess_J": float(run.energy_excess),
         "duration_s": float(run.t[-1]),
         "diverged": bool(failure),
@@ -302,7 +303,7 @@ def scores(run, failure: list[str]) -> tuple[dict[str, Any], list[Claim]]:
 
 def angle_between(p: np.ndarray, q: np.ndarray) -> float:
     """The angle [rad] of the rotation between unit quaternions p and q."""
-    return float(np.linalg.norm(UnitQuaternion().log(p, q)))
+    return float(np.linalg.norm(S3.log(p, q)))
 
 
 def _tank_metrics(tank) -> dict:
@@ -311,7 +312,7 @@ def _tank_metrics(tank) -> dict:
         "energy_max_J": tank.energy_max,
         "energy_initial_J": tank.energy_initial,
         "stiffness_floor_N_per_m": float(tank.stiffness_floor[0, 0]),
-        "rotational_stiffness_floor_N_m_per_rad": float(tank.rotational_stiffness_floor[0, 0]),
+        "rotational_stiffness_floor_Nm_per_rad": float(tank.rotational_stiffness_floor[0, 0]),
         "run": tank.record(),
     }
 
@@ -324,8 +325,9 @@ def _data(run) -> dict:
         "position_error": run.position_error,
         "rotational_stiffness_eigenvalues": np.linalg.eigvalsh(run.rotational_stiffness),
         "stiffness_eigenvalues": np.linalg.eigvalsh(run.stiffness),
-        "rotation_vector": quat_log_continuous(run.quat),
-        "rotation_vector_d": quat_log_continuous(run.quat_d),
+        # About the reference's first orientation: the turn, away from the log map's cut at π.
+        "rotation_vector": S3.log(run.quat_d[0], run.quat),
+        "rotation_vector_d": S3.log(run.quat_d[0], run.quat_d),
         "tank_energy": run.tank_energy,
         "orientation_bound": ORIENTATION_BOUND,
     }
@@ -357,7 +359,7 @@ def _summary(skill: dict, metrics: dict) -> str:
         m = metrics["tank"]
         tank = (
             " Every change of K and K_R is paid from an energy tank (floors "
-            f"{m['stiffness_floor_N_per_m']:g} N/m, {m['rotational_stiffness_floor_N_m_per_rad']:g}"
+            f"{m['stiffness_floor_N_per_m']:g} N/m, {m['rotational_stiffness_floor_Nm_per_rad']:g}"
             f" N m/rad, {m['energy_min_J']:g} J to {m['energy_max_J']:g} J); it refused "
             f"{m['run']['refused_ticks']} ticks."
         )
