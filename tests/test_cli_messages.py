@@ -256,7 +256,7 @@ CASES = [
     ("simulate {tp.npz} --out {out} --robot wam", "--robot"),
     ("simulate {seds.npz} --out {out} --tank yes", "--tank"),
     ("simulate {tp.npz} --out {out} --tank yes", "--tank"),
-    ("simulate {gmm.npz} --out {out}", "MODEL"),
+    ("simulate {gmm.npz} --out {out}", "MODEL", "holds a GMM without orientation"),
     ("simulate missing.npz --out {out}", "MODEL"),
     ("simulate {seds.npz} --out /proc/o", "--out"),
     ("simulate {seds.npz} --out {demos.csv}", "--out"),

@@ -1,0 +1,183 @@
+"""``compliant simulate`` on full-pose skills (issue 22 §4): a GMM on t → [x, q] and a
+QuaternionDMP played on the arm with their orientation tracked, the controls that drop it, the
+tank's record, the WAM and a user's MJCF, and the input it refuses."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from compliant.cli import main
+from compliant.data import Demonstration, DemoSet, write_csv
+from compliant.manifolds import quat_exp, quat_multiply
+from compliant.sim import pose_skill
+from compliant.sim.arm import REPORT_START, TOOL_DOWN
+from compliant.sim.pose_skill import ORIENTATION_BOUND, gmm_reference, run_pose_skill
+from compliant.skills import load_model
+
+BOUND_DEG = math.degrees(ORIENTATION_BOUND)
+#: The carry's turn about the base z [deg] and its spread between demonstrations at the goal.
+TURN, SPREAD = 40.0, 8.0
+
+
+def turning_carry(n_demos: int = 4, seed: int = 0, n: int = 60, duration: float = 3.0) -> DemoSet:
+    """The LWR4+'s flange carried 19 cm from its home position, tool down, turning by TURN ±
+    SPREAD degrees about the base z (the yaw varies at the goal, the tilt is agreed on), 0.2°
+    of orientation noise and signs flipped at random, as recorded streams are."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, duration, n)
+    s = np.clip(t / (0.85 * duration), 0.0, 1.0)
+    s = 3 * s**2 - 2 * s**3
+    down = Rotation.from_matrix(TOOL_DOWN)
+    demos = []
+    for yaw in np.radians(TURN + np.linspace(-SPREAD, SPREAD, n_demos)):
+        end = REPORT_START + np.array([0.1, 0.15, 0.05]) + 0.005 * rng.normal(size=3)
+        x = REPORT_START + np.outer(s, end - REPORT_START) + 0.001 * rng.normal(size=(n, 3))
+        q = (Rotation.from_rotvec(np.outer(s * yaw, [0.0, 0.0, 1.0])) * down).as_quat(
+            scalar_first=True
+        )
+        q = quat_multiply(quat_exp(0.003 * rng.normal(size=(n, 3))), q)
+        q *= np.where(rng.random(n) < 0.3, -1.0, 1.0)[:, None]
+        demos.append(Demonstration(t, x, quat=q))
+    return DemoSet(demos)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pose_sim")
+    demos = turning_carry()
+    write_csv(demos, d / "carry.csv")
+    far = [Demonstration(one.t, one.x + [3.0, 0.0, 0.0], quat=one.quat) for one in demos]
+    write_csv(DemoSet(far), d / "far.csv")
+    data = str(d / "carry.csv")
+    fits = {
+        "gmm": ["fit", "gmm", data, "-k", "4", "--fields", "t,x,quat"],
+        "no_time": ["fit", "gmm", data, "-k", "3", "--fields", "x,quat"],
+        "plain": ["fit", "gmm", data, "-k", "3", "--fields", "t,x"],
+        "qdmp": ["fit", "dmp", data, "--fields", "quat"],
+        "far": ["fit", "gmm", str(d / "far.csv"), "-k", "2", "--fields", "t,x,quat"],
+    }
+    for name, argv in fits.items():
+        assert main([*argv, "-o", str(d / f"{name}.npz")]) == 0, name
+    return d
+
+
+def simulate(models, tmp_path, name, *options):
+    out = tmp_path / "out"
+    code = main(["simulate", str(models / f"{name}.npz"), "--quick", "--out", str(out), *options])
+    folder = out / "simulate"
+    metrics = json.loads((folder / "metrics.json").read_text()) if folder.exists() else None
+    return code, metrics, folder
+
+
+def test_full_pose_gmm_follows_its_learned_turn_and_the_controls_that_drop_it_do_not(
+    models, tmp_path
+):
+    code, m, folder = simulate(models, tmp_path, "gmm")
+    assert code == 0 and not m["diverged"], m["failure"]
+    assert m["reference_turn_deg"] > TURN - SPREAD  # the GMR turns by the demonstrations' mean
+    assert m["orientation_error_max_deg"] < BOUND_DEG
+    assert m["final_position_error_m"] < 0.005
+    assert (folder / "orientation.png").stat().st_size > 0
+    assert "full-pose GMM skill" in (folder / "report.md").read_text()
+    gmm = load_model(models / "gmm.npz")
+    # The same model, with its orientation dropped (the first one held, the law before
+    # issue 22 §4) or without rotational stiffness: each misses the turn by far more.
+    for control in ({"track_orientation": False}, {"rotational_stiffness": 0.0}):
+        run = run_pose_skill(gmm, quick=True, **control)
+        assert not run.metrics["diverged"], control
+        assert run.metrics["orientation_error_max_deg"] > 4 * BOUND_DEG, control
+        assert not run.claims[0].holds and not run.all_claims_hold
+
+
+def test_rotational_stiffness_is_compliant_about_the_axis_the_demonstrations_varied_on(models):
+    ref, _ = gmm_reference(load_model(models / "gmm.npz"), 0.001)
+    start, end = ref.K_R[0], ref.K_R[-1]
+    # The goal's yaw varies by ±8°: K_R softens about the base z there, not about x or y.
+    assert end[2, 2] < 0.6 * start[2, 2]
+    np.testing.assert_allclose([end[0, 0], end[1, 1]], start[0, 0], rtol=0.05)
+    w, V = np.linalg.eigh(end)
+    assert abs(V[2, 0]) > 0.99  # the softest axis is z
+
+
+def test_quaternion_dmp_tracks_its_rollout_with_the_flange_held_on_each_arm(models, tmp_path):
+    code, m, _ = simulate(models, tmp_path, "qdmp")
+    assert code == 0, m["failure"]
+    assert m["reference_turn_deg"] > 25.0  # the first demonstration's turn
+    assert m["orientation_error_max_deg"] < BOUND_DEG
+    assert m["position_error_max_m"] < 0.005  # the position held at the home flange
+    assert m["settings"]["position_held_m"] == pytest.approx(REPORT_START, abs=1e-6)
+    dmp = load_model(models / "qdmp.npz")
+    _, Q, _, _ = dmp.rollout(dt=0.001)
+    turn = Rotation.from_quat(Q[-1], scalar_first=True) * Rotation.from_quat(
+        Q[0], scalar_first=True
+    ).inv()
+    assert m["reference_turn_deg"] == pytest.approx(math.degrees(turn.magnitude()), abs=1e-6)
+    wam = run_pose_skill(dmp, quick=True, robot="wam")
+    assert wam.all_claims_hold, wam.metrics["failure"]
+    assert wam.metrics["rotational_stiffness_eigenvalue_range_Nm_per_rad"][1] == pytest.approx(2.0)
+
+
+def test_a_users_mjcf_arm_runs_the_quaternion_dmp(models, tmp_path):
+    from compliant.sim import arm as arm_module
+
+    xml = tmp_path / "my_arm.xml"
+    source = arm_module.__file__.replace("arm.py", "assets/lwr4.xml")
+    xml.write_text(open(source, encoding="utf-8").read(), encoding="utf-8")
+    code, m, _ = simulate(models, tmp_path, "qdmp", "--robot", str(xml))
+    assert code == 0, m["failure"]
+    assert m["settings"]["robot"] == str(xml)
+
+
+def test_the_light_wrist_of_the_wam_fails_the_run_at_the_lwr4s_rotational_gains(
+    models, tmp_path, monkeypatch
+):
+    # Without the WAM's wrist factor its 1.36 N m wrist saturates: the run fails and exits 1.
+    monkeypatch.setattr(pose_skill, "WRISTS", {})
+    code, m, folder = simulate(models, tmp_path, "qdmp", "--robot", "wam")
+    assert code == 1
+    assert m["diverged"] and any("saturated" in r for r in m["failure"])
+    assert "THE RUN FAILED" in (folder / "report.md").read_text()
+
+
+def test_tank_on_pays_both_stiffnesses_and_writes_its_record(models, tmp_path):
+    code, m, _ = simulate(models, tmp_path, "gmm", "--tank", "on")
+    assert code == 0, m["failure"]
+    tank = m["tank"]
+    assert tank["stiffness_floor_N_per_m"] == 50.0
+    assert tank["rotational_stiffness_floor_Nm_per_rad"] == 3.0
+    record = tank["run"]
+    assert record["refused_ticks"] > 0 and record["energy_filled_J"] > 0.0
+    # What it refused fell back to the floor: K_R went below the map's lowest eigenvalue.
+    assert m["rotational_stiffness_eigenvalue_range_Nm_per_rad"][0] == pytest.approx(3.0)
+    assert m["energy_excess_J"] <= 1e-9
+    _, plain, _ = simulate(models, tmp_path / "off", "gmm")
+    assert "tank" not in plain
+
+
+@pytest.mark.parametrize(
+    "name, options, message",
+    [
+        ("plain", (), "MODEL: simulate runs .* holds a GMM without orientation"),
+        ("no_time", (), "MODEL: a full-pose GMM runs on the arm as t → \\[x, quat\\]"),
+        ("far", (), "MODEL: the pose at t = 0.00 s .* not reachable by the KUKA LWR4\\+"),
+        ("gmm", ("--start", "0,0,0"), "--start: not an option of a full-pose"),
+        ("qdmp", ("--impulse", "1,0,0@0.1"), "--impulse: not an option of a full-pose"),
+        ("qdmp", ("--partner", "pace=1.4"), "--partner: not an option of a full-pose"),
+        ("qdmp", ("--goal-pose", "0,0,0"), "--goal-pose: not an option of a full-pose"),
+        ("qdmp", ("--robot", "ur5"), "--robot: expected one of"),
+    ],
+)
+def test_simulate_names_what_is_wrong_with_a_full_pose_run(
+    models, tmp_path, capsys, name, options, message
+):
+    code, _, folder = simulate(models, tmp_path, name, *options)
+    assert code == 2 and not folder.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert re.search(message, err[0]), err[0]
