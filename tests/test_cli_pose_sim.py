@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,7 +102,7 @@ def test_rotational_stiffness_is_compliant_about_the_axis_the_demonstrations_var
     # The goal's yaw varies by ±8°: K_R softens about the base z there, not about x or y.
     assert end[2, 2] < 0.6 * start[2, 2]
     np.testing.assert_allclose([end[0, 0], end[1, 1]], start[0, 0], rtol=0.05)
-    w, V = np.linalg.eigh(end)
+    _, V = np.linalg.eigh(end)
     assert abs(V[2, 0]) > 0.99  # the softest axis is z
 
 
@@ -114,9 +115,10 @@ def test_quaternion_dmp_tracks_its_rollout_with_the_flange_held_on_each_arm(mode
     assert m["settings"]["position_held_m"] == pytest.approx(REPORT_START, abs=1e-6)
     dmp = load_model(models / "qdmp.npz")
     _, Q, _, _ = dmp.rollout(dt=0.001)
-    turn = Rotation.from_quat(Q[-1], scalar_first=True) * Rotation.from_quat(
-        Q[0], scalar_first=True
-    ).inv()
+    turn = (
+        Rotation.from_quat(Q[-1], scalar_first=True)
+        * Rotation.from_quat(Q[0], scalar_first=True).inv()
+    )
     assert m["reference_turn_deg"] == pytest.approx(math.degrees(turn.magnitude()), abs=1e-6)
     wam = run_pose_skill(dmp, quick=True, robot="wam")
     assert wam.all_claims_hold, wam.metrics["failure"]
@@ -127,8 +129,9 @@ def test_a_users_mjcf_arm_runs_the_quaternion_dmp(models, tmp_path):
     from compliant.sim import arm as arm_module
 
     xml = tmp_path / "my_arm.xml"
-    source = arm_module.__file__.replace("arm.py", "assets/lwr4.xml")
-    xml.write_text(open(source, encoding="utf-8").read(), encoding="utf-8")
+    # The LWR4+'s MJCF copied under another name: loaded as a user's file (--robot ARM.xml).
+    source = Path(arm_module.__file__).parent / "assets" / "lwr4.xml"
+    xml.write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
     code, m, _ = simulate(models, tmp_path, "qdmp", "--robot", str(xml))
     assert code == 0, m["failure"]
     assert m["settings"]["robot"] == str(xml)
