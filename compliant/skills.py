@@ -662,7 +662,9 @@ def run_seds_on_arm(
     return run_seds_skill(seds, smap, start, impulse, duration, quick, robot, tank)
 
 
-def run_pose_on_arm(model, quick: bool = False, robot="lwr4", tank: bool = False):
+def run_pose_on_arm(
+    model, quick: bool = False, robot="lwr4", tank: bool = False, start=None, goal=None
+):
     """Run a learned full-pose skill on a simulated arm: position and orientation tracked by
     the Cartesian impedance (issue 22 §4; :mod:`compliant.sim.pose_skill`).
 
@@ -674,7 +676,8 @@ def run_pose_on_arm(model, quick: bool = False, robot="lwr4", tank: bool = False
         stiffness K(t) comes from its position block (the SEDS skill's map, σ rescaled along
         the path) and K_R(t) from its orientation block (``RotationalStiffnessMap()``). A
         QuaternionDMP: its rollout is the orientation, the flange's position is held at the
-        arm's home, K and K_R are constants (the file stores no schedule).
+        arm's home, K and K_R are constants (the file stores no schedule). A TP-GMM on
+        [t, x, quat]: its product (Eq. 1 on the manifold) in the frames below, then as a GMM.
     quick : bool
         Hold the last pose 0.3 s instead of 1 s.
     robot : {"lwr4", "wam"} or path
@@ -682,6 +685,10 @@ def run_pose_on_arm(model, quick: bool = False, robot="lwr4", tank: bool = False
     tank : bool
         Pay every change of K and K_R from an energy tank (floors 50 N/m and 3 N·m/rad);
         its record is ``metrics["tank"]["run"]``.
+    start, goal : array_like, shape (3,), optional
+        A TP-GMM's frames 0 and 1 as x, y, yaw [m, m, rad] in the arm's base frame (turned
+        about z, at the height of the first demonstration's frame); default the first
+        demonstration's frames recorded in the file.
 
     Returns
     -------
@@ -695,9 +702,10 @@ def run_pose_on_arm(model, quick: bool = False, robot="lwr4", tank: bool = False
     ------
     ValueError
         Naming ``MODEL`` for a model that is not a full-pose skill (or whose poses the arm
-        cannot reach), ``robot`` for an unknown arm, ``tank`` for a non-bool.
+        cannot reach), ``robot`` for an unknown arm, ``tank`` for a non-bool, ``start_pose``
+        or ``goal_pose`` for a bad pose or one given to a skill without frames.
     """
-    return run_pose_skill(model, quick, robot, tank)
+    return run_pose_skill(model, quick, robot, tank, start, goal)
 
 
 def run_tpgmm_on_arm(

@@ -14,7 +14,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from compliant.cli import main
-from compliant.data import Demonstration, DemoSet, write_csv
+from compliant.data import Demonstration, DemoSet, Frame, write_csv
 from compliant.manifolds import quat_exp, quat_multiply
 from compliant.sim import pose_skill
 from compliant.sim.arm import REPORT_START, TOOL_DOWN
@@ -48,6 +48,29 @@ def turning_carry(n_demos: int = 4, seed: int = 0, n: int = 60, duration: float 
     return DemoSet(demos)
 
 
+def framed_carry(n_demos: int = 4, seed: int = 0, n: int = 60, duration: float = 3.0) -> DemoSet:
+    """The flange carried from its home position (frame 0, unrotated) to an object yawed by
+    −20° … 20° (frame 1), turning with it, tool down, and placed 5 cm above it."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, duration, n)
+    s = np.clip(t / (0.85 * duration), 0.0, 1.0)
+    s = 3 * s**2 - 2 * s**3
+    down = Rotation.from_matrix(TOOL_DOWN)
+    demos = []
+    for yaw in np.radians(np.linspace(-20.0, 20.0, n_demos)):
+        Rz = Rotation.from_euler("z", yaw)
+        goal = REPORT_START + [0.1, 0.15, 0.0] + 0.01 * rng.normal(size=3) * [1.0, 1.0, 0.0]
+        end = goal + [0.0, 0.0, 0.05]
+        x = REPORT_START + np.outer(s, end - REPORT_START) + 0.001 * rng.normal(size=(n, 3))
+        turn = Rotation.from_rotvec(np.outer(s * yaw, [0.0, 0.0, 1.0]))
+        q = quat_multiply(
+            quat_exp(0.003 * rng.normal(size=(n, 3))), (turn * down).as_quat(scalar_first=True)
+        )
+        frames = [Frame(np.eye(3), REPORT_START.copy()), Frame(Rz.as_matrix(), goal)]
+        demos.append(Demonstration(t, x, quat=q, frames=frames))
+    return DemoSet(demos)
+
+
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     d = tmp_path_factory.mktemp("pose_sim")
@@ -62,7 +85,9 @@ def models(tmp_path_factory):
         "plain": ["fit", "gmm", data, "-k", "3", "--fields", "t,x"],
         "qdmp": ["fit", "dmp", data, "--fields", "quat"],
         "far": ["fit", "gmm", str(d / "far.csv"), "-k", "2", "--fields", "t,x,quat"],
+        "tp": ["fit", "tpgmm", str(d / "framed.npz"), "-k", "4", "--fields", "t,x,quat"],
     }
+    framed_carry().save(d / "framed.npz")
     for name, argv in fits.items():
         assert main([*argv, "-o", str(d / f"{name}.npz")]) == 0, name
     return d
@@ -163,6 +188,27 @@ def test_tank_on_pays_both_stiffnesses_and_writes_its_record(models, tmp_path):
     assert "tank" not in plain
 
 
+@pytest.mark.parametrize("yaw_deg", [None, 0.0, 35.0])
+def test_full_pose_tpgmm_turns_the_flange_to_the_goal_frame_also_beyond_the_demonstrations(
+    models, tmp_path, yaw_deg
+):
+    goal = REPORT_START + [0.1, 0.15, 0.0]
+    options = (
+        () if yaw_deg is None else ("--goal-pose", f"{goal[0]},{goal[1]},{math.radians(yaw_deg)}")
+    )
+    code, m, _ = simulate(models, tmp_path, "tp", *options)
+    assert code == 0, m["failure"]
+    assert m["settings"]["skill"] == "TPGMM" and len(m["settings"]["frames"]) == 2
+    # Without a goal pose the first demonstration's frames (its object yawed by −20°).
+    yaw = -20.0 if yaw_deg is None else yaw_deg
+    expected = Rotation.from_euler("z", yaw, degrees=True) * Rotation.from_matrix(TOOL_DOWN)
+    final = Rotation.from_quat(m["final_orientation_wxyz"], scalar_first=True)
+    # The demonstrations place the tool turned with the object (0.2° noise a sample); at 35°,
+    # 15° beyond them, the product on the manifold still turns it there within 2°.
+    assert math.degrees((final * expected.inv()).magnitude()) < 2.0
+    assert m["orientation_error_max_deg"] < BOUND_DEG
+
+
 @pytest.mark.parametrize(
     "name, options, message",
     [
@@ -174,6 +220,8 @@ def test_tank_on_pays_both_stiffnesses_and_writes_its_record(models, tmp_path):
         ("qdmp", ("--partner", "pace=1.4"), "--partner: not an option of a full-pose"),
         ("qdmp", ("--goal-pose", "0,0,0"), "--goal-pose: not an option of a full-pose"),
         ("qdmp", ("--robot", "ur5"), "--robot: expected one of"),
+        ("tp", ("--goal-pose", "1,2"), "--goal-pose: expected 3 comma-separated numbers"),
+        ("tp", ("--start-pose", "0,0,0"), "MODEL: the pose at t = .* s .* not reachable"),
     ],
 )
 def test_simulate_names_what_is_wrong_with_a_full_pose_run(

@@ -183,19 +183,28 @@ def _simulation(args: argparse.Namespace, model):
 
 
 def _pose_job(args: argparse.Namespace, model):
-    """``skills.run_pose_on_arm`` with simulate's options, checked: only --robot, --tank and
-    --quick are a full-pose skill's."""
+    """``skills.run_pose_on_arm`` with simulate's options, checked: --robot, --tank, --quick
+    and, for a TP-GMM, --start-pose and --goal-pose."""
     from compliant import skills
+    from compliant.models import TPGMM
     from compliant.sim.user_arm import TASK_DOF, load_arm
 
     others = ("impulse", "impulse_duration", "start", "duration", "stiffness", "partner")
-    for option in (*others, "start_pose", "goal_pose"):
+    poses = () if isinstance(model, TPGMM) else tuple(POSE_OPTIONS)
+    for option in (*others, *poses):
         if getattr(args, option) is not None:
             flag = _SIMULATE_OPTIONS.get(option, f"--{option.replace('_', '-')}")
             raise ValueError(f"{flag}: not an option of a full-pose GMM or QuaternionDMP skill")
     load_arm(args.robot, argument="--robot", task_dof=TASK_DOF)
+    start, goal = (vector(flag, getattr(args, o), 3) for o, flag in POSE_OPTIONS.items())
     return partial(
-        skills.run_pose_on_arm, model, quick=args.quick, robot=args.robot, tank=args.tank == "on"
+        skills.run_pose_on_arm,
+        model,
+        quick=args.quick,
+        robot=args.robot,
+        tank=args.tank == "on",
+        start=start,
+        goal=goal,
     )
 
 

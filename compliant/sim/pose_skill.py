@@ -41,9 +41,10 @@ from typing import Any
 
 import numpy as np
 
+from compliant.checks import as_float_array
 from compliant.gains.stiffness import RotationalStiffnessMap, StiffnessMap, pose_stiffness
 from compliant.manifolds import UnitQuaternion, quat_to_matrix
-from compliant.models import GMM, QuaternionDMP
+from compliant.models import GMM, TPGMM, QuaternionDMP
 from compliant.results import Claim, ExperimentResult, failure_sentence, void_claims
 from compliant.sim.pose_tracking import ROTATIONAL_INERTIA, pose_reference, track_pose
 from compliant.sim.seds_on_arm import (
@@ -81,30 +82,41 @@ S3 = UnitQuaternion()
 
 
 def is_pose_skill(model) -> bool:
-    """Whether ``model`` is a full-pose skill this module runs: a QuaternionDMP, or a GMM with
-    a unit-quaternion block."""
+    """Whether ``model`` is a full-pose skill this module runs: a QuaternionDMP, or a GMM or
+    TP-GMM with a unit-quaternion block."""
     if isinstance(model, QuaternionDMP):
         return True
-    return isinstance(model, GMM) and bool(model.manifold_.quaternion_blocks)
+    return isinstance(model, GMM | TPGMM) and bool(model.manifold_.quaternion_blocks)
 
 
 def run_pose_skill(
-    model, quick=False, robot="lwr4", tank=False, track_orientation=True, rotational_stiffness=None
+    model,
+    quick=False,
+    robot="lwr4",
+    tank=False,
+    start=None,
+    goal=None,
+    track_orientation=True,
+    rotational_stiffness=None,
 ) -> ExperimentResult:
     """The run of :func:`compliant.skills.run_pose_on_arm` (its parameters, result, errors);
     ``track_orientation=False`` (hold the first orientation) and ``rotational_stiffness`` (a
     constant K_R [N·m/rad] instead of the learned one, its damping 2√(K_R I_R)) are controls."""
     if not isinstance(tank, bool):
         raise ValueError(f"tank: expected True or False, got {tank!r}")
+    if not isinstance(model, TPGMM) and (start is not None or goal is not None):
+        raise ValueError("start_pose: the frames' poses are a full-pose TP-GMM's, not this skill's")
     arm, robot_name, _, _, _ = arm_for(robot)
     if isinstance(model, QuaternionDMP):
         ref, skill = dmp_reference(model, arm)
-    elif isinstance(model, GMM) and model.manifold_.quaternion_blocks:
-        ref, skill = gmm_reference(model, arm.dt)
+    elif isinstance(model, GMM | TPGMM) and model.manifold_.quaternion_blocks:
+        ref, skill = gmm_reference(
+            tpgmm_product(model, start, goal) if isinstance(model, TPGMM) else model, arm.dt
+        )
     else:
         raise ValueError(
-            "MODEL: expected a full-pose GMM (fit gmm --fields t,x,quat) or a QuaternionDMP "
-            f"(fit dmp --fields quat), got a {type(model).__name__}"
+            "MODEL: expected a full-pose GMM or TP-GMM (fit gmm|tpgmm --fields t,x,quat) or a "
+            f"QuaternionDMP (fit dmp --fields quat), got a {type(model).__name__}"
         )
     factor, inertia = wrist(robot)
     ref = replace(ref, K_R=factor * ref.K_R)
@@ -174,16 +186,85 @@ def gmm_reference(gmm: GMM, dt: float):
     gains = pose_stiffness(cov, smap, rmap, rescale_translation=True)
     ref = pose_reference(t - t0, mean[:, :3], mean[:, 3:], K=gains.K_trans, K_R=gains.K_rot)
     sigma_rot = np.sqrt(np.maximum(np.linalg.eigvalsh(cov[:, 3:, 3:]), 0.0))
+    info = getattr(gmm, "info", None) or {}
     skill = {
-        "skill": "GMM",
+        "skill": info.get("from", "GMM"),
         "n_components": len(gmm.priors_),
         "time_span_s": [t0, t1],
         "stiffness_map": repr(smap),
         "rotational_stiffness_map": repr(rmap),
         "orientation_sigma_range_deg": np.degrees([sigma_rot.min(), sigma_rot.max()]).tolist(),
-        "source": str((getattr(gmm, "info", None) or {}).get("source", "")),
+        "source": str(info.get("source", "")),
     }
+    if "frames" in info:
+        skill["frames"] = info["frames"]
     return ref, skill
+
+
+def frame_poses(tp: TPGMM, start, goal) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (rotation (3, 3), position (3,)) of each of a full-pose TP-GMM's frames: the first
+    demonstration's (its ``first_demo_frames`` info) where not given; a given ``start`` (frame
+    0) or ``goal`` (frame 1) pose x, y, yaw [m, m, rad] is R_z(yaw) at [x, y, z], z the
+    recorded frame's height (0 without one). Errors name ``start_pose``/``goal_pose`` or
+    ``MODEL``."""
+    info = getattr(tp, "info", None) or {}
+    recorded = info.get("first_demo_frames") or []
+    if not isinstance(recorded, list):
+        raise ValueError("MODEL: the file's info entry 'first_demo_frames' is malformed")
+    if (start is not None or goal is not None) and tp.n_frames_ != 2:
+        raise ValueError(
+            f"start_pose: start and goal poses are the frames of a 2-frame TP-GMM; this one has "
+            f"{tp.n_frames_}"
+        )
+    given = {0: ("start_pose", start), 1: ("goal_pose", goal)}
+    poses = []
+    for j in range(tp.n_frames_):
+        name, value = given.get(j, (None, None))
+        frame = recorded[j] if j < len(recorded) and isinstance(recorded[j], dict) else None
+        try:
+            R = None if frame is None else np.asarray(frame["rotation"], dtype=float)
+            p = None if frame is None else np.asarray(frame["position"], dtype=float)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(
+                "MODEL: the file's info entry 'first_demo_frames' is malformed"
+            ) from exc
+        if value is not None:
+            x, y, yaw = as_float_array(name, value, shape=(3,))
+            c, s_ = math.cos(yaw), math.sin(yaw)
+            R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            p = np.array([x, y, 0.0 if frame is None else float(p[2])])
+        if R is None:
+            raise ValueError(
+                f"{name or 'MODEL'}: the model file records no frames of a demonstration; give "
+                "the start and goal poses (x, y, yaw)"
+            )
+        poses.append((R, p))
+    return poses
+
+
+def tpgmm_product(tp: TPGMM, start=None, goal=None) -> GMM:
+    """A full-pose TP-GMM in the frames of :func:`frame_poses` (Eq. 1 on the manifold), with
+    the TP-GMM's layout and the frames in its ``info``."""
+    from compliant.data import Frame
+
+    fields = (getattr(tp, "info", None) or {}).get("fields")
+    if not isinstance(fields, list) or not {"t", "x", "quat"} <= set(fields):
+        raise ValueError(
+            f"MODEL: a full-pose TP-GMM runs on the arm as t → [x, quat]; its layout {fields} "
+            "has no t, x and quat (fit tpgmm --fields t,x,quat)"
+        )
+    poses = frame_poses(tp, start, goal)
+    try:
+        expanded = [Frame(R, p).expand(fields) for R, p in poses]
+        gmm = tp.product(np.stack([f.A for f in expanded]), np.stack([f.b for f in expanded]))
+    except ValueError as exc:
+        raise ValueError(f"MODEL: its frames do not fit the model ({exc})") from exc
+    gmm.info = {
+        **tp.info,
+        "frames": [{"rotation": R.tolist(), "position": p.tolist()} for R, p in poses],
+        "from": "TPGMM",
+    }
+    return gmm
 
 
 def dmp_reference(dmp: QuaternionDMP, arm):
@@ -270,6 +351,7 @@ def scores(run, failure: list[str]) -> tuple[dict[str, Any], list[Claim]]:
         "orientation_error_rms_deg": math.degrees(float(np.sqrt(np.mean(angle**2)))),
         "final_position_error_m": float(run.position_error[-1]),
         "final_orientation_error_deg": math.degrees(float(angle[-1])),
+        "final_orientation_wxyz": run.quat[-1].tolist(),
         "reference_turn_deg": math.degrees(float(angle_between(run.quat_d[0], run.quat_d[-1]))),
         "stiffness_eigenvalue_range_N_per_m": [float(k.min()), float(k.max())],
         "rotational_stiffness_eigenvalue_range_Nm_per_rad": [float(kr.min()), float(kr.max())],
@@ -334,9 +416,14 @@ def _data(run) -> dict:
 
 
 def _summary(skill: dict, metrics: dict) -> str:
-    if skill["skill"] == "GMM":
+    if skill["skill"] in ("GMM", "TPGMM"):
+        frames = ""
+        if skill["skill"] == "TPGMM":
+            at = "; ".join(str(np.round(f["position"], 3).tolist()) for f in skill["frames"])
+            frames = f" in its frames at {at} m (Eq. 1 on the manifold)"
         what = (
-            f"A full-pose GMM skill (K = {skill['n_components']}, t → [x, q]): GMR on time gives "
+            f"A full-pose {'TP-GMM' if frames else 'GMM'} skill (K = {skill['n_components']}, "
+            f"t → [x, q]){frames}: GMR on time gives "
             "the position and orientation reference; K(t) from the position covariance through "
             f"{skill['stiffness_map']} (σ rescaled along the path), K_R(t) from the orientation "
             f"covariance through {skill['rotational_stiffness_map']}"
