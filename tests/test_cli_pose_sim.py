@@ -16,6 +16,8 @@ from scipy.spatial.transform import Rotation
 from compliant.cli import main
 from compliant.data import Demonstration, DemoSet, Frame, write_csv
 from compliant.manifolds import quat_exp, quat_multiply
+from compliant.plots import figure_problems
+from compliant.plots.orientation import pose_run_figures
 from compliant.sim import pose_skill
 from compliant.sim.arm import REPORT_START, TOOL_DOWN
 from compliant.sim.pose_skill import ORIENTATION_BOUND, gmm_reference, run_pose_skill
@@ -86,6 +88,7 @@ def models(tmp_path_factory):
         "qdmp": ["fit", "dmp", data, "--fields", "quat"],
         "far": ["fit", "gmm", str(d / "far.csv"), "-k", "2", "--fields", "t,x,quat"],
         "tp": ["fit", "tpgmm", str(d / "framed.npz"), "-k", "4", "--fields", "t,x,quat"],
+        "hsmm": ["fit", "tphsmm", str(d / "framed.npz"), "-k", "3", "--fields", "x,quat"],
     }
     framed_carry().save(d / "framed.npz")
     for name, argv in fits.items():
@@ -116,6 +119,7 @@ def test_full_pose_gmm_follows_its_learned_turn_and_the_controls_that_drop_it_do
     # issue 22 §4) or without rotational stiffness: each misses the turn by far more.
     for control in ({"track_orientation": False}, {"rotational_stiffness": 0.0}):
         run = run_pose_skill(gmm, quick=True, **control)
+        assert figure_problems(pose_run_figures(run.data)["orientation"]) == []
         assert not run.metrics["diverged"], control
         assert run.metrics["orientation_error_max_deg"] > 4 * BOUND_DEG, control
         assert not run.claims[0].holds and not run.all_claims_hold
@@ -220,6 +224,7 @@ def test_full_pose_tpgmm_turns_the_flange_to_the_goal_frame_also_beyond_the_demo
         ("qdmp", ("--partner", "pace=1.4"), "--partner: not an option of a full-pose"),
         ("qdmp", ("--goal-pose", "0,0,0"), "--goal-pose: not an option of a full-pose"),
         ("qdmp", ("--robot", "ur5"), "--robot: expected one of"),
+        ("hsmm", (), "MODEL: .* holds a TPHSMM, whose activation does not follow"),
         ("tp", ("--goal-pose", "1,2"), "--goal-pose: expected 3 comma-separated numbers"),
         ("tp", ("--start-pose", "0,0,0"), "MODEL: the pose at t = .* s .* not reachable"),
     ],

@@ -1,6 +1,7 @@
 """``compliant simulate``: a learned skill run on the simulated arm — a SEDS skill with its
-stiffness map (pushed, from a start, on the user's own arm), or a TP-GMM transport with a
-partner — into one output folder."""
+stiffness map (pushed, from a start, on the user's own arm), a TP-GMM transport with a
+partner, or a full-pose skill (a GMM or TP-GMM on t → [x, quat], a QuaternionDMP) with its
+orientation tracked — into one output folder."""
 
 from __future__ import annotations
 
@@ -157,7 +158,7 @@ def _simulate_figures(result) -> dict:
 
 def _simulation(args: argparse.Namespace, model):
     """The simulation ``simulate`` runs, as a function of no argument, after checking every
-    option against the model's kind (SEDS or LPV-DS, or TP-GMM)."""
+    option against the model's kind (SEDS or LPV-DS, TP-GMM, or a full-pose skill)."""
     from compliant.models import STABLE_DS, TPGMM, TPHSMM
     from compliant.skills import is_pose_skill
 
