@@ -104,8 +104,9 @@ def run_pose_skill(
     constant K_R [N·m/rad] instead of the learned one, its damping 2√(K_R I_R)) are controls."""
     if not isinstance(tank, bool):
         raise ValueError(f"tank: expected True or False, got {tank!r}")
-    if not isinstance(model, TPGMM) and (start is not None or goal is not None):
-        raise ValueError("start_pose: the frames' poses are a full-pose TP-GMM's, not this skill's")
+    for name, value in (("start_pose", start), ("goal_pose", goal)):
+        if value is not None and not isinstance(model, TPGMM):
+            raise ValueError(f"{name}: a pose of a full-pose TP-GMM's frame, not of this skill")
     arm, robot_name, _, _, _ = arm_for(robot)
     if isinstance(model, QuaternionDMP):
         ref, skill = dmp_reference(model, arm)
