@@ -563,3 +563,136 @@ def nullspace_impedance(
     if not math.isfinite(total):
         return TAU_NONFINITE
     return OK
+
+
+#: Layout of the parameters of :func:`operational_space` (one flat array): R_d (row-major
+#: 3×3), k_r, d_r, k_p, d_p, the singular damping λ², the rotation error e_R (written by the
+#: law, read after a ROTATION_PI status), then the posture (n,).
+O_RD, O_KR, O_DR, O_KP, O_DP, O_LAMBDA, O_EROT, O_POSTURE = 0, 9, 10, 11, 12, 13, 14, 17
+
+
+@njit(
+    types.int64(
+        *(_ANY1, _ANY1, _ANY1, _ANY1, types.boolean),  # q, qd, acceleration, wrench, given
+        *(_IN2, _IN2, _IN2, _IN1, _IN1),  # R, J, M, bias, J̇q̇
+        *(_OUT1, types.boolean, _OUT1),  # the law's parameters, e_R given, tau
+    ),
+    cache=True,
+)
+def operational_space(q, qd, acc, h, h_given, R, J, M, bias, jdqd, const, rot_given, tau) -> int:
+    """One tick of :class:`~compliant.control.OperationalSpace` (Khatib 1987).
+
+    ``τ = Jᵀ (Λ (a − J̇ q̇) − h) + n + Nᵀ τ_p`` with ``Λ = (J M⁻¹ Jᵀ + λ² I)⁻¹``, the posture
+    torque ``τ_p = M (k_p (q_p − q) − d_p q̇)`` and ``Nᵀ τ_p = τ_p − Jᵀ Λ J M⁻¹ τ_p``; a (3,)
+    acceleration is the linear part, the angular part ``k_r e_R − d_r ω`` holding R_d. The
+    operations in the order of the NumPy code it replaces: one solve with M for
+    ``M⁻¹ [Jᵀ τ_p]`` and one with Λ⁻¹ for both right-hand sides.
+
+    Parameters
+    ----------
+    q, qd : (n,)
+    acc : (3,) or (6,)
+        Desired acceleration of the frame [m/s², rad/s²].
+    h : (3,) or (6,)
+        The measured wrench to cancel [N, N m], read only when ``h_given``.
+    R, J, M, bias, jdqd : (3, 3), (6, n), (n, n), (n,), (6,)
+        The robot at (q, q̇): the frame's rotation and Jacobian, M(q), n(q, q̇), J̇ q̇.
+    const : (O_POSTURE + n,)
+        R_d, the gains, λ², e_R and the posture (``O_*``).
+    tau : (n,)
+        Out: the torque [N m].
+
+    Returns
+    -------
+    int
+        OK; BAD_SHAPE; ROTATION_PI (θ = π with a (3,) acceleration: give e_R);
+        TAU_NONFINITE. ``tau`` is meaningful only on OK.
+    """
+    n = M.shape[0]
+    na, nh = acc.shape[0], h.shape[0]
+    if not (
+        const.shape[0] == O_POSTURE + n
+        and q.shape[0] == n
+        and qd.shape[0] == n
+        and (na == 3 or na == 6)
+        and (not h_given or nh == 3 or nh == 6)
+    ):
+        return BAD_SHAPE
+    e_rot = const[O_EROT : O_EROT + 3]
+    R_d = const[O_RD : O_RD + 9].reshape(3, 3)
+    if na == 3 and not rot_given and not orientation_error(R_d, R, e_rot):
+        return ROTATION_PI
+    a = np.empty(6)
+    if na == 3:
+        k_r, d_r = const[O_KR], const[O_DR]
+        for r in range(3):
+            a[r] = acc[r]
+            s = 0.0
+            for m in range(n):
+                s += J[3 + r, m] * qd[m]
+            a[3 + r] = k_r * e_rot[r] - d_r * s
+    else:
+        for r in range(6):
+            a[r] = acc[r]
+    k_p, d_p = const[O_KP], const[O_DP]
+    posture = const[O_POSTURE : O_POSTURE + n]
+    tp = np.empty(n)  # τ_p = M (k_p (q_p − q) − d_p q̇)
+    g = np.empty(n)
+    for i in range(n):
+        g[i] = k_p * (posture[i] - q[i]) - d_p * qd[i]
+    for i in range(n):
+        s = 0.0
+        for m in range(n):
+            s += M[i, m] * g[m]
+        tp[i] = s
+    # Y = M⁻¹ [Jᵀ τ_p] (n, 7)
+    Y = np.empty((n, 7))
+    for i in range(n):
+        for c in range(6):
+            Y[i, c] = J[c, i]
+        Y[i, 6] = tp[i]
+    L = np.empty((n, n))
+    Mw = M.copy()
+    if _cholesky(Mw, L):
+        _chol_solve(L, Y)
+    else:  # M not positive definite to working precision: least squares
+        _lstsq(Mw, Y, 1e-12)
+    # J Y: Λ⁻¹ = J M⁻¹ Jᵀ in its first six columns, J M⁻¹ τ_p in the last.
+    A = np.empty((6, 6))
+    B = np.empty((6, 2))
+    lam = const[O_LAMBDA]
+    for r in range(6):
+        for c in range(7):
+            s = 0.0
+            for m in range(n):
+                s += J[r, m] * Y[m, c]
+            if c < 6:
+                A[r, c] = s
+            else:
+                B[r, 1] = s
+        A[r, r] += lam
+        B[r, 0] = a[r] - jdqd[r]
+    for r in range(6):  # its upper triangle, as LAPACK's dposv reads it
+        for c in range(r):
+            A[r, c] = A[c, r]
+    Lc = np.empty((6, 6))
+    if _cholesky(A, Lc):
+        _chol_solve(Lc, B)
+    else:
+        _lstsq(A, B, 1e-12)
+    F = np.empty(6)
+    for r in range(6):
+        F[r] = B[r, 0]
+    if h_given:
+        for r in range(nh):
+            F[r] -= h[r]
+    total = 0.0
+    for i in range(n):
+        s = 0.0
+        for r in range(6):
+            s += J[r, i] * (F[r] - B[r, 1])
+        tau[i] = s + tp[i] + bias[i]
+        total += tau[i] * tau[i]
+    if not math.isfinite(total):
+        return TAU_NONFINITE
+    return OK

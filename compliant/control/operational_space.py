@@ -10,8 +10,6 @@ acceleration ``u`` (plus ``f / m`` for a rendered mass m) becomes ``a``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from compliant.checks import as_float_array, check_positive
@@ -20,6 +18,7 @@ from compliant.control.robot import (
     RobotModel,
     check_robot,
     orientation_error,
+    robot_dynamics,
     solve_spd,
     state_vector,
 )
@@ -78,11 +77,46 @@ class OperationalSpace(LatchedTargets):
         self.k_p = check_positive("posture_stiffness", posture_stiffness, allow_zero=True)
         self.d_p = check_positive("posture_damping", posture_damping, allow_zero=True)
         self.singular_damping = check_positive("singular_damping", singular_damping, True)
+        # The compiled law (Numba, imported here: only a process that runs an arm pays for it)
+        # and its gains in one flat array, read once: change a gain, make a new law.
+        from compliant.control import law_kernel as kern
+
+        self._kern = kern
+        const = self._const = np.zeros(kern.O_POSTURE + self.n)
+        const[kern.O_KR], const[kern.O_DR] = self.k_r, self.d_r
+        const[kern.O_KP], const[kern.O_DP] = self.k_p, self.d_p
+        const[kern.O_LAMBDA] = self.singular_damping
+        self._e_rot = const[kern.O_EROT : kern.O_EROT + 3]
+        self._posture_set = False
+        self._orientation = None
         self._guard = CommandGuard(robot, "OperationalSpace")
         self.reset(posture, orientation)
-        self._a = np.zeros(6)
-        self._rhs = np.empty((self.n, 7))
-        self._rhs2 = np.empty((6, 2))
+        self._dynamics = robot_dynamics(robot)
+        self._no_wrench = np.zeros(6)
+
+    @property
+    def orientation(self) -> np.ndarray | None:
+        """R_d (3, 3), or None until the first linear command latches it."""
+        return self._orientation
+
+    @orientation.setter
+    def orientation(self, R) -> None:
+        self._orientation = R
+        if R is not None:
+            C = self._kern.O_RD
+            self._const[C : C + 9] = np.asarray(R, dtype=float).ravel()
+
+    @property
+    def posture(self) -> np.ndarray | None:
+        """The posture (n,) [rad], or None until the first command latches it (a view of the
+        law's parameters: writing into it changes the law)."""
+        return self._const[self._kern.O_POSTURE :] if self._posture_set else None
+
+    @posture.setter
+    def posture(self, q) -> None:
+        self._posture_set = q is not None
+        if q is not None:
+            self._const[self._kern.O_POSTURE :] = q
 
     def task_inertia(self, q) -> np.ndarray:
         """Λ(q) = (J M⁻¹ Jᵀ)⁻¹, (6, 6): the frame's apparent inertia [kg, kg m²]."""
@@ -93,6 +127,10 @@ class OperationalSpace(LatchedTargets):
 
     def torque(self, q, qd, acceleration, wrench=None) -> np.ndarray:
         """Joint torques (n,) [N m] that give ``frame`` the acceleration ``acceleration``.
+
+        One compiled call (:func:`compliant.control.law_kernel.operational_space`) on the
+        robot's R, J, M and bias (``robot.dynamics`` where the robot has it, the RobotModel
+        queries otherwise, :func:`~compliant.control.robot.robot_dynamics`) and its J̇ q̇.
 
         Parameters
         ----------
@@ -116,48 +154,40 @@ class OperationalSpace(LatchedTargets):
         n = self.n
         q = state_vector("q", q, n)
         qd = state_vector("qd", qd, n)
-        acc = acceleration
-        if not (acc.__class__ is np.ndarray and acc.dtype == np.float64 and acc.ndim == 1):
-            acc = as_float_array("acceleration", acc, ndim=1, finite=False)
-        if acc.shape not in ((3,), (6,)):
-            raise ValueError(f"acceleration: expected shape (3,) or (6,), got {acc.shape}")
+        acc = _vector("acceleration", acceleration)
+        h = self._no_wrench if wrench is None else _vector("wrench", wrench)
         robot, frame = self.robot, self.frame
-        J = robot.jacobian(q, frame)
-        v = J @ qd
-        a = self._a
-        if acc.shape == (3,):
-            _, R = robot.forward_kinematics(q, frame)
-            if self.orientation is None:
-                self.orientation = R
-            a[:3] = acc
-            a[3:] = self.k_r * orientation_error(self.orientation, R) - self.d_r * v[3:]
-        else:
-            a[:] = acc
-        if self.posture is None:
-            self.posture = q.copy()
-        M = robot.mass_matrix(q)
-        rhs = self._rhs
-        rhs[:, :6] = J.T
-        rhs[:, 6] = M @ (self.k_p * (self.posture - q) - self.d_p * qd)
-        Y = solve_spd(M, rhs)  # M⁻¹ [Jᵀ τ_posture]
-        JY = J @ Y
-        A = JY[:, :6]  # J M⁻¹ Jᵀ = Λ⁻¹
-        if self.singular_damping:
-            A = A + self.singular_damping * np.eye(6)
-        # One solve for both: Λ (a − J̇q̇) and Λ J M⁻¹ τ_posture.
-        rhs2 = self._rhs2
-        rhs2[:, 0] = a - robot.jacobian_dot_qdot(q, qd, frame)
-        rhs2[:, 1] = JY[:, 6]
-        sol = solve_spd(A, rhs2)
-        F = sol[:, 0]
-        if wrench is not None:
-            h = as_float_array("wrench", wrench, ndim=1, finite=False)
-            if h.shape not in ((3,), (6,)):
-                raise ValueError(f"wrench: expected shape (3,) or (6,), got {h.shape}")
-            F = F.copy()
-            F[: h.shape[0]] -= h
-        tau = J.T @ (F - sol[:, 1]) + rhs[:, 6] + robot.bias(q, qd)
-        if not math.isfinite(tau @ tau):
+        _, R, J, M, bias = self._dynamics(q, qd, frame)
+        if acc.shape[0] == 3 and self._orientation is None:
+            self.orientation = np.array(R, dtype=float).reshape(3, 3)
+        if not self._posture_set:
+            self.posture = q
+        jdqd = robot.jacobian_dot_qdot(q, qd, frame)
+        tau = np.empty(n)
+        args = (q, qd, acc, h, wrench is not None, R, J, M, bias, jdqd, self._const)
+        kern = self._kern
+        try:
+            status = kern.operational_space(*args, False, tau)
+        except TypeError:  # a layout the signature does not take: the robot's arrays copied
+            robot_arrays = (np.ascontiguousarray(a, dtype=float) for a in args[5:10])
+            args = (*args[:5], *robot_arrays, self._const)
+            status = kern.operational_space(*args, False, tau)
+        if status == kern.ROTATION_PI:  # θ = π: the axis from the eigenvector
+            self._e_rot[:] = orientation_error(self._orientation, R)
+            status = kern.operational_space(*args, True, tau)
+        if status == kern.TAU_NONFINITE:
             return self._guard.hold(q, qd, "NaN or inf in the command or the state")
+        if status:
+            raise ValueError(f"robot: arrays of the wrong shape for {n} joints")
         self._guard.accept()
         return tau
+
+
+def _vector(name: str, value) -> np.ndarray:
+    """An acceleration or wrench (3,) or (6,) as float64 (finiteness is the law's check)."""
+    v = value
+    if not (v.__class__ is np.ndarray and v.dtype == np.float64 and v.ndim == 1):
+        v = as_float_array(name, v, ndim=1, finite=False)
+    if v.shape not in ((3,), (6,)):
+        raise ValueError(f"{name}: expected shape (3,) or (6,), got {v.shape}")
+    return v

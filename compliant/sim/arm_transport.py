@@ -51,6 +51,7 @@ import numpy as np
 
 from compliant.checks import as_float_array
 from compliant.control.operational_space import OperationalSpace
+from compliant.sim import arm_transport_kernel as _kernel
 from compliant.sim.arm import ASSETS, TOOL_DOWN
 from compliant.sim.failure import (
     DEFAULT_LIMITS,
@@ -274,10 +275,25 @@ class ArmTransportWorld:
         self._jp, self._jr = np.zeros((3, nv)), np.zeros((3, nv))
         self._vel6 = np.zeros(6)
         self._rne = np.zeros(nv)
+        self._dyn_J, self._dyn_M = np.zeros((6, _N_ARM)), np.zeros((_N_ARM, _N_ARM))
+        self._jdqd = np.zeros(6)
         self.closed = [False, False]
-        self._anchor = [np.zeros(3), np.zeros(3)]  # grasp rest offsets, object frame [m]
-        self.robot_grasp_force = np.zeros(3)
-        self.partner_grasp_force = np.zeros(3)
+        self._anchor = np.zeros((2, 3))  # grasp rest offsets, object frame [m]
+        self._forces = np.zeros((2, 3))  # the grasps' forces on the hands [N]
+        self.robot_grasp_force, self.partner_grasp_force = self._forces
+        self._tick = self._vel_tick = 0  # the state's count, and that of _vel6
+        sc = self.scene
+        self._grasp_ids = np.array(
+            [self._object, self._ov, self._grip, self._flange, self._tool, self._partner]
+            + [self._pq, self._pv],
+            dtype=np.int64,
+        )
+        self._grasp_gains = np.array(
+            [sc.grasp_stiffness, sc.grasp_damping, GRASP_TILT_STIFFNESS, GRASP_TILT_DAMPING]
+        )
+        self._sensor_ids = np.array(
+            [self._flange, self._grip, self._f_adr, self._t_adr], dtype=np.int64
+        )
         self.reset(np.zeros(_N_ARM), Pose(np.array([0.6, -0.25, 0.0]), 0.0), np.zeros(3))
 
     # ------------------------------------------------------------------ state
@@ -314,6 +330,7 @@ class ArmTransportWorld:
         self._publish()
 
     def _publish(self):
+        self._tick += 1
         q = self.data.qpos[:_N_ARM].copy()
         qd = self.data.qvel[:_N_ARM].copy()
         q.flags.writeable = False
@@ -327,9 +344,16 @@ class ArmTransportWorld:
 
     def grip_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Hand point position (3,) [m] and velocity (3,) [m/s], world frame."""
-        d = self.data
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._grip, self._vel6, 0)
-        return d.site_xpos[self._grip].copy(), self._vel6[3:].copy()
+        return self.data.site_xpos[self._grip].copy(), self._grip_velocity()[3:].copy()
+
+    def _grip_velocity(self) -> np.ndarray:
+        """[ω; v] (6,) of the grip site, world frame, computed once per state."""
+        if self._vel_tick != self._tick:
+            mujoco.mj_objectVelocity(
+                self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._grip, self._vel6, 0
+            )
+            self._vel_tick = self._tick
+        return self._vel6
 
     def object_pose(self) -> tuple[np.ndarray, float]:
         """Object centre (3,) [m] and yaw [rad] in (−π, π]."""
@@ -359,18 +383,39 @@ class ArmTransportWorld:
             tool's weight removed, as :meth:`MujocoArm.wrist_wrench`. The reading of the last
             completed step.
         """
-        d = self.data
-        R = d.site_xmat[self._flange].reshape(3, 3)
-        fa, ta = self._f_adr, self._t_adr
-        out = np.empty(6)
-        out[:3] = -(R @ d.sensordata[fa : fa + 3]) - self._tool_mass * self.model.opt.gravity
-        out[3:] = -(R @ d.sensordata[ta : ta + 3])
-        if about == "grip":
-            lever = d.site_xpos[self._grip] - d.site_xpos[self._flange]
-            out[3:] -= _cross(lever, out[:3])
-        elif about != "flange":
+        if about not in ("flange", "grip"):
             raise ValueError(f"about: expected 'flange' or 'grip', got {about!r}")
+        d, out = self.data, np.empty(6)
+        _kernel.wrist_wrench(
+            d.site_xmat,
+            d.site_xpos,
+            d.sensordata,
+            self.model.opt.gravity,
+            self._tool_mass,
+            self._sensor_ids,
+            about == "grip",
+            out,
+        )
         return out
+
+    def _sensing(self, scene: TransportScene) -> tuple:
+        """The first arguments of :func:`~compliant.sim.arm_transport_kernel.sense`: the
+        MjData arrays it reads, their indices and the constants (``scene``'s partner)."""
+        d = self.data
+        ids = np.array(
+            [self._flange, self._grip, self._f_adr, self._t_adr, self._object, self._pq]
+            + [self._pv],
+            dtype=np.int64,
+        )
+        consts = np.concatenate(
+            [
+                self.model.opt.gravity,
+                [self._tool_mass, scene.partner_stiffness, scene.partner_damping],
+                GRIP_ORIENTATION.ravel(),
+            ]
+        )
+        arrays = (d.site_xpos, d.site_xmat, d.xpos, d.xmat, d.qpos, d.qvel, d.sensordata)
+        return tuple(np.asarray(a, dtype=float) for a in arrays), ids, consts
 
     # ------------------------------------------------------------------ grasps
     def update_grasps(self, window: bool) -> None:
@@ -378,6 +423,8 @@ class ArmTransportWorld:
         hand is within ``grasp_capture`` of its handle, anchored where the hand is."""
         if not window:
             self.closed = [False, False]
+            return
+        if self.closed[0] and self.closed[1]:
             return
         d, sc = self.data, self.scene
         R = d.xmat[self._object].reshape(3, 3)
@@ -393,44 +440,24 @@ class ArmTransportWorld:
 
     def _apply_grasps(self) -> None:
         """Grasp forces and torques of the current state into ``xfrc_applied``."""
-        d, sc = self.data, self.scene
-        xfrc = d.xfrc_applied
-        xfrc[:] = 0.0
-        self.robot_grasp_force[:] = 0.0
-        self.partner_grasp_force[:] = 0.0
-        if not (self.closed[0] or self.closed[1]):
-            return
-        R = d.xmat[self._object].reshape(3, 3)
-        p = d.xpos[self._object]
-        v = d.qvel[self._ov : self._ov + 3]
-        w = R @ d.qvel[self._ov + 3 : self._ov + 6]  # free joint: angular velocity is local
-        z_obj = R[:, 2]
-        kg, dg = sc.grasp_stiffness, sc.grasp_damping
-        for j in (0, 1):
-            if not self.closed[j]:
-                continue
-            r = R @ self._anchor[j]
-            anchor_v = v + _cross(w, r)
-            if j == 0:
-                mujoco.mj_objectVelocity(
-                    self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._grip, self._vel6, 0
-                )
-                hand, hand_v, hand_w = d.site_xpos[self._grip], self._vel6[3:], self._vel6[:3]
-                up = -d.site_xmat[self._flange].reshape(3, 3)[:, 2]  # the tool points down
-                body = self._tool
-            else:
-                hand = d.qpos[self._pq : self._pq + 3]
-                hand_v = d.qvel[self._pv : self._pv + 3]
-                hand_w, up, body = np.zeros(3), np.array([0.0, 0.0, 1.0]), self._partner
-            force = kg * (p + r - hand) + dg * (anchor_v - hand_v)  # on the hand
-            rel = hand_w - w
-            rel = rel - (rel @ z_obj) * z_obj  # the handle turns freely about its axis
-            tilt = GRASP_TILT_STIFFNESS * _cross(z_obj, up) + GRASP_TILT_DAMPING * rel
-            xfrc[body, :3] += force
-            xfrc[body, 3:] += _cross(hand - d.xipos[body], force) - tilt
-            xfrc[self._object, :3] -= force
-            xfrc[self._object, 3:] += _cross(r, -force) + tilt
-            (self.robot_grasp_force if j == 0 else self.partner_grasp_force)[:] = force
+        d = self.data
+        closed = (bool(self.closed[0]), bool(self.closed[1]))
+        _kernel.grasp_wrenches(
+            d.xmat,
+            d.xpos,
+            d.xipos,
+            d.qpos,
+            d.qvel,
+            d.site_xpos,
+            d.site_xmat,
+            self._grip_velocity() if closed[0] else self._vel6,
+            closed,
+            self._anchor,
+            self._grasp_ids,
+            self._grasp_gains,
+            d.xfrc_applied,
+            self._forces,
+        )
 
     def step(self, tau, partner_force) -> None:
         """Apply joint torques ``tau`` (7,) [N m] (not clipped here) and the partner's own
@@ -482,6 +509,36 @@ class ArmTransportWorld:
             return d.qfrc_bias[:_N_ARM].copy()
         mujoco.mj_rne(self.model, d, 0, self._rne)
         return self._rne[:_N_ARM].copy()
+
+    def dynamics(self, q, qd, frame: str = "flange"):
+        """What a torque law reads at (q, q̇), in one call: x, R, J, M and n of the arm.
+
+        The fast path of the compiled laws (:func:`~compliant.control.robot.robot_dynamics`,
+        as :meth:`MujocoArm.dynamics <compliant.sim.arm.MujocoArm.dynamics>`): at the current
+        state MuJoCo's own results of the step, ``mj_jacSite`` and ``mj_fullM`` into
+        preallocated arrays; elsewhere the scratch data, as the single queries.
+
+        Returns
+        -------
+        x, R, J, M, n : ndarray, shapes (3,), (3, 3), (6, 7), (7, 7), (7,)
+            As :meth:`forward_kinematics`, :meth:`jacobian`, :meth:`mass_matrix` and
+            :meth:`bias`. The world's own arrays, not copies: they hold these values until
+            the next :meth:`step`, :meth:`reset` or :meth:`dynamics` call.
+        """
+        sid = self._frame(frame)
+        m, d = self.model, self._data_at(q, qd, mass=True)
+        jp, jr, J, M = self._jp, self._jr, self._dyn_J, self._dyn_M
+        mujoco.mj_jacSite(m, d, jp, jr, sid)
+        J[:3] = jp[:, :_N_ARM]
+        J[3:] = jr[:, :_N_ARM]
+        mujoco.mj_fullM(m, d, self._M)
+        M[:] = self._M[:_N_ARM, :_N_ARM]
+        if d is self.data:
+            bias = d.qfrc_bias[:_N_ARM]
+        else:
+            mujoco.mj_rne(m, d, 0, self._rne)
+            bias = self._rne[:_N_ARM]
+        return d.site_xpos[sid], d.site_xmat[sid].reshape(3, 3), J, M, bias
 
     def forward_kinematics(self, q, frame: str = "flange") -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) [m] and rotation (3, 3) of ``frame`` in the world frame."""
@@ -645,52 +702,39 @@ def simulate_on_arm(
     damping = world.model.dof_damping[:_N_ARM].copy() if friction_compensation else None
     saturated = np.zeros(_N_ARM, dtype=int)
     n_saturated = 0
-    kp, kd = scene.partner_stiffness, scene.partner_damping
-    up = np.zeros(3)
     raw_yaw = np.zeros(T)
     saturated_at = np.zeros(T, dtype=bool)
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
     stopped = ""
     tic = time.perf_counter()
     done = 0
+    X, DX, F, P = log.x, log.dx, log.f, log.object_position
+    sensed = world._sensing(scene)
+    wrench, partner_force = np.empty(6), np.empty(3)
     for i in range(n):
         world.update_grasps(timing.t_grasp <= t[i] < timing.t_release)
-        x, dx = world.grip_state()
-        wrench = world.wrist_wrench("grip")
-        f = wrench[:3]
-        p_obj = d.xpos[world._object]
-        if not (
-            math.isfinite(x @ x + p_obj @ p_obj)
-            and np.abs(x).max() < 10.0
-            and np.abs(p_obj).max() < 10.0
-            and d.warning[bad_qacc].number == 0
-        ):
+        # The state into this step's log rows: x, dx and f are views of them.
+        x, dx, f, p_obj = X[i], DX[i], F[i], P[i]
+        ok, raw_yaw[i], log.object_tilt[i], log.orientation_error[i] = _kernel.sense(
+            *sensed,
+            world._grip_velocity(),
+            (partner_path[i], partner_vel[i], lift[i]),
+            (x, dx, f, p_obj, log.partner[i]),
+            wrench,
+            partner_force,
+        )
+        if not (ok and d.warning[bad_qacc].number == 0):
             stopped = _stop_reason(x, p_obj, t[i])
             break
-        u = np.asarray(controller(i, x, dx, f), dtype=float)
-        tau = osc.torque(world.q, world.qd, u + f, wrench=wrench)
+        log.u[i] = controller(i, x, dx, f)
+        tau = osc.torque(world.q, world.qd, log.u[i] + f, wrench=wrench)
         if damping is not None:
             tau = tau + damping * world.qd
-        over = np.abs(tau) > lim
-        if over.any():
-            saturated += over
+        if _kernel.saturate(tau, lim, saturated):  # clipped in place, per joint counted
             n_saturated += 1
             saturated_at[i] = True
-            tau = np.clip(tau, -lim, lim)
-        h, hv = world.partner_state()
-        up[2] = lift[i]
-        partner_force = kp * (partner_path[i] - h) + kd * (partner_vel[i] - hv) + up
-
-        log.x[i], log.dx[i], log.f[i], log.u[i] = x, dx, f, u
-        log.object_position[i] = p_obj
-        R = d.xmat[world._object]
-        raw_yaw[i] = math.atan2(R[3], R[0])
-        log.object_tilt[i] = math.acos(max(-1.0, min(1.0, float(R[8]))))
-        log.partner[i] = h
         log.grasped[i] = world.closed
         log.q[i], log.tau[i] = world.q, tau
-        log.orientation_error[i] = _angle(d.site_xmat[world._flange])
-
         world.step(tau, partner_force)
         log.partner_force[i] = world.partner_grasp_force
         log.grasp_force[i] = world.robot_grasp_force
@@ -766,15 +810,3 @@ def _stop_reason(x: np.ndarray, p_obj: np.ndarray, t: float) -> str:
     if max(np.abs(x).max(), np.abs(p_obj).max()) >= 10.0:
         return f"stopped at t = {t:.3f} s: the hand or the object left the 10 m box"
     return f"stopped at t = {t:.3f} s: MuJoCo reported an unstable integration"
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for (3,) arrays: numpy.cross costs ~40 µs a call, too much for a 1 ms loop."""
-    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-def _angle(xmat: np.ndarray) -> float:
-    """Angle [rad] between a flange rotation (9,) and :data:`GRIP_ORIENTATION`."""
-    c = 0.5 * (float(GRIP_ORIENTATION.ravel() @ xmat) - 1.0)
-    return math.acos(max(-1.0, min(1.0, c)))
