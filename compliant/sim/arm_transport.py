@@ -276,6 +276,10 @@ class ArmTransportWorld:
         self._vel6 = np.zeros(6)
         self._rne = np.zeros(nv)
         self._dyn_J, self._dyn_M = np.zeros((6, _N_ARM)), np.zeros((_N_ARM, _N_ARM))
+        # Views of MjData's arrays, whose memory MuJoCo never moves.
+        d = self.data
+        self._qpos_arm, self._qvel_arm = d.qpos[:_N_ARM], d.qvel[:_N_ARM]
+        self._ctrl, self._partner_xfrc = d.ctrl, d.xfrc_applied[self._partner, :3]
         self._jdqd = np.zeros(6)
         self.closed = [False, False]
         self._anchor = np.zeros((2, 3))  # grasp rest offsets, object frame [m]
@@ -331,11 +335,9 @@ class ArmTransportWorld:
 
     def _publish(self):
         self._tick += 1
-        q = self.data.qpos[:_N_ARM].copy()
-        qd = self.data.qvel[:_N_ARM].copy()
-        q.flags.writeable = False
-        qd.flags.writeable = False
-        self.q, self.qd = q, qd
+        # Read-only copies (frombuffer of bytes), the cheapest at 1 kHz.
+        self.q = np.frombuffer(self._qpos_arm.tobytes())
+        self.qd = np.frombuffer(self._qvel_arm.tobytes())
 
     @property
     def time(self) -> float:
@@ -464,8 +466,8 @@ class ArmTransportWorld:
         force (3,) [N] for one step, with the grasp forces of the current state."""
         d = self.data
         self._apply_grasps()
-        d.xfrc_applied[self._partner, :3] += partner_force
-        d.ctrl[:] = tau
+        self._partner_xfrc += partner_force
+        self._ctrl[:] = tau
         mujoco.mj_step2(self.model, d)
         mujoco.mj_step1(self.model, d)
         self._publish()
