@@ -90,7 +90,7 @@ def test_operational_space_refuses_a_non_finite_command(arm):
 def _carrying(world):
     """The world with both grasps closed on an object held off the table, moving."""
     scene = world.scene
-    start = Pose(np.array([0.35, -0.05, 0.0]), 0.2)
+    start = Pose(np.array([0.6, -0.05, 0.0]), 0.2)
     x0 = start.position + scene.handle_offset * np.array([-np.cos(0.2), -np.sin(0.2), 0.0])
     q0 = world.hand_configuration(x0)
     partner = start.position + scene.handle_offset * np.array([np.cos(0.2), np.sin(0.2), 0.0])

@@ -55,14 +55,31 @@ def reference(model: TPGMM, scene: TransportScene, start: Pose, goal: Pose):
 def mi_controller(plan: MIPlan):
     """Eq. 7 along a time-driven plan; past the plan's end (a partner slower than the
     demonstrations) its clock has run out and it holds its last step."""
-    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
+    from compliant.policies.transport_kernel import mi_command
+
+    K, u_ff, zeta_bar = _plan_arrays(plan)
     last = len(zeta_bar) - 1
 
     def control(i, x, dx, f):
-        i = min(i, last)
-        return -(K[i] @ (np.concatenate([x, dx, f]) - zeta_bar[i])) + u_ff[i]
+        return mi_command(K, zeta_bar, u_ff, min(i, last), 1.0, *_measured(x, dx, f))
 
     return control
+
+
+def _plan_arrays(plan: MIPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """K (T, 3, 9), u_ff (T, 3) and ζ̄ (T, 9) of ``plan`` as C-contiguous float64 arrays, the
+    compiled tick's (:func:`~compliant.policies.transport_kernel.mi_command`)."""
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in (plan.K, plan.u_ff, plan.zeta_bar))
+
+
+def _measured(x, dx, f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, ẋ, f as float64 arrays (3,): the loop's own pass as they are."""
+    out = []
+    for name, v in (("x", x), ("dx", dx), ("f", f)):
+        if not (v.__class__ is np.ndarray and v.dtype == np.float64 and v.shape == (3,)):
+            v = as_float_array(name, v, shape=(3,), finite=False)
+        out.append(v)
+    return tuple(out)
 
 
 class PartnerPhase:
@@ -371,14 +388,15 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     has stopped. Records φ and ρ at every tick in ``control.phases`` and ``control.rates``
     (lists) for the figures.
     """
-    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
+    from compliant.policies.transport_kernel import mi_command
+
+    K, u_ff, zeta_bar = _plan_arrays(plan)
     last = len(zeta_bar) - 1
     phase.reset(zeta_bar, plan.covariance)
 
     def control(i, x, dx, f):
         j = min(round(phase.phase / phase.dt), last)
-        row, ff = at_rate(zeta_bar[j], u_ff[j], phase.rate)
-        u = -(K[j] @ (np.concatenate([x, dx, f]) - row)) + ff
+        u = mi_command(K, zeta_bar, u_ff, j, phase.rate, *_measured(x, dx, f))
         phase.advance(f, zeta_bar[j])
         control.phases.append(phase.phase)
         control.rates.append(phase.rate)

@@ -713,6 +713,7 @@ def simulate_on_arm(
     X, DX, F, P = log.x, log.dx, log.f, log.object_position
     sensed = world._sensing(scene)
     wrench, partner_force = np.empty(6), np.empty(3)
+    unstable = d.warning[bad_qacc]  # a live view of MuJoCo's counter
     for i in range(n):
         world.update_grasps(timing.t_grasp <= t[i] < timing.t_release)
         # The state into this step's log rows: x, dx and f are views of them.
@@ -725,7 +726,7 @@ def simulate_on_arm(
             wrench,
             partner_force,
         )
-        if not (ok and d.warning[bad_qacc].number == 0):
+        if not (ok and unstable.number == 0):
             stopped = _stop_reason(x, p_obj, t[i])
             break
         log.u[i] = controller(i, x, dx, f)
