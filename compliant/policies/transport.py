@@ -57,7 +57,7 @@ def mi_controller(plan: MIPlan):
     demonstrations) its clock has run out and it holds its last step."""
     from compliant.policies.transport_kernel import mi_command
 
-    K, u_ff, zeta_bar = _plan_arrays(plan)
+    K, zeta_bar, u_ff = _plan_arrays(plan)
     last = len(zeta_bar) - 1
 
     def control(i, x, dx, f):
@@ -67,9 +67,10 @@ def mi_controller(plan: MIPlan):
 
 
 def _plan_arrays(plan: MIPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """K (T, 3, 9), u_ff (T, 3) and ζ̄ (T, 9) of ``plan`` as C-contiguous float64 arrays, the
-    compiled tick's (:func:`~compliant.policies.transport_kernel.mi_command`)."""
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in (plan.K, plan.u_ff, plan.zeta_bar))
+    """K (T, 3, 9), ζ̄ (T, 9) and u_ff (T, 3) of ``plan`` as C-contiguous float64 arrays: the
+    first arguments of the compiled tick
+    (:func:`~compliant.policies.transport_kernel.mi_command`)."""
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in (plan.K, plan.zeta_bar, plan.u_ff))
 
 
 def _measured(x, dx, f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -390,7 +391,7 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     """
     from compliant.policies.transport_kernel import mi_command
 
-    K, u_ff, zeta_bar = _plan_arrays(plan)
+    K, zeta_bar, u_ff = _plan_arrays(plan)
     last = len(zeta_bar) - 1
     phase.reset(zeta_bar, plan.covariance)
 
@@ -619,6 +620,9 @@ class MIElement:
         # The rate of the position reference (class docstring): 2nd order, as the baseline's.
         self._xbar_rate = np.gradient(plan.zeta_bar[:, :3], self.dt, axis=0, edge_order=2)
         self._K, self._KP, self._KV, self._KF = plan.K, plan.KP, plan.KV, plan.KF
+        from compliant.policies.transport_kernel import mi_command
+
+        self._command, self._plan_arrays = mi_command, _plan_arrays(plan)
         self._last = len(plan.zeta_bar) - 1
         self.n_clipped_steps = 0
         if tank is not None:
@@ -663,8 +667,9 @@ class MIElement:
         KV = self._KV[j]
         planned = KV @ (v_err - e[3:6])  # r = K^V (ρ x̄̇ − ρ dx̄/dt)
         feedback = -(self._KF[j] @ e[6:9])
-        if self.tank is None:
-            u = -(self._K[j] @ e) + ff  # mi_controller's and partner_controller's expression
+        if self.tank is None:  # mi_controller's and partner_controller's compiled tick
+            rho = 1.0 if phase is None else phase.rate
+            u = self._command(*self._plan_arrays, j, rho, *_measured(x, dx, f))
             KP, drift = self._KP[j], planned
         else:
             self._settle(x_err)
