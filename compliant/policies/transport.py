@@ -55,32 +55,15 @@ def reference(model: TPGMM, scene: TransportScene, start: Pose, goal: Pose):
 def mi_controller(plan: MIPlan):
     """Eq. 7 along a time-driven plan; past the plan's end (a partner slower than the
     demonstrations) its clock has run out and it holds its last step."""
-    from compliant.policies.transport_kernel import mi_command
+    from compliant.policies.transport_kernel import measured, mi_command, plan_arrays
 
-    K, zeta_bar, u_ff = _plan_arrays(plan)
+    K, zeta_bar, u_ff = plan_arrays(plan)
     last = len(zeta_bar) - 1
 
     def control(i, x, dx, f):
-        return mi_command(K, zeta_bar, u_ff, min(i, last), 1.0, *_measured(x, dx, f))
+        return mi_command(K, zeta_bar, u_ff, min(i, last), 1.0, *measured(x, dx, f))
 
     return control
-
-
-def _plan_arrays(plan: MIPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """K (T, 3, 9), ζ̄ (T, 9) and u_ff (T, 3) of ``plan`` as C-contiguous float64 arrays: the
-    first arguments of the compiled tick
-    (:func:`~compliant.policies.transport_kernel.mi_command`)."""
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in (plan.K, plan.zeta_bar, plan.u_ff))
-
-
-def _measured(x, dx, f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, ẋ, f as float64 arrays (3,): the loop's own pass as they are."""
-    out = []
-    for name, v in (("x", x), ("dx", dx), ("f", f)):
-        if not (v.__class__ is np.ndarray and v.dtype == np.float64 and v.shape == (3,)):
-            v = as_float_array(name, v, shape=(3,), finite=False)
-        out.append(v)
-    return tuple(out)
 
 
 class PartnerPhase:
@@ -389,15 +372,15 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     has stopped. Records φ and ρ at every tick in ``control.phases`` and ``control.rates``
     (lists) for the figures.
     """
-    from compliant.policies.transport_kernel import mi_command
+    from compliant.policies.transport_kernel import measured, mi_command, plan_arrays
 
-    K, zeta_bar, u_ff = _plan_arrays(plan)
+    K, zeta_bar, u_ff = plan_arrays(plan)
     last = len(zeta_bar) - 1
     phase.reset(zeta_bar, plan.covariance)
 
     def control(i, x, dx, f):
         j = min(round(phase.phase / phase.dt), last)
-        u = mi_command(K, zeta_bar, u_ff, j, phase.rate, *_measured(x, dx, f))
+        u = mi_command(K, zeta_bar, u_ff, j, phase.rate, *measured(x, dx, f))
         phase.advance(f, zeta_bar[j])
         control.phases.append(phase.phase)
         control.rates.append(phase.rate)
@@ -620,9 +603,10 @@ class MIElement:
         # The rate of the position reference (class docstring): 2nd order, as the baseline's.
         self._xbar_rate = np.gradient(plan.zeta_bar[:, :3], self.dt, axis=0, edge_order=2)
         self._K, self._KP, self._KV, self._KF = plan.K, plan.KP, plan.KV, plan.KF
-        from compliant.policies.transport_kernel import mi_command
+        from compliant.policies import transport_kernel as kern
 
-        self._command, self._plan_arrays = mi_command, _plan_arrays(plan)
+        self._command, self._plan_arrays = kern.mi_command, kern.plan_arrays(plan)
+        self._measured = kern.measured
         self._last = len(plan.zeta_bar) - 1
         self.n_clipped_steps = 0
         if tank is not None:
@@ -669,7 +653,7 @@ class MIElement:
         feedback = -(self._KF[j] @ e[6:9])
         if self.tank is None:  # mi_controller's and partner_controller's compiled tick
             rho = 1.0 if phase is None else phase.rate
-            u = self._command(*self._plan_arrays, j, rho, *_measured(x, dx, f))
+            u = self._command(*self._plan_arrays, j, rho, *self._measured(x, dx, f))
             KP, drift = self._KP[j], planned
         else:
             self._settle(x_err)

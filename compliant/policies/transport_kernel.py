@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from compliant.checks import as_float_array
+
 
 @njit(cache=True)
 def mi_command(K, zeta_bar, u_ff, j, rate, x, dx, f):
@@ -49,3 +51,20 @@ def mi_command(K, zeta_bar, u_ff, j, rate, x, dx, f):
             ff = rate * rate * (ff + fb) - fb
         u[r] = -s + ff
     return u
+
+
+def plan_arrays(plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """K (T, 3, 9), ζ̄ (T, 9) and u_ff (T, 3) of ``plan`` as C-contiguous float64 arrays: the
+    first arguments of the compiled tick
+    (:func:`~compliant.policies.transport_kernel.mi_command`)."""
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in (plan.K, plan.zeta_bar, plan.u_ff))
+
+
+def measured(x, dx, f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, ẋ, f as float64 arrays (3,): the loop's own pass as they are."""
+    out = []
+    for name, v in (("x", x), ("dx", dx), ("f", f)):
+        if not (v.__class__ is np.ndarray and v.dtype == np.float64 and v.shape == (3,)):
+            v = as_float_array(name, v, shape=(3,), finite=False)
+        out.append(v)
+    return tuple(out)
