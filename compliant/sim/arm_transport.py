@@ -280,6 +280,7 @@ class ArmTransportWorld:
         d = self.data
         self._qpos_arm, self._qvel_arm = d.qpos[:_N_ARM], d.qvel[:_N_ARM]
         self._ctrl, self._partner_xfrc = d.ctrl, d.xfrc_applied[self._partner, :3]
+        self._bias_arm = d.qfrc_bias[:_N_ARM]
         self._jdqd = np.zeros(6)
         self.closed = [False, False]
         self._anchor = np.zeros((2, 3))  # grasp rest offsets, object frame [m]
@@ -531,12 +532,10 @@ class ArmTransportWorld:
         m, d = self.model, self._data_at(q, qd, mass=True)
         jp, jr, J, M = self._jp, self._jr, self._dyn_J, self._dyn_M
         mujoco.mj_jacSite(m, d, jp, jr, sid)
-        J[:3] = jp[:, :_N_ARM]
-        J[3:] = jr[:, :_N_ARM]
         mujoco.mj_fullM(m, d, self._M)
-        M[:] = self._M[:_N_ARM, :_N_ARM]
+        _kernel.arm_block(jp, jr, self._M, _N_ARM, J, M)
         if d is self.data:
-            bias = d.qfrc_bias[:_N_ARM]
+            bias = self._bias_arm
         else:
             mujoco.mj_rne(m, d, 0, self._rne)
             bias = self._rne[:_N_ARM]
@@ -559,10 +558,10 @@ class ArmTransportWorld:
         """``J̇ q̇`` (6,) of ``frame`` [m/s², rad/s²]."""
         sid = self._frame(frame)
         d = self._data_at(q, qd)
-        jp, jr = self._jp, self._jr
+        jp, jr, out = self._jp, self._jr, np.empty(6)
         mujoco.mj_jacDot(self.model, d, jp, jr, d.site_xpos[sid], self._site_body[frame])
-        qd = d.qvel[:_N_ARM]
-        return np.concatenate([jp[:, :_N_ARM] @ qd, jr[:, :_N_ARM] @ qd])
+        _kernel.rows_times(jp, jr, d.qvel, _N_ARM, out)
+        return out
 
     # --------------------------------------------------------- start configuration
     def hand_configuration(self, position) -> np.ndarray:

@@ -254,3 +254,29 @@ def sense(d_arrays, ids, consts, grip_vel, partner_ref, rows, wrench, partner_fo
         s += consts[6 + k] * F[k]
     angle = math.acos(max(-1.0, min(1.0, 0.5 * (s - 1.0))))
     return in_box(x, p_obj, 10.0), yaw, tilt, angle
+
+
+@njit(cache=True)
+def arm_block(jp, jr, M_full, n, J, M) -> None:
+    """The arm's part of the scene's Jacobian rows (3, nv) each and mass matrix (nv, nv):
+    ``J`` (6, n) ← [jp; jr][:, :n] and ``M`` (n, n) ← M_full[:n, :n] (the arm's joints are the
+    scene's first n degrees of freedom)."""
+    for c in range(n):
+        for r in range(3):
+            J[r, c] = jp[r, c]
+            J[3 + r, c] = jr[r, c]
+        for r in range(n):
+            M[r, c] = M_full[r, c]
+
+
+@njit(cache=True)
+def rows_times(jp, jr, qd, n, out) -> None:
+    """``out`` (6,) ← [jp; jr][:, :n] q̇[:n]: J̇ q̇ from ``mj_jacDot``'s rows."""
+    for r in range(3):
+        s = 0.0
+        t = 0.0
+        for c in range(n):
+            s += jp[r, c] * qd[c]
+            t += jr[r, c] * qd[c]
+        out[r] = s
+        out[3 + r] = t
