@@ -281,7 +281,6 @@ class ArmTransportWorld:
         self._qpos_arm, self._qvel_arm = d.qpos[:_N_ARM], d.qvel[:_N_ARM]
         self._ctrl, self._partner_xfrc = d.ctrl, d.xfrc_applied[self._partner, :3]
         self._bias_arm = d.qfrc_bias[:_N_ARM]
-        self._jdqd = np.zeros(6)
         self.closed = [False, False]
         self._anchor = np.zeros((2, 3))  # grasp rest offsets, object frame [m]
         self._forces = np.zeros((2, 3))  # the grasps' forces on the hands [N]
