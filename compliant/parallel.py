@@ -13,6 +13,7 @@ import os
 import re
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from functools import partial
 from typing import Any
@@ -76,6 +77,9 @@ def parallel_map(
     Workers are started with the ``spawn`` method and with the BLAS thread count capped at
     ``max(1, cpu_count // n_jobs)``: small matrix products run much faster single-threaded,
     and several processes each spawning one BLAS thread per core oversubscribe the machine.
+    The pool of a given size is kept for the next call (a worker's start costs about 2 s of
+    CPU); a worker keeps what ``fn``'s module caches between items, so ``fn`` must be a pure
+    function of its item, as the results' identity with a sequential run asks anyway.
     """
     check_execution(backend, n_jobs, address)
     items = list(items)
@@ -86,13 +90,34 @@ def parallel_map(
     n_jobs = min(n_jobs, max(len(items), 1))
     if n_jobs == 1 or len(items) <= 1:
         return [fn(item) for item in items]
-    context = multiprocessing.get_context("spawn")
-    with (
-        _thread_limit(max(1, n_cpu // n_jobs)),
-        ProcessPoolExecutor(max_workers=n_jobs, mp_context=context) as pool,
-    ):
-        futures = [pool.submit(fn, item) for item in items]
+    threads = max(1, n_cpu // n_jobs)
+    with _thread_limit(threads):  # workers start on demand, while the items are submitted
+        pool = _pool(n_jobs, threads)
+        try:
+            futures = [pool.submit(fn, item) for item in items]
+        except BrokenProcessPool:
+            _POOLS.pop((n_jobs, threads), None)
+            raise
+    try:
         return [f.result() for f in futures]
+    except BrokenProcessPool:  # a worker died: the next call starts a new pool
+        _POOLS.pop((n_jobs, threads), None)
+        raise
+
+
+#: The local pools, kept from call to call: an experiment maps one batch of rollouts after
+#: another, and a spawned worker's start (the package's and the compiled kernels' import, the
+#: MuJoCo models its functions cache) costs about 2 s of CPU, as much as several rollouts.
+#: Keyed by (workers, BLAS threads); shut down at exit (concurrent.futures joins them).
+_POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
+
+
+def _pool(n_jobs: int, threads: int) -> ProcessPoolExecutor:
+    pool = _POOLS.get((n_jobs, threads))
+    if pool is None:
+        context = multiprocessing.get_context("spawn")
+        pool = _POOLS[(n_jobs, threads)] = ProcessPoolExecutor(n_jobs, mp_context=context)
+    return pool
 
 
 #: A Ray cluster address: "auto", "local", "ray://HOST[:PORT]" (Ray Client) or "HOST:PORT".
