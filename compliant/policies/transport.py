@@ -55,12 +55,13 @@ def reference(model: TPGMM, scene: TransportScene, start: Pose, goal: Pose):
 def mi_controller(plan: MIPlan):
     """Eq. 7 along a time-driven plan; past the plan's end (a partner slower than the
     demonstrations) its clock has run out and it holds its last step."""
-    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
+    from compliant.policies.transport_kernel import measured, mi_command, plan_arrays
+
+    K, zeta_bar, u_ff = plan_arrays(plan)
     last = len(zeta_bar) - 1
 
     def control(i, x, dx, f):
-        i = min(i, last)
-        return -(K[i] @ (np.concatenate([x, dx, f]) - zeta_bar[i])) + u_ff[i]
+        return mi_command(K, zeta_bar, u_ff, min(i, last), 1.0, *measured(x, dx, f))
 
     return control
 
@@ -371,14 +372,15 @@ def partner_controller(plan: MIPlan, phase: PartnerPhase):
     has stopped. Records φ and ρ at every tick in ``control.phases`` and ``control.rates``
     (lists) for the figures.
     """
-    K, u_ff, zeta_bar = plan.K, plan.u_ff, plan.zeta_bar
+    from compliant.policies.transport_kernel import measured, mi_command, plan_arrays
+
+    K, zeta_bar, u_ff = plan_arrays(plan)
     last = len(zeta_bar) - 1
     phase.reset(zeta_bar, plan.covariance)
 
     def control(i, x, dx, f):
         j = min(round(phase.phase / phase.dt), last)
-        row, ff = at_rate(zeta_bar[j], u_ff[j], phase.rate)
-        u = -(K[j] @ (np.concatenate([x, dx, f]) - row)) + ff
+        u = mi_command(K, zeta_bar, u_ff, j, phase.rate, *measured(x, dx, f))
         phase.advance(f, zeta_bar[j])
         control.phases.append(phase.phase)
         control.rates.append(phase.rate)
@@ -601,6 +603,10 @@ class MIElement:
         # The rate of the position reference (class docstring): 2nd order, as the baseline's.
         self._xbar_rate = np.gradient(plan.zeta_bar[:, :3], self.dt, axis=0, edge_order=2)
         self._K, self._KP, self._KV, self._KF = plan.K, plan.KP, plan.KV, plan.KF
+        from compliant.policies import transport_kernel as kern
+
+        self._command, self._plan_arrays = kern.mi_command, kern.plan_arrays(plan)
+        self._measured = kern.measured
         self._last = len(plan.zeta_bar) - 1
         self.n_clipped_steps = 0
         if tank is not None:
@@ -645,8 +651,9 @@ class MIElement:
         KV = self._KV[j]
         planned = KV @ (v_err - e[3:6])  # r = K^V (ρ x̄̇ − ρ dx̄/dt)
         feedback = -(self._KF[j] @ e[6:9])
-        if self.tank is None:
-            u = -(self._K[j] @ e) + ff  # mi_controller's and partner_controller's expression
+        if self.tank is None:  # mi_controller's and partner_controller's compiled tick
+            rho = 1.0 if phase is None else phase.rate
+            u = self._command(*self._plan_arrays, j, rho, *self._measured(x, dx, f))
             KP, drift = self._KP[j], planned
         else:
             self._settle(x_err)
