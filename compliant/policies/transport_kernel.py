@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.checks import as_float_array
 
 

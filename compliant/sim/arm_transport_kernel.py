@@ -15,6 +15,8 @@ import math
 
 from numba import njit
 
+from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
+
 
 @njit(cache=True)
 def _cross_into(a0, a1, a2, b0, b1, b2, out) -> None:
