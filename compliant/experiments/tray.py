@@ -27,6 +27,16 @@ The claims, stated so that they can fail
     (:func:`compliant.experiments.transport.tradeoff`, the translational claim's test). MI is
     stiff about the tray's roll and pitch axes, where the demonstrations agree, and compliant
     about yaw mid-carry, where they differ; a constant impedance is one or the other.
+(d) *The schedule.* The same test against MI's own law with K^P_R = k I over the same
+    stiffnesses (its damping, torque gains K^F_R and feed-forward kept): MI's advantage in (c)
+    is not its torque gains alone (:func:`anisotropy_claim` says what it does not isolate).
+
+The claims' failing controls (``tests/test_experiment_tray.py``): a TP-GMM of the start frame
+alone fails (a); MI's translational law with no rotational feedback fails (b); a constant
+impedance between two sweep points fails (c); MI's K^P_R permuted in time fails (c) and (d).
+The level claim (b) is weak: every constant impedance of the sweep passes it too (their worst
+peak tilt at quick scale, seed 0, 1.14° against the 1.35° bound); (c) is what separates MI
+from them.
 """
 
 from __future__ import annotations
@@ -155,9 +165,11 @@ def constant_rotational_stiffness_plan(plan: PoseMIPlan, stiffness: float) -> Po
 
 
 def isotropic_rotation_plan(plan: PoseMIPlan) -> PoseMIPlan:
-    """A control that must fail the level claim: MI's rotational stiffness made isotropic at
-    its smallest eigenvalue at each step (compliant about every axis where the demonstrations
-    varied about one: yaw), MI's other gains unchanged."""
+    """MI's rotational stiffness made isotropic at its smallest eigenvalue at each step
+    (compliant about every axis where the demonstrations varied about one: yaw), MI's other
+    gains unchanged: what the anisotropy buys (``metrics["isotropic"]``). It passes the level
+    claim (quick, seed 0: peak tilts 0.35°, 0.62°, 0.52° within 1.35°) and the anisotropy
+    claim (:func:`anisotropy_claim`); it is not one of the claims' failing controls."""
     KP = plan.KP.copy()
     sym = 0.5 * (KP[:, 3:, 3:] + np.swapaxes(KP[:, 3:, 3:], 1, 2))
     KP[:, 3:, 3:] = np.linalg.eigvalsh(sym)[:, :1, None] * np.eye(3)
@@ -281,6 +293,52 @@ def rotation_tradeoff_claim(mi: dict, sweep: list[dict], who: str = "MI") -> Cla
     )
 
 
+def anisotropy_claim(mi: dict, own_sweep: list[dict], who: str = "MI") -> Claim:
+    """(d): ``mi`` against MI's own law with K^P_R = k I over the sweep's stiffnesses (its
+    K^V, K^F and feed-forward kept), on :data:`AXES`: that MI's stiffness schedule wins, not
+    its damping or torque gains alone.
+
+    What it does not isolate: the anisotropy. MI's stiffness made isotropic at its smallest
+    eigenvalue at each step (:func:`isotropic_rotation_plan`: its schedule in time kept, its
+    axes lost) passes it too (quick, seed 0: distance 0.57 against MI's 0.43 and the nearest
+    k's 0.61); the anisotropy is what lowers the tilt from that control's at the same
+    partner torque (``metrics["isotropic"]``)."""
+    failed = mi["diverged"] or any(p["diverged"] for p in own_sweep)
+    at = tradeoff([mi[a] for a in AXES], [[p[a] for a in AXES] for p in own_sweep])
+    i = int(np.argmin(at["sweep_distances"]))
+    near = own_sweep[i]
+    measured = (
+        f"{who}: {np.rad2deg(mi[AXES[0]]):.2f}°, {mi[AXES[1]]:.2f} N·m, distance "
+        f"{at['distance']:.2f}; nearest: K^P_R = {near['stiffness']:.0f} I: "
+        f"{np.rad2deg(near[AXES[0]]):.2f}°, {near[AXES[1]]:.2f} N·m, distance "
+        f"{at['sweep_distances'][i]:.2f}"
+    )
+    if at["dominated_by"]:
+        measured += "; dominated by K^P_R = " + ", ".join(
+            f"{own_sweep[j]['stiffness']:.0f} I" for j in at["dominated_by"]
+        )
+    if failed:
+        measured += "; a run failed"
+    return Claim(
+        f"{who}'s rotational stiffness schedule beats a constant one: "
+        f"against {who}'s own law with a constant K^P_R = k I over the same stiffnesses (its "
+        "damping, torque gains and feed-forward kept), no k has both a smaller carry peak "
+        f"tilt and a smaller carry peak torque felt by the partner, and {who} is nearer the "
+        "utopia point than every k",
+        measured,
+        at["holds"] and not failed,
+    )
+
+
+def shuffled_rotational_stiffness_plan(plan: PoseMIPlan, random_state=None) -> PoseMIPlan:
+    """A control that must fail the anisotropy claim: MI's K^P_R permuted in time (the same
+    stiffnesses at the wrong moments), its other gains unchanged."""
+    order = np.random.default_rng(random_state).permutation(len(plan.KP))
+    KP = plan.KP.copy()
+    KP[:, 3:, 3:] = plan.KP[order, 3:, 3:]
+    return replace(plan, KP=KP)
+
+
 def extrapolation_poses() -> tuple[TrayPose, TrayPose]:
     """A start and a goal beyond the demonstrated yaws (the goal by 20°), positions 8 cm off."""
     return (
@@ -379,12 +437,10 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
     tasks, keys = [], []
     for n, run in enumerate(runs):
         specs = {"mi": run["plan"], "start_only": run["start_only_plan"]}
-        specs.update(
-            {
-                f"k{j}": constant_rotation_plan(run["plan"], k, scene.dt)
-                for j, k in enumerate(stiffnesses)
-            }
-        )
+        for j, k in enumerate(stiffnesses):
+            specs[f"k{j}"] = constant_rotation_plan(run["plan"], k, scene.dt)
+            specs[f"own{j}"] = constant_rotational_stiffness_plan(run["plan"], k)
+        specs["isotropic"] = isotropic_rotation_plan(run["plan"])
         for name, plan in specs.items():
             tasks.append((scene, run["start"], run["goal"], plan, run["partner"]))
             keys.append((n, name))
@@ -404,9 +460,18 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         }
         for j, k in enumerate(stiffnesses)
     ]
+    metrics["own_law_sweep"] = [
+        {"stiffness": float(k), **mean_scores([r["scores"][f"own{j}"] for r in runs])}
+        for j, k in enumerate(stiffnesses)
+    ]
     metrics["tradeoff"] = tradeoff(
         [metrics["mi"][a] for a in AXES], [[p[a] for a in AXES] for p in metrics["sweep"]]
     )
+    metrics["own_law_tradeoff"] = tradeoff(
+        [metrics["mi"][a] for a in AXES],
+        [[p[a] for a in AXES] for p in metrics["own_law_sweep"]],
+    )
+    metrics["isotropic"] = mean_scores([r["scores"]["isotropic"] for r in runs])
     metrics["start_frame_only"] = mean_scores([r["scores"]["start_only"] for r in runs])
     metrics["bounds"] = bounds
     residual = max(float(r["plan"].residual.max()) for r in runs)
@@ -427,6 +492,7 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         placement_claim(mi_scores, bounds["placement_rad"]),
         level_claim(mi_scores, bounds["tilt_rad"]),
         rotation_tradeoff_claim(metrics["mi"], metrics["sweep"]),
+        anisotropy_claim(metrics["mi"], metrics["own_law_sweep"]),
     ]
     checks = [
         Claim(
@@ -456,7 +522,12 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         f"{sweep[-1]['stiffness']:.0f} 1/s², damping 2√k, MI's translational law. A TP-GMM of "
         "the start frame alone places the tray "
         f"{np.rad2deg(metrics['start_frame_only']['placement_orientation_error_rad']):.1f}° off "
-        "on average (it cannot know the goal's yaw)."
+        "on average (it cannot know the goal's yaw). MI's stiffness made isotropic at its "
+        "softest axis (its schedule in time kept) tilts the tray "
+        f"{np.rad2deg(metrics['isotropic']['carry_peak_tilt_rad']):.2f}° against MI's "
+        f"{np.rad2deg(metrics['mi']['carry_peak_tilt_rad']):.2f}° at a partner torque of "
+        f"{metrics['isotropic']['partner_carry_peak_torque_N_m']:.2f} against "
+        f"{metrics['mi']['partner_carry_peak_torque_N_m']:.2f} N·m (means)."
     )
     return ExperimentResult(
         "tray",
