@@ -184,6 +184,7 @@ def test_reproduce_passes_the_tank_option_to_every_arm_experiment(monkeypatch, a
     import compliant.experiments.nullspace as nullspace
     import compliant.experiments.stiffness as stiffness
     import compliant.experiments.transport as transport
+    import compliant.experiments.tray as tray
     from compliant.cli import build_parser
     from compliant.cli.reproduce import _experiments
 
@@ -198,10 +199,17 @@ def test_reproduce_passes_the_tank_option_to_every_arm_experiment(monkeypatch, a
     monkeypatch.setattr(transport, "run_transport", fake("transport"))
     monkeypatch.setattr(stiffness, "run_stiffness", fake("stiffness"))
     monkeypatch.setattr(nullspace, "run_nullspace", fake("nullspace"))
+    # The tray runs in task space only: it has no arm, and the option does not reach it.
+    monkeypatch.setattr(tray, "run_tray", lambda **kw: seen.update(tray="tank" in kw))
     args = build_parser().parse_args(["reproduce", "all", *argv])
     for run, _ in _experiments().values():
         run(True, 0, map, args.tank == "on")
-    assert seen == {"transport": expected, "stiffness": expected, "nullspace": expected}
+    assert seen == {
+        "transport": expected,
+        "stiffness": expected,
+        "nullspace": expected,
+        "tray": False,
+    }
 
 
 @pytest.mark.parametrize(
@@ -244,7 +252,7 @@ def test_reproduce_model_option_reaches_the_stiffness_experiment_only(monkeypatc
         reproduce, "_experiments", lambda: {n: make(n) for n in reproduce.EXPERIMENTS}
     )
     assert main(["reproduce", "all", "--out", str(tmp_path / "out"), "--model", "lpvds"]) == 0
-    assert seen == {"transport": {}, "stiffness": {"model": "lpvds"}, "nullspace": {}}
+    assert seen == {"transport": {}, "stiffness": {"model": "lpvds"}, "nullspace": {}, "tray": {}}
     # The real stiffness entry takes the model on to run_stiffness.
     monkeypatch.undo()
     from compliant.experiments import stiffness

@@ -113,7 +113,7 @@ def test_a_failed_run_scores_inf_and_fails_every_claim():
             "stiffness": 1.0,
             "diverged": False,
             "carry_peak_tilt_rad": 0.1,
-            "partner_carry_peak_torque_N_m": 1.0,
+            "partner_carry_peak_torque_Nm": 1.0,
         }
     ] * 2
     assert not rotation_tradeoff_claim(mean_scores([score]), sweep).holds
@@ -150,7 +150,10 @@ def test_the_extrapolation_is_beyond_the_demonstrated_yaws(result):
 
 def test_mi_is_stiff_about_roll_and_pitch_and_compliant_about_yaw_mid_carry(result):
     g = result.metrics["gains"]
-    assert min(g["roll_1ps2"], g["pitch_1ps2"]) > 2.0 * g["yaw_1ps2"]
+    assert (
+        min(g["roll_stiffness_per_s2"], g["pitch_stiffness_per_s2"])
+        > 2.0 * g["yaw_stiffness_per_s2"]
+    )
 
 
 def test_a_model_of_the_start_frame_alone_fails_the_placement_claim(result):
@@ -209,7 +212,7 @@ def test_the_sweep_trades_tilt_for_the_partners_torque(result):
     harder; the sweep spans MI's rotational stiffness, log-spaced, critically damped."""
     sweep = result.metrics["sweep"]
     tilt_ = [p["carry_peak_tilt_rad"] for p in sweep]
-    torque = [p["partner_carry_peak_torque_N_m"] for p in sweep]
+    torque = [p["partner_carry_peak_torque_Nm"] for p in sweep]
     assert np.all(np.diff(tilt_) < 0) and np.all(np.diff(torque) > 0)
     k = np.array([p["stiffness"] for p in sweep])
     np.testing.assert_allclose(np.diff(np.log(k)), np.log(k[1] / k[0]), rtol=1e-9)

@@ -313,7 +313,7 @@ def _metric_rows(page: str) -> list[tuple[str, str]]:
 
 def test_a_real_runs_metric_tables_have_plain_names_and_every_unit(tmp_path):
     results = []
-    for name in ("transport", "stiffness", "nullspace"):
+    for name in ("transport", "stiffness", "nullspace", "tray"):
         metrics = json.loads((QUICK / f"{name}.metrics.json").read_text())
         metrics.pop("run")
         results.append(ExperimentResult(name, metrics, summary=f"The {name} experiment."))

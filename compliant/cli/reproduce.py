@@ -18,7 +18,7 @@ from compliant.report import (
     write_summary,
 )
 
-EXPERIMENTS = ("transport", "stiffness", "nullspace")
+EXPERIMENTS = ("transport", "stiffness", "nullspace", "tray")
 
 
 def add_parser(sub) -> None:
@@ -83,9 +83,11 @@ def _experiments() -> dict:
     from compliant.experiments.nullspace import run_nullspace
     from compliant.experiments.stiffness import run_stiffness
     from compliant.experiments.transport import run_transport
+    from compliant.experiments.tray import run_tray
     from compliant.plots import nullspace as nullspace_plots
     from compliant.plots import stiffness as stiffness_plots
     from compliant.plots import transport as transport_plots
+    from compliant.plots import tray as tray_plots
 
     return {
         "transport": (
@@ -106,6 +108,13 @@ def _experiments() -> dict:
             ),
             nullspace_plots.figures,
         ),
+        # Task space only: no arm, so no tank to switch (the option does not reach it).
+        "tray": (
+            lambda quick, seed, map_fn, tank: run_tray(
+                quick=quick, random_state=seed, map_fn=map_fn
+            ),
+            tray_plots.figures,
+        ),
     }
 
 
@@ -119,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
 
     # Every argument is checked before the first experiment starts.
     check_seed(args.seed)
-    if args.model != "seds" and args.experiment in ("transport", "nullspace"):
+    if args.model != "seds" and args.experiment in ("transport", "nullspace", "tray"):
         raise ValueError(
             f"--model: only the stiffness experiment learns a stable dynamical system; "
             f"{args.experiment} has none to choose"

@@ -89,7 +89,7 @@ GOAL_YAWS = (-0.3, 0.5)
 #: The extrapolation's goal yaw [rad]: 0.35 rad (20°) beyond the demonstrated range.
 EXTRAPOLATION_YAW = GOAL_YAWS[1] + 0.35
 #: The axes of the trade-off claim.
-AXES = ("carry_peak_tilt_rad", "partner_carry_peak_torque_N_m")
+AXES = ("carry_peak_tilt_rad", "partner_carry_peak_torque_Nm")
 
 
 @dataclass(frozen=True)
@@ -393,7 +393,7 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
     model = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state)
     fit_s = time.perf_counter() - tic
     start_only = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state, frames=(0,))
-    r_u, r_v, inputs = pose_input_weights(
+    r_u, r_v, _ = pose_input_weights(
         cfg.r,
         [d.t for d in demos],
         [d.dx for d in demos],
@@ -402,7 +402,9 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         [d.torque for d in demos],
     )
     # Rᵘ = r on the angular acceleration too: Bryson's rule prices it by the demonstrations'
-    # peak (6.7 rad/s²), which makes every rotational stiffness ~6× stiffer than a wrist.
+    # peak (6.7 rad/s² against 1.06 m/s²), r (a/α)² = r/40, which makes every rotational
+    # stiffness √40 ≈ 6× stiffer (measured: 1.3–3.4e3 1/s², beyond an arm's wrist). Rᵛ, the
+    # force and torque rates' prices, stays Bryson's (K^F_R ≈ 0.3–0.45).
     r_u = np.full(6, cfg.r)
     mi = PoseMinimalIntervention(
         r=cfg.r, r_u=r_u, r_v=r_v, reg=pose_floors(MI_FLOORS), couple_force=False
@@ -479,7 +481,6 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         {
             "care_residual_max": residual,
             "gains": mid_carry_gains(runs, scene),
-            "input_weights": inputs,
             "fit_time_s": fit_s,
             "n_demos": cfg.n_demos,
             "n_components": cfg.n_components,
@@ -516,8 +517,9 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         "error σ = 2°) and an uneven lift (6–12 N at its grip, 0.4 m from the hand), gripping "
         f"with {scene.partner_stiffness:g} N/m and {scene.partner_rot_stiffness:g} N·m/rad. "
         f"Full-pose MI (Eq. 2–9 on ζ = [x, e_R, ẋ, ω, f, τ], decoupled, Rᵘ = {cfg.r:g} I) is "
-        f"stiff about the tray's roll and pitch ({g['roll_1ps2']:.0f}, {g['pitch_1ps2']:.0f} "
-        f"1/s² mid-carry) and compliant about its yaw ({g['yaw_1ps2']:.0f} 1/s²). Baselines: "
+        "stiff about the tray's roll and pitch "
+        f"({g['roll_stiffness_per_s2']:.0f}, {g['pitch_stiffness_per_s2']:.0f} 1/s² mid-carry) "
+        f"and compliant about its yaw ({g['yaw_stiffness_per_s2']:.0f} 1/s²). Baselines: "
         f"{len(sweep)} constant rotational impedances k = {sweep[0]['stiffness']:.0f} … "
         f"{sweep[-1]['stiffness']:.0f} 1/s², damping 2√k, MI's translational law. A TP-GMM of "
         "the start frame alone places the tray "
@@ -526,8 +528,8 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
         "softest axis (its schedule in time kept) tilts the tray "
         f"{np.rad2deg(metrics['isotropic']['carry_peak_tilt_rad']):.2f}° against MI's "
         f"{np.rad2deg(metrics['mi']['carry_peak_tilt_rad']):.2f}° at a partner torque of "
-        f"{metrics['isotropic']['partner_carry_peak_torque_N_m']:.2f} against "
-        f"{metrics['mi']['partner_carry_peak_torque_N_m']:.2f} N·m (means)."
+        f"{metrics['isotropic']['partner_carry_peak_torque_Nm']:.2f} against "
+        f"{metrics['mi']['partner_carry_peak_torque_Nm']:.2f} N·m (means)."
     )
     return ExperimentResult(
         "tray",
@@ -550,7 +552,11 @@ def mid_carry_gains(runs, scene: TrayScene) -> dict:
         R = quat_to_matrix(q)
         diag.append(np.diag(R.T @ plan.KP[i, 3:, 3:] @ R))
     roll, pitch, yaw = np.mean(diag, axis=0)
-    return {"roll_1ps2": float(roll), "pitch_1ps2": float(pitch), "yaw_1ps2": float(yaw)}
+    return {
+        "roll_stiffness_per_s2": float(roll),
+        "pitch_stiffness_per_s2": float(pitch),
+        "yaw_stiffness_per_s2": float(yaw),
+    }
 
 
 def no_rotation_plan(plan: PoseMIPlan) -> PoseMIPlan:

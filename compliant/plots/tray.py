@@ -45,14 +45,14 @@ def figure_tradeoff(result: ExperimentResult):
     fig, ax = plt.subplots(figsize=(5.5, 4.0))
     sweep = result.metrics["sweep"]
     tilt = [np.rad2deg(p["carry_peak_tilt_rad"]) for p in sweep]
-    torque = [p["partner_carry_peak_torque_N_m"] for p in sweep]
+    torque = [p["partner_carry_peak_torque_Nm"] for p in sweep]
     ax.plot(tilt, torque, "o-", color="C7", label="constant K_R = k I")
     for p, x, y in zip(sweep, tilt, torque, strict=True):
         ax.annotate(f"{p['stiffness']:.0f}", (x, y), fontsize=7)
     mi = result.metrics["mi"]
     ax.plot(
         np.rad2deg(mi["carry_peak_tilt_rad"]),
-        mi["partner_carry_peak_torque_N_m"],
+        mi["partner_carry_peak_torque_Nm"],
         "*",
         ms=12,
         color="C3",

@@ -434,7 +434,7 @@ def score_tray(log: TrayLog, scene: TrayScene, goal: TrayPose) -> dict:
         ``placement_orientation_error_rad`` (angle between the tray's orientation at the end
         and the level tray at the goal's yaw), ``placement_error_m`` (the hand from its place
         at the goal), ``carry_peak_tilt_rad``, ``carry_rms_tilt_rad`` (over the carry),
-        ``partner_carry_peak_torque_N_m``, ``partner_carry_rms_torque_N_m`` (the torque the
+        ``partner_carry_peak_torque_Nm``, ``partner_carry_rms_torque_Nm`` (the torque the
         partner's grip feels, over the carry), ``partner_carry_peak_force_N``, ``diverged``,
         ``failure``. A failed run's numbers are inf.
     """
@@ -445,8 +445,8 @@ def score_tray(log: TrayLog, scene: TrayScene, goal: TrayPose) -> dict:
             "placement_error_m",
             "carry_peak_tilt_rad",
             "carry_rms_tilt_rad",
-            "partner_carry_peak_torque_N_m",
-            "partner_carry_rms_torque_N_m",
+            "partner_carry_peak_torque_Nm",
+            "partner_carry_rms_torque_Nm",
             "partner_carry_peak_force_N",
         )
         return {**dict.fromkeys(keys, inf), "diverged": True, "failure": list(log.failure)}
@@ -459,8 +459,8 @@ def score_tray(log: TrayLog, scene: TrayScene, goal: TrayPose) -> dict:
         "placement_error_m": float(np.linalg.norm(log.x[-1] - x_goal)),
         "carry_peak_tilt_rad": float(log.tilt[carry].max()),
         "carry_rms_tilt_rad": float(np.sqrt(np.mean(log.tilt[carry] ** 2))),
-        "partner_carry_peak_torque_N_m": float(torque.max()),
-        "partner_carry_rms_torque_N_m": float(np.sqrt(np.mean(torque**2))),
+        "partner_carry_peak_torque_Nm": float(torque.max()),
+        "partner_carry_rms_torque_Nm": float(np.sqrt(np.mean(torque**2))),
         "partner_carry_peak_force_N": float(np.linalg.norm(log.partner_force[carry], axis=1).max()),
         "diverged": False,
         "failure": [],
