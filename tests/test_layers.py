@@ -71,6 +71,7 @@ PACKAGE_LAYER = {
 #: What ``compliant reproduce`` and ``compliant bench`` call, per experiment module.
 ENTRY_POINTS = {
     "compliant.experiments.transport": {"run_transport"},
+    "compliant.experiments.tray": {"run_tray"},
     "compliant.experiments.stiffness": {"run_stiffness"},
     "compliant.experiments.nullspace": {"run_nullspace"},
     "compliant.experiments.lasa": {"run_lasa"},
@@ -81,6 +82,9 @@ EXPERIMENT_OF = {
     "compliant.experiments.arm_stiffness": "stiffness",
     "compliant.experiments.nullspace_learning": "nullspace",
     "compliant.experiments.nullspace_claims": "nullspace",
+    # The transport where orientation matters (issue 22, §5): its rotational trade-off is
+    # judged by the transport's own Pareto test.
+    "compliant.experiments.tray": "transport",
 }
 #: Known departures, (importer, imported module, name), each to go with the move it names.
 DEPARTURES = {
