@@ -246,7 +246,7 @@ def test_a_terminated_run_is_cleaned_up_and_leaves_the_previous_output(
     monkeypatch.setattr(reproduce, "_experiments", lambda: fakes)
     handler = signal.getsignal(signal.SIGTERM)
     assert main(["reproduce", "all", "--seed", "2", "--out", str(out)]) == 130
-    assert calls[3:] == ["transport"]  # stopped in the second experiment
+    assert calls[len(EXPERIMENTS) :] == ["transport"]  # stopped in the second experiment
     assert tree(out) == before and leftovers(out) == []
     assert signal.getsignal(signal.SIGTERM) is handler
 
@@ -312,8 +312,9 @@ def test_one_experiment_keeps_the_other_experiments_of_an_earlier_run_and_names_
         "report.md",
         "stiffness",
         "transport",
+        "tray",
     ]
-    for name in ("stiffness", "nullspace"):  # byte for byte what the earlier run wrote
+    for name in ("stiffness", "nullspace", "tray"):  # byte for byte what the earlier run wrote
         assert {k: v for k, v in tree(out).items() if k.startswith(name)} == {
             k: v for k, v in earlier.items() if k.startswith(name)
         }
@@ -321,11 +322,12 @@ def test_one_experiment_keeps_the_other_experiments_of_an_earlier_run_and_names_
     new = json.loads((out / "transport" / "metrics.json").read_text())["run"]
     assert "kept from earlier runs" in printed and f"stiffness (run {old['id']})" in printed
     for summary in ((out / "report.md").read_text(), (out / "report.html").read_text()):
-        assert "3 of 3 claims hold; 1 of 3 checks pass." in summary  # the kept checks failed
+        assert "4 of 4 claims hold; 1 of 4 checks pass." in summary  # the kept checks failed
         assert "experiments of 2 runs" in summary
         assert f"transport (run {new['id']})" in summary
         assert f"stiffness (run {old['id']})" in summary
         assert f"nullspace (run {old['id']})" in summary
+        assert f"tray (run {old['id']})" in summary
         assert "seed 3" in summary and "seed 0, settings" in summary and "quick=True" in summary
     assert (out / "my_notes.txt").read_text() == "not compliant's"
 
@@ -436,20 +438,20 @@ def test_a_failed_check_fails_the_run_and_is_reported_apart(experiments, tmp_pat
     out = tmp_path / "out"
     assert main(["reproduce", "all", "--out", str(out)]) == 1
     printed = capsys.readouterr()
-    assert "3 of 3 claims hold; 0 of 3 checks pass." in printed.out
+    assert "4 of 4 claims hold; 0 of 4 checks pass." in printed.out
     assert "[check FAILS] transport residual ≤ 1e-9" in printed.out
     assert "checks pass" in printed.err
     summary = (out / "report.md").read_text()
-    assert "3 of 3 claims hold; 0 of 3 checks pass." in summary
+    assert "4 of 4 claims hold; 0 of 4 checks pass." in summary
     assert "| experiment | check | measured | passes |" in summary
-    assert "0 of 3 checks pass" in (out / "report.html").read_text()
+    assert "0 of 4 checks pass" in (out / "report.html").read_text()
     part = (out / "transport" / "report.md").read_text()
     assert "1 of 1 claims hold; 0 of 1 checks pass." in part and "| check |" in part
 
 
 def test_checks_are_not_counted_among_the_claims(experiments, tmp_path, capsys):
     assert main(["reproduce", "all", "--out", str(tmp_path / "out")]) == 0
-    assert "3 of 3 claims hold; 3 of 3 checks pass." in capsys.readouterr().out
+    assert "4 of 4 claims hold; 4 of 4 checks pass." in capsys.readouterr().out
 
 
 # ------------------------------------------------------------------ simulate and bench
