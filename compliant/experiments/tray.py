@@ -37,6 +37,11 @@ impedance between two sweep points fails (c); MI's K^P_R permuted in time fails 
 The level claim (b) is weak: every constant impedance of the sweep passes it too (their worst
 peak tilt at quick scale, seed 0, 1.14° against the 1.35° bound); (c) is what separates MI
 from them.
+
+At other seeds (``--quick``) seeds 2 and 3 hold every claim; seed 1 fails (b) on the
+extrapolation (1.81° against 1.55°): beyond the demonstrated yaws the TP-GMM's reference
+switches between components within ~30 ms and its regressed ω̄ departs from dq̄/dt by up to
+0.56 rad/s about horizontal axes, which MI's velocity gains follow.
 """
 
 from __future__ import annotations
