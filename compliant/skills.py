@@ -391,7 +391,7 @@ def fit_lpvds(
     velocities: str = "file",
 ) -> FitReport:
     """Fit :class:`~compliant.models.LPVDS` on the positions x and velocities ẋ of ``demos``
-    (K ``"auto"``: the elbow of the BIC curve of a GMM on x, K = 1 … ``max_components``);
+    (K ``"auto"``: the minimum of the BIC curve of a GMM on x, K = 1 … ``max_components``);
     arguments and report as :func:`fit_seds`.
 
     Raises
@@ -416,7 +416,7 @@ def fit_lpvds(
         "components": (
             {"selected_by": "user"}
             if model.bic_ is None
-            else {"selected_by": "BIC elbow of a GMM on x", "bic": model.bic_.tolist()}
+            else {"selected_by": "BIC minimum of a GMM on x", "bic": model.bic_.tolist()}
         ),
         **demo_info(demos, source),
         "velocities": str(velocities),
@@ -432,7 +432,7 @@ def _lpvds_lines(model: LPVDS, info: dict, n_demos: int, n_samples: int) -> list
     lines = []
     if model.bic_ is not None:
         lines.append(
-            f"K = {k} at the elbow of the BIC curve (candidates 1–{len(model.bic_)}: GMM on x)"
+            f"K = {k} at the minimum of the BIC curve (candidates 1–{len(model.bic_)}: GMM on x)"
         )
     lines.append(
         f"fitted LPV-DS with K={k} on {n_demos} demonstrations, {n_samples} samples, d={d}; "

@@ -91,12 +91,13 @@ def test_exported_lpvds_reproduces_velocity_stiffness_and_damping(lpvds_example)
     np.testing.assert_allclose(sk.lyapunov(near), ds.lyapunov(near), rtol=1e-12)
 
 
-def test_fit_lpvds_auto_reads_k_off_the_bic_elbow(tmp_path, capsys):
+def test_fit_lpvds_auto_reads_k_off_the_bic_minimum(tmp_path, capsys):
     out = tmp_path / "m.npz"
     argv = ["fit", "lpvds", str(EXAMPLE), "--max-components", "4", "--out", str(out)]
     assert main(argv) == 0
     text = capsys.readouterr().out
     ds = LPVDS.load(out)
-    assert f"K = {len(ds.priors_)} at the elbow of the BIC curve (candidates 1–4" in text
-    assert ds.info["components"]["selected_by"] == "BIC elbow of a GMM on x"
+    assert f"K = {len(ds.priors_)} at the minimum of the BIC curve (candidates 1–4" in text
+    assert ds.info["components"]["selected_by"] == "BIC minimum of a GMM on x"
+    assert len(ds.priors_) == int(np.argmin(ds.info["components"]["bic"])) + 1
     assert len(ds.info["components"]["bic"]) == 4

@@ -8,6 +8,7 @@ from compliant.models.lpvds import (
     LPVDS,
     LPVDSStabilityError,
     check_stability,
+    dilate_covariances,
     lyapunov_eigenvalues,
     lyapunov_rate,
 )
@@ -137,14 +138,41 @@ def test_check_refuses_a_p_that_is_not_positive_definite():
         check_stability(A, np.array([[1.0, 0.5], [0.0, 1.0]]))
 
 
-def test_auto_components_chosen_at_the_bic_elbow():
+def test_auto_components_chosen_at_the_bic_minimum_or_its_elbow():
     from compliant.models.seds import bic_elbow
 
     rng = np.random.default_rng(4)
     X, V, lengths = stacked(random_demos(rng, n=80))
     ds = LPVDS(max_components=6).fit(X, V, lengths)
     assert ds.bic_.shape == (6,)
-    assert len(ds.priors_) == bic_elbow(ds.bic_)[0]
+    assert len(ds.priors_) == int(np.argmin(ds.bic_)) + 1
+    elbow = LPVDS(max_components=6, k_rule="elbow").fit(X, V, lengths)
+    assert len(elbow.priors_) == bic_elbow(elbow.bic_)[0]
+
+
+def test_dilation_widens_only_thin_covariances_keeping_axes_and_length():
+    rng = np.random.default_rng(5)
+    Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    thin = Q @ np.diag([0.01, 0.2, 4.0]) @ Q.T
+    round_ = np.diag([1.0, 2.0, 3.0])
+    out = dilate_covariances(np.stack([thin, round_]), 0.25)
+    np.testing.assert_allclose(out[0], Q @ np.diag([1.0, 1.0, 4.0]) @ Q.T, atol=1e-12)
+    np.testing.assert_allclose(out[1], round_, atol=1e-12)  # ratio 1/3 ≥ 0.25: unchanged
+    np.testing.assert_allclose(dilate_covariances(thin[None], 0.0)[0], thin, atol=1e-12)
+
+
+def test_gate_covariances_have_the_stated_variance_ratio():
+    rng = np.random.default_rng(6)
+    X, V, lengths = stacked(random_demos(rng, n=80))
+    plain = LPVDS(n_components=4, min_variance_ratio=0.0).fit(X, V, lengths)
+    ds = LPVDS(n_components=4).fit(X, V, lengths)
+    w = np.linalg.eigvalsh(ds.covariances_)
+    assert np.all(w[:, 0] >= 0.25 * w[:, -1] * (1 - 1e-9))
+    w0 = np.linalg.eigvalsh(plain.covariances_)
+    assert np.any(w0[:, 0] < 0.25 * w0[:, -1])  # EM alone leaves thin ones: the test can fail
+    np.testing.assert_allclose(w[:, -1], w0[:, -1], rtol=1e-9)
+    np.testing.assert_allclose(ds.means_, plain.means_, rtol=1e-12)
+    assert np.all(ds.lyapunov_eigenvalues_ < 0)
 
 
 def test_save_load_round_trip(tmp_path):
@@ -196,6 +224,8 @@ def test_save_refuses_non_finite_parameters(tmp_path):
         ({"n_components": 500}, None, "n_components: 500 components need more data"),
         ({"eps": -1.0}, None, "eps"),
         ({"p_min": 1.5}, None, "p_min: expected a value in"),
+        ({"min_variance_ratio": 1.5}, None, "min_variance_ratio: expected a value in"),
+        ({"min_variance_ratio": -0.1}, None, "min_variance_ratio"),
         ({}, "shape", "dX: expected shape"),
         ({}, "nan", "X"),
         ({}, "huge", "X: holds values up to"),

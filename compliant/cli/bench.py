@@ -27,9 +27,9 @@ def add_parser(sub) -> None:
     bench.add_argument(
         "--k-rule",
         choices=["elbow", "minimum"],
-        default="elbow",
-        help="how K is read off the BIC curve: its elbow, as the published evaluation does "
-        "(default), or its minimum",
+        default=None,
+        help="how K is read off the BIC curve: its elbow, as the published SEDS evaluation "
+        "does, or its minimum (default: SEDS at the elbow, LPV-DS at the minimum)",
     )
     bench.add_argument(
         "--model",

@@ -68,8 +68,8 @@ def add_parser(sub) -> None:
         "-k",
         help="number K or 'auto' (gmm, tpgmm: required, 'auto' = the BIC minimum over "
         "K = 1..15; tphsmm: required, 'auto' = the TP-GMM's BIC minimum over K = 2..15; seds: "
-        "'auto' = by BIC, the default; lpvds: 'auto' = the BIC elbow of a GMM on x, the "
-        "default)",
+        "'auto' = by BIC, the default; lpvds: 'auto' = the BIC minimum of a GMM on x over "
+        "K = 1..--max-components, the default)",
     )
     add_output_file(fit, "model file to write (.npz)", never="an input")
     _add_model_options(fit)

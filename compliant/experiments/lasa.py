@@ -22,9 +22,9 @@ Protocol of the published SEDS evaluation on the 26 single-pattern shapes (no
    the summary values the means over shapes.
 
 The same protocol runs the LPV-DS of Figueroa & Billard 2018 (:class:`~compliant.models.LPVDS`,
-``model="lpvds"``: K at the elbow of the BIC curve of its GMM over the positions, K = 1 … 15,
-the authors' EM option) or both (``model="both"``), which compares the two shape by shape:
-:func:`comparison_claims`.
+``model="lpvds"``: K at the minimum of the BIC curve of its GMM over the positions, K = 1 … 15,
+unless ``k_rule="elbow"``; the reason is in :class:`~compliant.models.LPVDS`, Notes) or both
+(``model="both"``), which compares the two shape by shape: :func:`comparison_claims`.
 
 The published SEDS means over the 26 shapes are in :data:`PUBLISHED_SEDS`; their mean K is
 :data:`PUBLISHED_MEAN_K`. :func:`published_claims` compares a run's means with them (the
@@ -82,7 +82,10 @@ MAX_COMPONENTS = 15
 #: SEDS settings of the benchmark (the published evaluation used the MSE objective).
 SEDS_SETTINGS = {"objective": "mse", "eps": 1e-2, "reg": 1e-6, "init": "kbins", "max_iter": 500}
 #: LPV-DS settings of the benchmark: the same margin ε [1/s] and regularisation [mm²] as SEDS.
-LPVDS_SETTINGS = {"eps": 1e-2, "reg": 1e-6, "p_min": 0.05}
+LPVDS_SETTINGS = {"eps": 1e-2, "reg": 1e-6, "p_min": 0.05, "min_variance_ratio": 0.25}
+#: How each model reads K off its BIC curve unless ``k_rule`` says: SEDS at the elbow (the
+#: published SEDS protocol), LPV-DS at the minimum (:class:`~compliant.models.LPVDS`, Notes).
+DEFAULT_K_RULES = {"seds": "elbow", "lpvds": "minimum"}
 #: What ``model=`` runs.
 MODELS = ("seds", "lpvds", "both")
 #: Each model's stability figure: the largest eigenvalue of A_k + A_kᵀ (SEDS, V = |x − x*|²)
@@ -449,7 +452,7 @@ def run_lasa(
     n_components: int | None = None,
     random_state: int = 0,
     map_fn=map,
-    k_rule: str = "elbow",
+    k_rule: str | None = None,
     model: str = "seds",
 ) -> ExperimentResult:
     """SEDS, LPV-DS or both on the LASA handwriting shapes with the published protocol
@@ -467,10 +470,11 @@ def run_lasa(
         Seed from which the repetitions' seeds derive (both models get the same seeds).
     map_fn : callable
         ``map``-like; ``compliant.parallel.map_function()`` runs the shapes in processes.
-    k_rule : {"elbow", "minimum"}
-        How K is read off the BIC curve when ``n_components`` is None: at its elbow, as the
-        published evaluation does (:func:`~compliant.models.seds.bic_elbow`), or at its
-        minimum.
+    k_rule : {"elbow", "minimum"}, optional
+        How K is read off the BIC curve when ``n_components`` is None, for every model run: at
+        its elbow, as the published SEDS evaluation does
+        (:func:`~compliant.models.seds.bic_elbow`), or at its minimum. ``None``: each model's
+        own rule (:data:`DEFAULT_K_RULES`).
     model : {"seds", "lpvds", "both"}
         The model(s) fitted (:data:`MODELS`).
 
@@ -489,9 +493,11 @@ def run_lasa(
     repetitions = check_int("repetitions", repetitions)
     if n_components is not None:
         n_components = check_int("n_components", n_components)
-    k_rule = check_choice("k_rule", k_rule, K_RULES)
+    if k_rule is not None:
+        k_rule = check_choice("k_rule", k_rule, K_RULES)
     model = check_choice("model", model, MODELS)
     names = ["seds", "lpvds"] if model == "both" else [model]
+    rules = {name: k_rule or DEFAULT_K_RULES[name] for name in names}
     seeds = np.random.SeedSequence(random_state).generate_state(len(shapes) * repetitions)
     seeds = seeds.reshape(len(shapes), repetitions)
     tasks = [
@@ -499,7 +505,7 @@ def run_lasa(
             "shape": s,
             "repetitions": repetitions,
             "n_components": n_components,
-            "k_rule": k_rule,
+            "k_rule": rules[name],
             "seeds": [int(x) for x in seeds[i]],
             "model": name,
             "seds": dict(SEDS_SETTINGS),
@@ -512,13 +518,13 @@ def run_lasa(
     runs = {}
     for name in names:
         mine = [r for r in results if r["model_name"] == name]
-        metrics = _metrics(mine, shapes, repetitions, n_components, k_rule, name)
+        metrics = _metrics(mine, shapes, repetitions, n_components, rules[name], name)
         checks = stability_checks(metrics, name)
         metrics["checks"] = [_claim_record(c) for c in checks]
         runs[name] = (metrics, checks, _figure_data(mine))
     if model != "both":
         metrics, checks, data = runs[model]
-        summary = _summary(shapes, repetitions, n_components, k_rule, metrics, model)
+        summary = _summary(shapes, repetitions, n_components, rules[model], metrics, model)
         return ExperimentResult("lasa", metrics, published_claims(metrics), checks, data, summary)
     (seds, seds_checks, seds_data), (lpv, lpv_checks, lpv_data) = runs["seds"], runs["lpvds"]
     claims = comparison_claims(seds, lpv)
@@ -534,7 +540,7 @@ def run_lasa(
         "repetitions": repetitions,
         "checks": [_claim_record(c) for c in checks],
     }
-    summary = _both_summary(shapes, repetitions, n_components, k_rule, metrics)
+    summary = _both_summary(shapes, repetitions, n_components, rules, metrics)
     data = {"models": {"seds": seds_data, "lpvds": lpv_data}}
     return ExperimentResult("lasa", metrics, claims, checks, data, summary)
 
@@ -670,7 +676,7 @@ def _k_text(n_components, k_rule, model) -> str:
         return f"K = {n_components}"
     on = "x" if model == "lpvds" else "[x, ẋ]"
     return f"K from the BIC of a GMM on {on}, K = 1 … {MAX_COMPONENTS}, " + (
-        "at the curve's elbow as in the published evaluation"
+        "at the curve's elbow as in the published SEDS evaluation"
         if k_rule == "elbow"
         else "at its minimum"
     )
@@ -682,8 +688,9 @@ def _model_text(model, k) -> str:
             f"SEDS (objective {SEDS_SETTINGS['objective']}, ε = {SEDS_SETTINGS['eps']:g} 1/s, {k})"
         )
     return (
-        f"LPV-DS (Figueroa & Billard 2018: P by a convex program, the A_k by an SDP with "
-        f"A_kᵀP + P A_k ≼ −2εP, ε = {LPVDS_SETTINGS['eps']:g} 1/s, {k})"
+        f"LPV-DS (Figueroa & Billard 2018: the position covariances dilated to an eigenvalue "
+        f"ratio ≥ {LPVDS_SETTINGS['min_variance_ratio']:g}, P by a convex program, the A_k by "
+        f"an SDP with A_kᵀP + P A_k ≼ −2εP, ε = {LPVDS_SETTINGS['eps']:g} 1/s, {k})"
     )
 
 
@@ -758,12 +765,12 @@ def _shape_table(shapes, metrics) -> list[str]:
     return lines
 
 
-def _both_summary(shapes, repetitions, n_components, k_rule, metrics) -> str:
+def _both_summary(shapes, repetitions, n_components, rules, metrics) -> str:
     seds, lpv = metrics["models"]["seds"], metrics["models"]["lpvds"]
     comp = metrics["comparison"]
     lines = [
-        f"{_model_text('seds', _k_text(n_components, k_rule, 'seds'))} and "
-        f"{_model_text('lpvds', _k_text(n_components, k_rule, 'lpvds'))}, both "
+        f"{_model_text('seds', _k_text(n_components, rules['seds'], 'seds'))} and "
+        f"{_model_text('lpvds', _k_text(n_components, rules['lpvds'], 'lpvds'))}, both "
         f"{_protocol_text(shapes, repetitions)} Both models see the same shapes, "
         "demonstrations and seeds: the comparison is like for like on any set of shapes.",
         "",

@@ -16,11 +16,16 @@ lets the system follow demonstrations that retreat on the way.
 
 The fit has the three steps of the paper:
 
-1. **GMM over the positions** (:class:`~compliant.models.GMM`, ``init="kbins"``), K chosen at
-   the elbow of the BIC curve K = 1 … ``max_components`` (:func:`~compliant.models.seds.bic_elbow`,
-   the rule of the authors' EM option with BIC model selection) unless given. The
-   physically-consistent Bayesian non-parametric prior of the paper (PC-GMM) is not
-   implemented: this is its EM/BIC alternative.
+1. **GMM over the positions** (:class:`~compliant.models.GMM`, ``init="kbins"``), K at the
+   minimum of the BIC curve K = 1 … ``max_components`` unless given (``k_rule="elbow"`` takes
+   its elbow, :func:`~compliant.models.seds.bic_elbow`, the rule of the authors' EM option).
+   The physically-consistent Bayesian non-parametric prior of the paper (PC-GMM) is not
+   implemented: this is its EM/BIC alternative. Then the authors' covariance dilation (their
+   LPV-DS demo's recommended step "dilate the covariance matrices that are too thin", for
+   smoother streamlines; ratio 0.25 there for 2-D data): every eigenvalue of each position
+   covariance is raised to at least ``min_variance_ratio`` times its largest
+   (:func:`dilate_covariances`), so that no Gaussian of the gate is a thin sliver across which
+   the schedule switches abruptly.
 2. **P from the demonstrations** (the paper's first step, after Khansari-Zadeh & Billard's
    control-Lyapunov estimation): P should make ``V`` decrease along every demonstrated sample,
    i.e. ``ψ_i = (x_i − x*)ᵀ P ẋ_i < 0``. The published objective ``Σ ψ₊² − w ψ₋²`` (``w`` small)
@@ -170,6 +175,29 @@ def estimate_P(U, V, p_min: float = 0.05, mu: float = 1e-3) -> np.ndarray:
     return gaussian.symmetrize((Q * np.maximum(w, 0.5 * p_min)) @ Q.T)
 
 
+def dilate_covariances(covariances, ratio: float) -> np.ndarray:
+    """Raise every eigenvalue of each covariance to at least ``ratio`` times its largest.
+
+    The covariance dilation of Figueroa & Billard's LPV-DS (module notes, step 1): the
+    eigenvectors and the largest eigenvalue are kept, so a Gaussian keeps its orientation and
+    length and only a thin one is widened.
+
+    Parameters
+    ----------
+    covariances : ndarray, shape (K, d, d)
+        Symmetric positive definite [units²].
+    ratio : float
+        In [0, 1] (dimensionless); 0 returns the covariances unchanged.
+
+    Returns
+    -------
+    ndarray, shape (K, d, d)
+    """
+    w, Q = np.linalg.eigh(gaussian.symmetrize(np.asarray(covariances, dtype=float)))
+    w = np.maximum(w, ratio * w[:, -1:])
+    return gaussian.symmetrize((Q * w[:, None, :]) @ np.swapaxes(Q, 1, 2))
+
+
 def estimate_A(G, V, P, eps: float, ridge: float = 1e-6) -> np.ndarray:
     """The A_k of step 3 (module notes): a semidefinite program.
 
@@ -198,14 +226,21 @@ def estimate_A(G, V, P, eps: float, ridge: float = 1e-6) -> np.ndarray:
     LPVDSStabilityError
         When the solver fails.
     """
+    return _estimate_A_reduced(*_reduce(G, V), len(G), P, eps, ridge)
+
+
+def _reduce(G, V):
+    """``R, QᵀV`` of ``G = QR``: ``|G W − V|² = |R W − QᵀV|² + const``, so the program sees K·d
+    rows, not N (computed once for every P tried)."""
+    Q, R = np.linalg.qr(G)
+    return R, Q.T @ V
+
+
+def _estimate_A_reduced(R, C, n, P, eps, ridge=1e-6):
     import cvxpy as cp
 
-    n, kd = G.shape
-    d = V.shape[1]
+    kd, d = C.shape
     k = kd // d
-    # |G W − V|² = |R W − QᵀV|² + const: the program sees K·d rows, not N.
-    Q, R = np.linalg.qr(G)
-    C = Q.T @ V
     W = cp.Variable((kd, d))
     cost = cp.sum_squares(R @ W - C) / n + ridge * cp.sum_squares(W)
     constraints = []
@@ -227,10 +262,11 @@ def _best_lyapunov(G, V, P_hat, eps):
     """The ``(α, P, A)`` of :data:`P_BLENDS` whose A_k (:func:`estimate_A`) fit the velocities
     best (mean squared error); the first (α = 1, the estimated P) wins ties."""
     d = P_hat.shape[0]
+    R, C = _reduce(G, V)
     best = None
     for alpha in P_BLENDS:
         P = (1.0 - alpha) * np.eye(d) + alpha * P_hat
-        A = estimate_A(G, V, P, eps)
+        A = _estimate_A_reduced(R, C, len(G), P, eps)
         W = np.swapaxes(A, 1, 2).reshape(-1, d)
         err = float(np.mean((G @ W - V) ** 2))
         if best is None or err < best[0]:
@@ -265,8 +301,8 @@ class LPVDS:
     Parameters
     ----------
     n_components : int or "auto"
-        Number of Gaussians K; ``"auto"`` (default): the elbow of the BIC curve of the position
-        GMM over K = 1 … ``max_components``.
+        Number of Gaussians K; ``"auto"`` (default): read off the BIC curve of the position
+        GMM over K = 1 … ``max_components`` by ``k_rule``.
     target : array_like, shape (d,), optional
         The attractor x* [position units]. ``None``: the mean of the demonstrations' ends
         (each must end near it).
@@ -276,11 +312,16 @@ class LPVDS:
         Added as ``reg · I`` to every position covariance [position units²].
     p_min : float
         Smallest eigenvalue of P, whose trace is d (dimensionless; see :func:`estimate_P`).
+    min_variance_ratio : float
+        Each position covariance's eigenvalues are raised to at least this fraction of its
+        largest after EM (:func:`dilate_covariances`; dimensionless, in [0, 1], 0 = none; the
+        authors' 2-D value 0.25 by default).
     max_components : int
         Largest K of the BIC curve for ``n_components="auto"``.
-    k_rule : {"elbow", "minimum"}
-        How ``"auto"`` reads K off the BIC curve: at its elbow
-        (:func:`~compliant.models.seds.bic_elbow`, the published rule) or at its minimum.
+    k_rule : {"minimum", "elbow"}
+        How ``"auto"`` reads K off the BIC curve: at its minimum (default, Notes) or at its
+        elbow (:func:`~compliant.models.seds.bic_elbow`, the rule of the published SEDS
+        evaluation and of the authors' EM option).
     random_state : None, int or numpy.random.Generator
         Seed of the GMM's EM (its ``kbins`` initialisation is deterministic).
 
@@ -290,7 +331,8 @@ class LPVDS:
     means_ : ndarray, shape (K, d)
         Position means of the GMM [position units].
     covariances_ : ndarray, shape (K, d, d)
-        Position covariances [position units²]; the gate of f and the Σ_x^k of Eq. 16.
+        Position covariances [position units²], dilated (``min_variance_ratio``); the gate of
+        f and the Σ_x^k of Eq. 16.
     A_ : ndarray, shape (K, d, d)
         [1/s].
     b_ : ndarray, shape (K, d)
@@ -317,6 +359,13 @@ class LPVDS:
 
     Notes
     -----
+    *K.* The BIC minimum is the criterion itself; its elbow (the published SEDS protocol) is a
+    heuristic for fewer components, which SEDS needs because its non-convex fit grows harder
+    with K. Here the gate is fixed before two convex programs, so more components cost only a
+    larger SDP, and BIC's penalty is what guards against over-fitting. On LASA (26 shapes,
+    4 training demonstrations of 500 samples) the BIC still falls at K = 15 on most shapes,
+    so the minimum is mostly the cap ``max_components`` — the authors' ``maxK = 15``.
+
     *The Lyapunov matrix used.* Step 2's P̂ is convex to find but blind to what the A_k can
     then fit; the A-step is therefore solved for ``P = (1 − α) I + α P̂`` with α in
     :data:`P_BLENDS` (P̂ itself, the midpoint, and SEDS's isotropic V) and the P whose A_k fit
@@ -336,8 +385,9 @@ class LPVDS:
         eps: float = 1e-2,
         reg: float = 1e-6,
         p_min: float = 0.05,
+        min_variance_ratio: float = 0.25,
         max_components: int = 15,
-        k_rule: str = "elbow",
+        k_rule: str = "minimum",
         random_state=0,
     ):
         self.n_components = n_components
@@ -345,6 +395,7 @@ class LPVDS:
         self.eps = eps
         self.reg = reg
         self.p_min = p_min
+        self.min_variance_ratio = min_variance_ratio
         self.max_components = max_components
         self.k_rule = k_rule
         self.random_state = random_state
@@ -388,6 +439,9 @@ class LPVDS:
         p_min = check_positive("p_min", self.p_min)
         if not p_min < 1:
             raise ValueError(f"p_min: expected a value in (0, 1) (trace P = d), got {p_min!r}")
+        ratio = check_positive("min_variance_ratio", self.min_variance_ratio, allow_zero=True)
+        if not ratio <= 1:
+            raise ValueError(f"min_variance_ratio: expected a value in [0, 1], got {ratio!r}")
         top = check_int("max_components", self.max_components)
         check_choice("k_rule", self.k_rule, K_RULES)
         k = self._requested_components()
@@ -422,6 +476,7 @@ class LPVDS:
         gmm, self.bic_ = self._fit_gate(
             U, lengths, k, min(top, limit), reg / s_x**2, rng, self.k_rule
         )
+        gmm = GMM.from_params(gmm.priors_, gmm.means_, dilate_covariances(gmm.covariances_, ratio))
         self.P_estimated_ = estimate_P(U, Vn, p_min=p_min)
         check_stability(np.zeros((0, d, d)), self.P_estimated_, "LPV-DS fit")  # P itself
         h = gaussian.Gate(gmm.priors_, gmm.means_, gmm.covariances_).responsibilities(U)
@@ -558,6 +613,7 @@ class LPVDS:
                 "eps": float(self.eps),
                 "reg": float(self.reg),
                 "p_min": float(self.p_min),
+                "min_variance_ratio": float(self.min_variance_ratio),
                 "info": dict(info or {}),
             },
         )
@@ -592,6 +648,7 @@ class LPVDS:
                 eps=float(meta.get("eps", 1e-2)),
                 reg=float(meta.get("reg", 1e-6)),
                 p_min=float(meta.get("p_min", 0.05)),
+                min_variance_ratio=float(meta.get("min_variance_ratio", 0.0)),
             )
             ds._set_params(pri, mu, cov, A, P, target)
         except (TypeError, ValueError) as exc:
