@@ -173,6 +173,9 @@ def test_gate_covariances_have_the_stated_variance_ratio():
     np.testing.assert_allclose(w[:, -1], w0[:, -1], rtol=1e-9)
     np.testing.assert_allclose(ds.means_, plain.means_, rtol=1e-12)
     assert np.all(ds.lyapunov_eigenvalues_ < 0)
+    # Only the gate is dilated: Eq. 16's Σ_x^k (the stiffness map's input) stay EM's.
+    np.testing.assert_allclose(ds.position_covariances_, plain.covariances_, rtol=1e-12)
+    assert not np.allclose(ds.position_covariances_, ds.covariances_)
 
 
 def test_save_load_round_trip(tmp_path):
@@ -186,6 +189,7 @@ def test_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(back.P_, ds.P_)
     np.testing.assert_array_equal(back.b_, ds.b_)
     np.testing.assert_array_equal(back.position_covariance(X), ds.position_covariance(X))
+    np.testing.assert_array_equal(back.position_covariances_, ds.position_covariances_)
     assert back.info == {"source": "test"}
     assert back.speed_scale_ == ds.speed_scale_
 

@@ -67,12 +67,18 @@ MODELS = ("seds", "lpvds")
 
 def _fit(model: str, demos, k: int, max_iter: int, random_state, reg: float):
     """SEDS (likelihood objective, :func:`~compliant.policies.stiffness.fit_seds`) or LPV-DS
-    with K components and the variance floor ``reg`` [m²]."""
+    with K components and the variance floor ``reg`` [m²].
+
+    LPV-DS's gate is EM's, like SEDS's (``min_variance_ratio=0``): the figures are read from
+    the responsibilities that blend the Σ_x^k (Eq. 16), and the dilated gate of the LASA
+    benchmark blurs that blend (Fig. 5's ρ falls from 0.93 to 0.77 at ``--quick``, seed 0)."""
     if model == "seds":
         return fit_seds(demos, k, max_iter, random_state, reg)
     X, lengths = demos.stack(["x"])
     dX, _ = demos.stack(["dx"])
-    return LPVDS(n_components=k, reg=reg, random_state=random_state).fit(X, dX, lengths)
+    return LPVDS(n_components=k, reg=reg, min_variance_ratio=0.0, random_state=random_state).fit(
+        X, dX, lengths
+    )
 
 
 def _stability(ds) -> dict:

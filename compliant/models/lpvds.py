@@ -25,7 +25,8 @@ The fit has the three steps of the paper:
    smoother streamlines; ratio 0.25 there for 2-D data): every eigenvalue of each position
    covariance is raised to at least ``min_variance_ratio`` times its largest
    (:func:`dilate_covariances`), so that no Gaussian of the gate is a thin sliver across which
-   the schedule switches abruptly.
+   the schedule switches abruptly. The dilation shapes the gate only: the stiffness map's
+   Σ_x^k (report Eq. 16, ``position_covariances_``) stay EM's, the demonstrations' spread.
 2. **P from the demonstrations** (the paper's first step, after Khansari-Zadeh & Billard's
    control-Lyapunov estimation): P should make ``V`` decrease along every demonstrated sample,
    i.e. ``ψ_i = (x_i − x*)ᵀ P ẋ_i < 0``. The published objective ``Σ ψ₊² − w ψ₋²`` (``w`` small)
@@ -331,8 +332,11 @@ class LPVDS:
     means_ : ndarray, shape (K, d)
         Position means of the GMM [position units].
     covariances_ : ndarray, shape (K, d, d)
-        Position covariances [position units²], dilated (``min_variance_ratio``); the gate of
-        f and the Σ_x^k of Eq. 16.
+        Position covariances of the gate of f [position units²], dilated
+        (``min_variance_ratio``).
+    position_covariances_ : ndarray, shape (K, d, d)
+        The Σ_x^k of Eq. 16 (:meth:`position_covariance`, the stiffness map's input), as SEDS
+        names them: EM's covariances before the dilation [position units²].
     A_ : ndarray, shape (K, d, d)
         [1/s].
     b_ : ndarray, shape (K, d)
@@ -476,6 +480,7 @@ class LPVDS:
         gmm, self.bic_ = self._fit_gate(
             U, lengths, k, min(top, limit), reg / s_x**2, rng, self.k_rule
         )
+        spread = gmm.covariances_ * s_x**2
         gmm = GMM.from_params(gmm.priors_, gmm.means_, dilate_covariances(gmm.covariances_, ratio))
         self.P_estimated_ = estimate_P(U, Vn, p_min=p_min)
         check_stability(np.zeros((0, d, d)), self.P_estimated_, "LPV-DS fit")  # P itself
@@ -485,7 +490,7 @@ class LPVDS:
         A = A * (s_v / s_x)
         check_finite_parameters("LPV-DS fit", A=A, P=P, covariances=gmm.covariances_)
         self._set_params(
-            gmm.priors_, target + s_x * gmm.means_, gmm.covariances_ * s_x**2, A, P, target
+            gmm.priors_, target + s_x * gmm.means_, gmm.covariances_ * s_x**2, A, P, target, spread
         )
         self.speed_scale_ = float(np.sqrt(np.mean(speed**2)))
         self.lengths_ = lengths
@@ -516,11 +521,13 @@ class LPVDS:
         best = bic_elbow(bic)[0] if rule == "elbow" else int(np.argmin(bic)) + 1
         return fits[best - 1], bic
 
-    def _set_params(self, priors, means, covariances, A, P, target):
+    def _set_params(self, priors, means, covariances, A, P, target, position_covariances=None):
         k, d = means.shape
         self.priors_ = np.asarray(priors, dtype=float)
         self.means_ = np.asarray(means, dtype=float)
         self.covariances_ = gaussian.symmetrize(np.asarray(covariances, dtype=float))
+        spread = covariances if position_covariances is None else position_covariances
+        self.position_covariances_ = gaussian.symmetrize(np.asarray(spread, dtype=float))
         self.A_ = np.asarray(A, dtype=float)
         self.P_ = gaussian.symmetrize(np.asarray(P, dtype=float))
         self.target_ = np.asarray(target, dtype=float)
@@ -569,16 +576,10 @@ class LPVDS:
         input of the stiffness map (Eq. 17–20), as for SEDS."""
         h = self._gate.responsibilities(self._check_X(X))
         k, d = self.A_.shape[:2]
-        return ((h * h) @ self.covariances_.reshape(k, -1)).reshape(-1, d, d)
+        return ((h * h) @ self.position_covariances_.reshape(k, -1)).reshape(-1, d, d)
 
     #: Explicit Euler from M starts, exactly :meth:`SEDS.simulate` on this model's f.
     simulate = SEDS.simulate
-
-    @property
-    def position_covariances_(self) -> np.ndarray:
-        """The Σ_x^k weighted by Eq. 16 (the GMM's covariances), as SEDS names them."""
-        self._check_fitted()
-        return self.covariances_
 
     def n_parameters(self) -> int:
         """Free parameters: (K−1) priors, K·d means, K·d(d+1)/2 covariances, K·d² for A,
@@ -604,6 +605,7 @@ class LPVDS:
                 "priors": self.priors_,
                 "means": self.means_,
                 "covariances": self.covariances_,
+                "position_covariances": self.position_covariances_,
                 "A": self.A_,
                 "P": self.P_,
                 "target": self.target_,
@@ -643,6 +645,13 @@ class LPVDS:
             if not float(speed) > 0:
                 raise ValueError(f"speed_scale is {float(speed)!r}, expected > 0")
             gaussian.cholesky(gaussian.symmetrize(cov), "covariances")
+            # Files written before the dilation have one set: the gate's is Eq. 16's.
+            spread = arrays.get("position_covariances", cov)
+            if np.shape(spread) != (k, d, d):
+                raise ValueError(
+                    f"position_covariances has shape {np.shape(spread)}, expected {(k, d, d)}"
+                )
+            gaussian.cholesky(gaussian.symmetrize(spread), "position_covariances")
             ds = cls(
                 n_components=k,
                 eps=float(meta.get("eps", 1e-2)),
@@ -650,7 +659,7 @@ class LPVDS:
                 p_min=float(meta.get("p_min", 0.05)),
                 min_variance_ratio=float(meta.get("min_variance_ratio", 0.0)),
             )
-            ds._set_params(pri, mu, cov, A, P, target)
+            ds._set_params(pri, mu, cov, A, P, target, spread)
         except (TypeError, ValueError) as exc:
             raise ValueError(
                 f"path: {str(path)!r} holds invalid LPV-DS parameters ({exc})"
