@@ -84,8 +84,10 @@ EXPERIMENT_OF = {
 }
 #: Known departures, (importer, imported module, name), each to go with the move it names.
 DEPARTURES = {
-    # The LASA benchmark times the experiment's own SEDS settings and shape split; they move
-    # below the experiments with the LASA settings (not part of this change).
+    # The LASA benchmark times the experiment's own SEDS and LPV-DS settings, K rules and shape
+    # split; they move below the experiments with the LASA settings (not part of this change).
+    ("benchmarks.bench_lasa", "compliant.experiments.lasa", "DEFAULT_K_RULES"),
+    ("benchmarks.bench_lasa", "compliant.experiments.lasa", "LPVDS_SETTINGS"),
     ("benchmarks.bench_lasa", "compliant.experiments.lasa", "MAX_COMPONENTS"),
     ("benchmarks.bench_lasa", "compliant.experiments.lasa", "SEDS_SETTINGS"),
     ("benchmarks.bench_lasa", "compliant.experiments.lasa", "shape_split"),
