@@ -368,7 +368,12 @@ class LPVDS:
     with K. Here the gate is fixed before two convex programs, so more components cost only a
     larger SDP, and BIC's penalty is what guards against over-fitting. On LASA (26 shapes,
     4 training demonstrations of 500 samples) the BIC still falls at K = 15 on most shapes,
-    so the minimum is mostly the cap ``max_components`` — the authors' ``maxK = 15``.
+    so the minimum is mostly the cap ``max_components`` — the authors' ``maxK = 15``. There
+    (``bench lasa --model both``, 1 repetition, seed 0) the minimum with the dilation is below
+    the SEDS of the published protocol on all five means (velocity RMSE train / test 3.26 /
+    4.86 against 3.83 / 7.21 mm/s, ė test 0.068 against 0.099, DTWD train / test 1461 / 2035
+    against 2798 / 3560 mm); the elbow (RMSE train 4.98 mm/s) or no dilation (DTWD train
+    2843 mm) misses one.
 
     *The Lyapunov matrix used.* Step 2's P̂ is convex to find but blind to what the A_k can
     then fit; the A-step is therefore solved for ``P = (1 − α) I + α P̂`` with α in
