@@ -8,7 +8,7 @@ world (:func:`compliant.sim.transport.simulate`) and the arm
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -18,8 +18,16 @@ from compliant.gains.minimal_intervention import MIPlan
 from compliant.gains.online import OnlineReference
 from compliant.models import TPGMM, TPHSMM
 
-if TYPE_CHECKING:  # the simulation layer is below this one: its types only, duck-typed
-    from compliant.sim.transport import Pose, TransportScene
+
+class Pose(Protocol):  # the simulation's Pose is one; that layer is above this one
+    position: np.ndarray  # (d,) [m]
+
+    def rotation(self) -> np.ndarray: ...  # (d, d)
+
+
+class TimeGrid(Protocol):  # what reference() reads of a scene
+    times: np.ndarray  # (T,) [s]
+
 
 #: The transport data layout: time, hand position, velocity and sensed force.
 FIELDS = ("t", "x", "dx", "f")
@@ -45,7 +53,7 @@ def frames_for(start: Pose, goal: Pose, fields=FIELDS) -> tuple[np.ndarray, np.n
     return pose_frames((start.position, goal.position), (start.rotation(), goal.rotation()), fields)
 
 
-def reference(model: TPGMM, scene: TransportScene, start: Pose, goal: Pose):
+def reference(model: TPGMM, scene: TimeGrid, start: Pose, goal: Pose):
     """ζ̄_t and Σ̂_t on the simulation grid for new frames: Eq. 1, then GMR on time."""
     A, b = frames_for(start, goal)
     gmr = model.product(A, b).regress([0], list(range(1, 10)))
