@@ -99,6 +99,13 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
         return seds_skill(model, start=start, smap=smap)
     if isinstance(model, LPVDS):
         return lpvds_skill(model, start=start, smap=smap)
+    if _is_full_pose_mixture(model):
+        if isinstance(model, TPHSMM):
+            pass  # refused below, as every TP-HSMM
+        elif isinstance(model, TPGMM):
+            return pose_tpgmm_skill(model, *(poses or (None, None)))
+        else:
+            return pose_gmm_skill(model)
     if isinstance(model, TPHSMM):
         raise ValueError(
             "MODEL: a TPHSMM has no 1 kHz skill to export: its activation does not follow a "
@@ -122,6 +129,11 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
         "got a "
         f"{type(model).__name__}"
     )
+
+
+def _is_full_pose_mixture(model) -> bool:
+    manifold = getattr(model, "manifold_", None)
+    return isinstance(model, GMM | TPGMM) and bool(getattr(manifold, "quaternion_blocks", ()))
 
 
 def _header(kind: str, model, units: dict[str, str]) -> dict[str, Any]:
@@ -411,6 +423,104 @@ def quaternion_dmp_skill(dmp: QuaternionDMP) -> dict:
         amplitude_tol=float(dmp.amplitude_tol),
     )
     return doc
+
+
+# ----------------------------------------------------------------------------- full pose
+def pose_gmm_skill(gmm: GMM) -> dict:
+    """A full-pose GMM on t → [x, q] as ``simulate`` runs it (kind ``pose_gmm``,
+    ``docs/skill_schema.md``; :mod:`compliant.sim.pose_skill`).
+
+    The mixture's marginal on [t, x, q] (``priors``, ``means`` (K, 8) in that order, tangent
+    ``covariances`` (K, 7, 7) on [t, x, θ]: exact, a Gaussian's marginal is its sub-block), the
+    constants of the manifold GMR (the Fréchet mean's iteration count and tolerance), the time
+    span simulate plays, and both stiffness maps with the position σ range of that grid.
+    """
+    from compliant.models import riemannian
+    from compliant.sim import pose_skill
+    from compliant.sim.pose_tracking import ROTATIONAL_INERTIA
+
+    it, xcols, qcols = pose_skill._layout(gmm)
+    M = gmm.manifold_
+    tan = M.tangent_index()
+    qt = next(ts for a, ts in M.quaternion_blocks if a.start == qcols[0])
+    tcols = [int(tan[it]), *(int(tan[c]) for c in xcols), *range(qt.start, qt.stop)]
+    t0, t1 = pose_skill.time_span(gmm)
+    steps = round((t1 - t0) / DT)
+    t = t0 + DT * np.arange(steps + 1)
+    _, cov = gmm.regress([it], xcols + qcols).predict(t[:, None])
+    smap = StiffnessMap(*DEFAULT_STIFFNESS)
+    rmap = pose_skill.RotationalStiffnessMap()
+    _, sigma, _ = smap.decompose(0.5 * (cov + np.swapaxes(cov, 1, 2))[:, :3, :3])
+    doc = _header(
+        "pose_gmm",
+        gmm,
+        {
+            "time": "s (the model's time: the arm's clock is t - time_span[0])",
+            "position": "m (the arm's base frame)",
+            "quaternion": "unit, [w, x, y, z], base frame",
+            "tangent": "[t s, x m, θ rad]: θ the base-frame rotation vector at the mean",
+            "stiffness": "N/m",
+            "rotational_stiffness": "N m/rad",
+            "sigma": "m (stiffness.sigma_range); rescaled units (stiffness.sigma_min, "
+            "sigma_max); rad (rotational_stiffness)",
+            "rotational_inertia": "kg m²",
+        },
+    )
+    doc.update(
+        dimension=3,
+        layout=["t", "x_0", "x_1", "x_2", "quat_w", "quat_x", "quat_y", "quat_z"],
+        priors=_floats(gmm.priors_),
+        means=_floats(gmm.means_[:, [it, *xcols, *qcols]]),
+        covariances=_floats(gmm.covariances_[:, np.array(tcols)[:, None], np.array(tcols)]),
+        covariance_rule="total",
+        frechet_mean={
+            "max_iter": riemannian.MOMENT_ITER,
+            "tol": riemannian.MOMENT_TOL,
+            "series_below": 1e-8,
+        },
+        time_span=[t0, t1],
+        dt=DT,
+        steps=steps,
+        stiffness={
+            **_map_parameters(smap),
+            "sigma_range": [float(sigma.min()), float(sigma.max())],
+        },
+        rotational_stiffness=_map_parameters(rmap),
+        damping={
+            "mass": 1.0,
+            "rotational_inertia": ROTATIONAL_INERTIA,
+            "wrists": {k: list(v) for k, v in pose_skill.WRISTS.items()},
+        },
+    )
+    frames = (getattr(gmm, "info", None) or {}).get("frames")
+    if frames is not None:
+        doc["frames"] = frames
+    return doc
+
+
+def pose_tpgmm_skill(tp: TPGMM, start=None, goal=None) -> dict:
+    """A full-pose TP-GMM at given object poses: the ``pose_gmm`` document of its product (Eq. 1
+    on the manifold) in those frames, with the frames it was taken in (``frames``).
+
+    ``start``, ``goal``: transport :class:`~compliant.sim.transport.Pose` (``--start-pose``,
+    ``--goal-pose``: x, y, yaw) or None for the first demonstration's frame."""
+    from compliant.sim import pose_skill
+
+    given = [None if p is None else [p.position[0], p.position[1], p.yaw] for p in (start, goal)]
+    return pose_gmm_skill(pose_skill.tpgmm_product(tp, *given))
+
+
+def _map_parameters(smap: StiffnessMap) -> dict:
+    return {
+        "s_min": float(smap.s_min),
+        "s_max": float(smap.s_max),
+        "sigma_min": float(smap.sigma_min),
+        "sigma_max": float(smap.sigma_max),
+        "k0": float(smap.k0),
+        "sigma_centre": float(smap.sigma_centre),
+        "centre_rule": str(smap.centre),
+        "form": str(smap.form),
+    }
 
 
 # ---------------------------------------------------------------------------------- file

@@ -25,6 +25,9 @@ Each class reads one kind of document and evaluates it as compliant does:
 * :class:`DmpSkill` — the DMP rollout (Eq. 26–27) with the exact zero-order-hold step;
 * :class:`QuaternionDmpSkill` — an orientation DMP (Ude et al. 2014 or Koutras & Doulgeri
   2019), run tick by tick with goal switches (:class:`QuaternionDmpRunner`).
+* :class:`PoseGmmSkill` — a full-pose GMM on time (a TP-GMM's product at given frames too):
+  the manifold GMR's x̄(t), q̄(t) and tangent covariance Σ̂(t) (Zeestraten et al. 2017), and
+  the stiffness K(t), K_R(t) and damping of its two maps.
 
 Formulas from the SAPHARI report "Learning of force patterns and impedance behaviors" (WP5),
 Khansari-Zadeh & Billard (2011) for SEDS, Calinon et al. (2014) for minimal intervention and
@@ -72,6 +75,7 @@ def skill(doc: dict):
         "transport": TransportSkill,
         "dmp": DmpSkill,
         "quaternion_dmp": QuaternionDmpSkill,
+        "pose_gmm": PoseGmmSkill,
     }
     if doc.get("kind") not in kinds:
         raise ValueError(f"unknown skill kind {doc.get('kind')!r}; expected one of {list(kinds)}")
@@ -610,6 +614,164 @@ class QuaternionDmpRunner:
         return self.q.copy(), self.omega.copy(), self.domega.copy()
 
 
+# ------------------------------------------------------------------ full-pose GMM
+def transport_matrix(g, h) -> np.ndarray:
+    """(3, 3): parallel transport from the tangent space at g to that at h (rotation-vector
+    coordinates): w I + [v]× + v vᵀ / (1 + w) for r = [w, v] = h ⊗ g*, w ≥ 0."""
+    r = qmul(h, qconj(g))
+    r = -r if r[0] < 0 else r
+    w, v = r[0], r[1:]
+    cross = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return w * np.eye(3) + cross + np.outer(v, v) / (1.0 + w)
+
+
+class StiffnessMap:
+    """Eq. 17–20 of a ``pose_gmm`` document's ``stiffness`` or ``rotational_stiffness``: K = E S
+    Eᵀ with S = s(σ') (the continuous or the printed form, as :meth:`SedsSkill.eigenvalues`),
+    σ' the σ rescaled by ``sigma_range`` when the map has one, else σ itself."""
+
+    def __init__(self, st: dict):
+        self.s_min, self.s_max = st["s_min"], st["s_max"]
+        self.sig_lo, self.sig_hi = st["sigma_min"], st["sigma_max"]
+        self.gain = 2.0 * st["k0"] / st["s_max"]
+        self.centre = st["sigma_centre"]
+        self.form = st["form"]
+        if self.form not in ("continuous", "report"):
+            raise ValueError(f"form: expected 'continuous' or 'report', got {self.form!r}")
+        self.offset_w = float(
+            _log_cosh(self.gain * (self.sig_hi - self.centre))
+            - _log_sinh(self.gain * (self.sig_hi - self.sig_lo))
+        )
+        self.range = st.get("sigma_range")
+
+    def rescaled(self, sigma) -> np.ndarray:
+        if self.range is None:
+            return sigma
+        lo, hi = self.range
+        if hi <= lo:
+            return np.full_like(sigma, self.sig_lo)
+        s_ = self.sig_lo + (sigma - lo) * ((self.sig_hi - self.sig_lo) / (hi - lo))
+        return np.maximum(s_, 0.0)
+
+    def eigenvalues(self, sigma) -> np.ndarray:
+        s_ = self.rescaled(np.asarray(sigma, dtype=float))
+        if self.form == "report":
+            p1 = 0.5 * (self.s_max - self.s_min)
+            s = p1 * (1.0 - np.tanh(self.gain * (s_ - self.centre))) + self.s_min
+            s = np.where(s_ > self.sig_hi, self.s_min, s)
+            return np.where(s_ < self.sig_lo, self.s_max, s)
+        inside = np.clip(s_, self.sig_lo, self.sig_hi)
+        log_w = (
+            _log_sinh(self.gain * (inside - self.sig_lo))
+            - _log_cosh(self.gain * (inside - self.centre))
+            + self.offset_w
+        )
+        w = np.minimum(np.exp(log_w), 1.0)
+        w = np.where(s_ >= self.sig_hi, 1.0, np.where(s_ <= self.sig_lo, 0.0, w))
+        return (1.0 - w) * self.s_max + w * self.s_min
+
+    def __call__(self, cov) -> np.ndarray:
+        """K (N, 3, 3) of covariances (N, 3, 3)."""
+        lam, E = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, 1, 2)))
+        s = self.eigenvalues(np.sqrt(np.maximum(lam, 0.0)))
+        K = np.einsum("nij,nj,nkj->nik", E, s, E)
+        return 0.5 * (K + np.swapaxes(K, 1, 2))
+
+
+def sqrt_psd(A) -> np.ndarray:
+    """The symmetric square root of PSD matrices (N, 3, 3)."""
+    lam, E = np.linalg.eigh(0.5 * (A + np.swapaxes(A, 1, 2)))
+    return np.einsum("nij,nj,nkj->nik", E, np.sqrt(np.maximum(lam, 0.0)), E)
+
+
+class PoseGmmSkill:
+    """A full-pose GMM on time, t → [x, q] (schema ``pose_gmm``), for times t (N,) [s]."""
+
+    def __init__(self, doc: dict):
+        if doc.get("layout") != ["t", "x_0", "x_1", "x_2", "quat_w", "quat_x", "quat_y", "quat_z"]:
+            raise ValueError(f"layout: expected t, x (3), quat (4), got {doc.get('layout')!r}")
+        self.priors = np.array(doc["priors"], dtype=float)
+        self.means = np.array(doc["means"], dtype=float)
+        S = np.array(doc["covariances"], dtype=float)
+        k = len(self.priors)
+        if self.means.shape != (k, 8) or S.shape != (k, 7, 7):
+            raise ValueError(f"means, covariances: expected ({k}, 8) and ({k}, 7, 7)")
+        if np.any(np.abs(np.linalg.norm(self.means[:, 4:], axis=1) - 1.0) > 1e-9):
+            raise ValueError("means: the quaternion columns are not unit")
+        if doc.get("covariance_rule") not in ("total", "weighted"):
+            raise ValueError(f"covariance_rule: got {doc.get('covariance_rule')!r}")
+        self.weighted = doc["covariance_rule"] == "weighted"
+        fm = doc["frechet_mean"]
+        self.max_iter, self.tol = int(fm["max_iter"]), float(fm["tol"])
+        self.var_t = S[:, 0, 0]
+        if np.any(self.var_t <= 0):
+            raise ValueError("covariances: a component's time variance is not positive")
+        self.W = S[:, 1:, 0] / self.var_t[:, None]  # Σ_oi Σ_ii⁻¹ (K, 6)
+        C = S[:, 1:, 1:] - self.W[:, :, None] * S[:, None, 0, 1:]
+        self.C = 0.5 * (C + np.swapaxes(C, 1, 2))  # conditional covariances in T_μk (K, 6, 6)
+        self.translational = StiffnessMap(doc["stiffness"])
+        self.rotational = StiffnessMap(doc["rotational_stiffness"])
+        if self.rotational.range is not None:
+            raise ValueError("rotational_stiffness: its σ is not rescaled (no sigma_range)")
+        self.inertia = float(doc["damping"]["rotational_inertia"])
+        self.time_span = tuple(doc["time_span"])
+
+    def responsibilities(self, t) -> np.ndarray:
+        """h_k(t), (N, K): π_k N(t | μ_k,t, σ²_k,t) normalised in the log domain."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        with np.errstate(divide="ignore"):
+            log_w = np.log(self.priors) - 0.5 * np.log(self.var_t)
+        log_w = log_w - 0.5 * (t[:, None] - self.means[:, 0]) ** 2 / self.var_t
+        log_w -= log_w.max(axis=1, keepdims=True)
+        h = np.exp(log_w)
+        return h / h.sum(axis=1, keepdims=True)
+
+    def _one(self, h, t):
+        """x̄ (3), q̄ (4) and Σ̂ (6, 6) at one time t, weights h (K,)."""
+        k = len(h)
+        V = self.W * (t - self.means[:, 0])[:, None]  # tangent conditional means (K, 6)
+        xk = self.means[:, 1:4] + V[:, :3]
+        qk = np.array([qmul(qexp(V[c, 3:]), self.means[c, 4:]) for c in range(k)])
+        qk /= np.linalg.norm(qk, axis=1, keepdims=True)
+        x = h @ xk
+        best = int(np.argmax(h))
+        signs = np.where(qk @ qk[best] < 0.0, -1.0, 1.0)
+        mu = (h * signs) @ qk
+        mu /= np.linalg.norm(mu)
+        for _ in range(self.max_iter):  # Gauss–Newton for the weighted Fréchet mean
+            step = h @ np.array([qlog(qmul(qk[c], qconj(mu))) for c in range(k)])
+            mu = qmul(qexp(step), mu)
+            mu /= np.linalg.norm(mu)
+            if math.sqrt(float(step @ step)) <= self.tol:
+                break
+        q = -mu if mu[0] < 0.0 else mu
+        cov = np.zeros((6, 6))
+        for c in range(k):
+            T = np.eye(6)
+            T[3:, 3:] = transport_matrix(qk[c], q) @ transport_matrix(self.means[c, 4:], qk[c])
+            w = h[c] * h[c] if self.weighted else h[c]
+            cov += w * (T @ self.C[c] @ T.T)
+            if not self.weighted:
+                d = np.concatenate([xk[c] - x, qlog(qmul(qk[c], qconj(q)))])
+                cov += h[c] * np.outer(d, d)
+        return x, q, 0.5 * (cov + cov.T)
+
+    def predict(self, t):
+        """x̄ (N, 3) [m], q̄ (N, 4) (w ≥ 0) and Σ̂ (N, 6, 6) in the tangent space at [x̄, q̄]."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        h = self.responsibilities(t)
+        out = [self._one(h[n], t[n]) for n in range(len(t))]
+        return tuple(np.array([o[i] for o in out]) for i in range(3))
+
+    def gains(self, cov, rotational_factor: float = 1.0, inertia=None):
+        """K [N/m], K_R [N·m/rad] and the damping D = 2√K, D_R = 2√(K_R I_R), each (N, 3, 3),
+        of covariances (N, 6, 6); ``rotational_factor`` scales K_R (a light wrist)."""
+        K = self.translational(cov[:, :3, :3])
+        K_R = rotational_factor * self.rotational(cov[:, 3:, 3:])
+        inertia = self.inertia if inertia is None else inertia
+        return K, K_R, 2.0 * sqrt_psd(K), 2.0 * sqrt_psd(K_R * inertia)
+
+
 def main(argv=None) -> int:
     """``python examples/skill_evaluator.py SKILL.json``: a few evaluations of the skill;
     exit status 2 with one line for a file that cannot be read as a skill."""
@@ -635,6 +797,16 @@ def main(argv=None) -> int:
         ref = sk.reference[0]
         print(f"{sk.last + 1} ticks of {sk.dt} s; u at tick 0 on the reference:")
         print(sk.command(0, ref[:3], ref[3:6], ref[6:9]).tolist())
+    elif isinstance(sk, PoseGmmSkill):
+        t = np.linspace(*sk.time_span, 3)
+        x, q, cov = sk.predict(t)
+        K, K_R, _, _ = sk.gains(cov)
+        for n in range(len(t)):
+            print(f"t = {t[n]:.3g} s: x {x[n].tolist()} m, q {q[n].tolist()}")
+            print(
+                f"  K eigenvalues {np.linalg.eigvalsh(K[n]).tolist()} N/m, K_R eigenvalues "
+                f"{np.linalg.eigvalsh(K_R[n]).tolist()} N m/rad"
+            )
     elif isinstance(sk, QuaternionDmpSkill):
         run = sk.start()
         for _ in range(round(sk.duration / 0.001)):

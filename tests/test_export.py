@@ -7,6 +7,7 @@ import dataclasses
 import importlib.util
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -529,3 +530,194 @@ def test_quaternion_dmp_export_reproduces_the_runner_with_goal_switches(formulat
         a[:, :4] *= np.sign(np.sum(a[:, :4] * b[:, :4], axis=1))[:, None]
         for sl in (slice(0, 4), slice(4, 7), slice(7, 10)):
             assert _close(a[:, sl], b[:, sl]), (formulation, kwargs.keys(), switches, sl)
+
+
+# ------------------------------------------------------------------------ full-pose GMM
+def _pose_carry(spread_deg, n_demos=4, seed=0, n=40, duration=3.0, frames=False):
+    """The flange carried 19 cm, tool down, turning about the base z by 40° ± ``spread_deg``
+    (the yaw varies at the goal, the tilt is agreed on); with ``frames`` the goal frame turns
+    with the demonstration's yaw."""
+    from scipy.spatial.transform import Rotation
+
+    from compliant.data import Demonstration, Frame
+    from compliant.manifolds import quat_exp, quat_multiply
+    from compliant.sim.arm import REPORT_START, TOOL_DOWN
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, duration, n)
+    s = np.clip(t / (0.85 * duration), 0.0, 1.0)
+    s = 3 * s**2 - 2 * s**3
+    down = Rotation.from_matrix(TOOL_DOWN)
+    out = []
+    for yaw in np.radians(40.0 + np.linspace(-spread_deg, spread_deg, n_demos)):
+        goal = REPORT_START + np.array([0.1, 0.15, 0.0]) + 0.005 * rng.normal(size=3)
+        end = goal + [0.0, 0.0, 0.05]
+        x = REPORT_START + np.outer(s, end - REPORT_START) + 0.001 * rng.normal(size=(n, 3))
+        turn = Rotation.from_rotvec(np.outer(s * yaw, [0.0, 0.0, 1.0]))
+        q = quat_multiply(
+            quat_exp(0.003 * rng.normal(size=(n, 3))), (turn * down).as_quat(scalar_first=True)
+        )
+        q *= np.where(rng.random(n) < 0.3, -1.0, 1.0)[:, None]
+        fr = None
+        if frames:
+            fr = [
+                Frame(np.eye(3), REPORT_START.copy()),
+                Frame(Rotation.from_euler("z", yaw).as_matrix(), goal),
+            ]
+        out.append(Demonstration(t, x, quat=q, frames=fr))
+    return DemoSet(out)
+
+
+@pytest.fixture(scope="module")
+def pose_models(tmp_path_factory):
+    """A full-pose GMM whose yaw spread saturates the rotational map at both ends (0.2° of
+    noise: stiff; ±30° at the goal: compliant), and a full-pose TP-GMM in 2 frames."""
+    from compliant.skills import load_model
+
+    d = tmp_path_factory.mktemp("pose_export")
+    _pose_carry(30.0).save(d / "carry.npz")
+    _pose_carry(20.0, frames=True).save(d / "framed.npz")
+    for name, data, kind in (("gmm", "carry", "gmm"), ("tp", "framed", "tpgmm")):
+        argv = ["fit", kind, str(d / f"{data}.npz"), "-k", "4", "--fields", "t,x,quat"]
+        assert main([*argv, "-o", str(d / f"{name}.npz")]) == 0
+    return {name: load_model(d / f"{name}.npz") for name in ("gmm", "tp")} | {"dir": d}
+
+
+def _pose_agrees(sk, gmm, doc, t):
+    """The evaluator's x̄, q̄, Σ̂, K, K_R and damping at times t against the library's."""
+    from compliant.gains.stiffness import RotationalStiffnessMap, pose_stiffness
+    from compliant.sim.pose_skill import pose_gains
+
+    mean, cov = gmm.regress([0], list(range(1, 8))).predict(t[:, None])
+    x, q, c = sk.predict(t)
+    assert _close(x, mean[:, :3]) and _close(q, mean[:, 3:]) and _close(c, cov)
+    K, K_R, D, D_R = sk.gains(c)
+    K_lib, KR_lib = pose_gains(cov, doc["stiffness"]["sigma_range"])
+    assert _close(K, K_lib) and _close(K_R, KR_lib)
+    inertia = doc["damping"]["rotational_inertia"]
+    ps = pose_stiffness(
+        cov, StiffnessMap(*DEFAULT_STIFFNESS), RotationalStiffnessMap(), inertia=inertia
+    )
+    assert _close(K_R, ps.K_rot) and _close(D, StiffnessMap().damping(K_lib))
+    assert _close(D_R, ps.D_rot)
+    return K, K_R
+
+
+def test_full_pose_gmm_export_reproduces_reference_covariance_and_both_stiffnesses(
+    pose_models, tmp_path
+):
+    """x̄(t), q̄(t) (the manifold GMR), Σ̂(t) and K(t), K_R(t) to 1e-12 on simulate's grid, far
+    beyond the demonstrations' time and at both saturations of both maps."""
+    from compliant.sim.pose_skill import gmm_reference, time_span
+
+    gmm = pose_models["gmm"]
+    doc = export_skill(gmm)
+    assert doc["kind"] == "pose_gmm" and doc["version"] == VERSION
+    sk = ev.skill(_round_trip(doc, tmp_path))
+    ref, _ = gmm_reference(gmm, DT)
+    t0, t1 = time_span(gmm)
+    assert doc["time_span"] == [t0, t1] and doc["steps"] == len(ref.t) - 1
+    grid = ref.t + t0
+    # The grid's least and largest position σ: where the rescaled map reaches its bounds.
+    sigma = np.sqrt(np.linalg.eigvalsh(sk.predict(grid)[2][:, :3, :3]))
+    ends = grid[[int(np.argmin(sigma.min(axis=1))), int(np.argmax(sigma.max(axis=1)))]]
+    t = np.concatenate([grid[::25], ends, [t0 - 30.0, t1 + 30.0, t1 + 1e3, -1e3]])
+    K, K_R = _pose_agrees(sk, gmm, doc, t)
+    # On the grid the evaluator's gains are the ones the arm runs.
+    _, _, c = sk.predict(grid[::25])
+    Kg, KRg, _, _ = sk.gains(c)
+    assert _close(Kg, ref.K[::25]) and _close(KRg, ref.K_R[::25])
+    # Both saturations of both maps are among the points compared.
+    k, kr = np.linalg.eigvalsh(K), np.linalg.eigvalsh(K_R)
+    st, rt = doc["stiffness"], doc["rotational_stiffness"]
+    assert np.isclose(k.max(), st["s_max"], rtol=1e-9) and np.isclose(
+        k.min(), st["s_min"], rtol=1e-9
+    )
+    assert np.isclose(kr.max(), rt["s_max"], rtol=1e-9)
+    assert np.isclose(kr.min(), rt["s_min"], rtol=1e-9)
+
+
+def test_full_pose_tpgmm_export_is_the_product_at_the_given_poses(pose_models, tmp_path):
+    """A full-pose TP-GMM exported at a goal yawed beyond every demonstration is the GMM of its
+    product there (what simulate runs), reproduced to 1e-12; another goal is another skill."""
+    from compliant.sim.pose_skill import gmm_reference, time_span, tpgmm_product
+    from compliant.skills import pose
+
+    tp = pose_models["tp"]
+    at = np.array(tp.info["first_demo_frames"][1]["position"])
+    given = [at[0] + 0.03, at[1] - 0.02, np.radians(70.0)]  # the demonstrations' yaw: 20–60°
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the product on the manifold converged
+        doc = export_skill(tp, poses=(None, pose("goal_pose", given)))
+        product = tpgmm_product(tp, None, given)
+    assert doc["kind"] == "pose_gmm" and doc["frames"] == product.info["frames"]
+    sk = ev.skill(_round_trip(doc, tmp_path))
+    t0, t1 = time_span(product)
+    t = np.concatenate([np.linspace(t0, t1, 60), [t0 - 20.0, t1 + 20.0]])
+    _pose_agrees(sk, product, doc, t)
+    ref, _ = gmm_reference(product, DT)
+    x, q, _ = sk.predict(ref.t[-1:] + t0)
+    sign = np.sign(q[0] @ ref.quat[-1])  # the arm's reference keeps its signs continuous
+    assert _close(sign * q[0], ref.quat[-1]) and _close(x[0], ref.x[-1])
+    default = ev.skill(_round_trip(export_skill(tp), tmp_path))
+    assert not _close(default.predict([t1])[1], q)
+
+
+def test_a_mutated_full_pose_document_is_refused_or_disagrees(pose_models, tmp_path):
+    """The evaluator reads the numbers it is given: a changed prior, a mean turned by 1°, a
+    covariance rule or time span changed either fails to load, naming the field, or no
+    longer reproduces the library."""
+    gmm = pose_models["gmm"]
+    doc = _round_trip(export_skill(gmm), tmp_path)
+    t = np.linspace(*doc["time_span"], 40)
+    mean = gmm.regress([0], list(range(1, 8))).predict(t[:, None], return_cov=False)
+    assert _close(ev.skill(doc).predict(t)[1], mean[:, 3:])
+
+    def mutated(change):
+        bad = json.loads(json.dumps(doc))
+        change(bad)
+        return bad
+
+    half = np.radians(0.5)
+    turned = mutated(
+        lambda d: d["means"][0].__setitem__(slice(4, 8), [np.cos(half), 0.0, 0.0, np.sin(half)])
+    )
+    reweighted = mutated(lambda d: d["priors"].__setitem__(0, d["priors"][0] * 2.0))
+    for bad in (turned, reweighted):
+        assert not _close(ev.skill(bad).predict(t)[1], mean[:, 3:])
+    for change, field in [
+        (lambda d: d["means"][1].__setitem__(4, 2.0), "means"),
+        (lambda d: d.__setitem__("covariance_rule", "mean"), "covariance_rule"),
+        (lambda d: d.__setitem__("layout", ["t", "quat_w"]), "layout"),
+        (lambda d: d["covariances"].pop(), "means, covariances"),
+        (
+            lambda d: d["rotational_stiffness"].__setitem__("sigma_range", [0.0, 1.0]),
+            "rotational_stiffness",
+        ),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(field)):
+            ev.skill(mutated(change))
+
+
+def test_cli_exports_a_full_pose_gmm_and_tpgmm_that_were_refused(pose_models, tmp_path, capsys):
+    d = pose_models["dir"]
+    for name, extra in (("gmm", []), ("tp", ["--goal-pose", "-0.43,-0.29,1.2"])):
+        out = tmp_path / f"{name}.json"
+        assert main(["export", str(d / f"{name}.npz"), "--out", str(out), *extra]) == 0
+        printed = capsys.readouterr().out
+        assert "exported a pose_gmm skill" in printed and "K_R" in printed
+        assert ev.load(out)["kind"] == "pose_gmm"
+    assert (
+        main(
+            [
+                "export",
+                str(d / "gmm.npz"),
+                "--out",
+                str(tmp_path / "x.json"),
+                "--goal-pose",
+                "0,0,0",
+            ]
+        )
+        == 2
+    )
+    assert "--goal-pose: an option of a TP-GMM" in capsys.readouterr().err

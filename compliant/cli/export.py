@@ -22,7 +22,9 @@ from compliant.cli.arguments import (
 def add_parser(sub) -> None:
     exp = sub.add_parser("export", help="write a skill as JSON for your own 1 kHz controller")
     add_model_argument(
-        exp, "a SEDS, LPVDS, TPGMM (transport), DMP or QuaternionDMP .npz written by compliant"
+        exp,
+        "a SEDS, LPVDS, TPGMM (transport or full pose), full-pose GMM, DMP or QuaternionDMP "
+        ".npz written by compliant",
     )
     add_output_file(exp, "skill document to write (.json)")
     exp.add_argument(
@@ -94,5 +96,15 @@ def _summary(doc: dict, poses: list) -> list[str]:
         lines.append(
             f"gain schedule: {doc['steps']} ticks of {doc['dt'] * 1e3:g} ms (reference, K^P, "
             f"K^V, K^F, u_ff) and the follower's phase law; object poses: {', '.join(given)}"
+        )
+    elif doc["kind"] == "pose_gmm":
+        st, rt = doc["stiffness"], doc["rotational_stiffness"]
+        t0, t1 = doc["time_span"]
+        where = " in the frames given" if "frames" in doc else ""
+        lines.append(
+            f"full-pose GMM t → [x, q] (K = {len(doc['priors'])}){where}, played over "
+            f"[{t0:.3g}, {t1:.3g}] s; K from s ∈ [{st['s_min']:g}, {st['s_max']:g}] N/m (σ range "
+            f"[{st['sigma_range'][0]:.4g}, {st['sigma_range'][1]:.4g}] m), K_R from s ∈ "
+            f"[{rt['s_min']:g}, {rt['s_max']:g}] N m/rad"
         )
     return lines

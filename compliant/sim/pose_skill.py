@@ -177,9 +177,7 @@ def gmm_reference(gmm: GMM, dt: float):
     """GMR on time of a full-pose GMM on the tick grid, with K(t) and K_R(t) from its
     covariance (module notes); the reference and the settings that say how it was made."""
     it, xcols, qcols = _layout(gmm)
-    ti = int(gmm.manifold_.tangent_index()[it])
-    mu, sd = gmm.means_[:, it], np.sqrt(gmm.covariances_[:, ti, ti])
-    t0, t1 = float((mu - math.sqrt(3) * sd).min()), float((mu + math.sqrt(3) * sd).max())
+    t0, t1 = time_span(gmm)
     t = t0 + dt * np.arange(round((t1 - t0) / dt) + 1)
     mean, cov = gmm.regress([it], xcols + qcols).predict(t[:, None])
     smap = StiffnessMap(*DEFAULT_STIFFNESS)
@@ -200,6 +198,39 @@ def gmm_reference(gmm: GMM, dt: float):
     if "frames" in info:
         skill["frames"] = info["frames"]
     return ref, skill
+
+
+def time_span(gmm: GMM) -> tuple[float, float]:
+    """The model time [s] the arm plays a full-pose GMM over: the components' μ_t ± √3 σ_t."""
+    it = _layout(gmm)[0]
+    ti = int(gmm.manifold_.tangent_index()[it])
+    mu, sd = gmm.means_[:, it], np.sqrt(gmm.covariances_[:, ti, ti])
+    return float((mu - math.sqrt(3) * sd).min()), float((mu + math.sqrt(3) * sd).max())
+
+
+def pose_gains(cov, sigma_range, smap: StiffnessMap | None = None, rmap=None):
+    """K (N, 3, 3) [N/m] and K_R (N, 3, 3) [N·m/rad] of GMR covariances (N, 6, 6) of [x, θ] at
+    any time, as :func:`gmm_reference` maps them on its grid: the position σ rescaled by the
+    grid's fixed range ``sigma_range`` (lo, hi) [m] (lo → σ_min, hi → σ_max; every σ to σ_min
+    when hi ≤ lo, as :meth:`StiffnessMap.rescale`), the orientation σ [rad] as they are.
+
+    On the grid's own covariances it is ``pose_stiffness(cov, smap, rmap,
+    rescale_translation=True)`` (a test); off the grid (a time beyond the demonstrations) it is
+    what a tick at that time computes, which ``compliant export``'s ``pose_gmm`` kind carries.
+    """
+    smap = StiffnessMap(*DEFAULT_STIFFNESS) if smap is None else smap
+    rmap = RotationalStiffnessMap() if rmap is None else rmap
+    cov = np.asarray(cov, dtype=float)
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+    E, sigma, _ = smap.decompose(cov[:, :3, :3])
+    lo, hi = (float(v) for v in sigma_range)
+    if hi <= lo:
+        scaled = np.full_like(sigma, smap.sigma_min)
+    else:
+        scaled = smap.sigma_min + (sigma - lo) * ((smap.sigma_max - smap.sigma_min) / (hi - lo))
+    s = smap.eigenvalues(np.maximum(scaled, 0.0))
+    K = (E * s[:, None, :]) @ np.swapaxes(E, 1, 2)
+    return 0.5 * (K + np.swapaxes(K, 1, 2)), rmap(cov[:, 3:, 3:])
 
 
 def frame_poses(tp: TPGMM, start, goal) -> list[tuple[np.ndarray, np.ndarray]]:
