@@ -37,9 +37,18 @@ numbers the library's own per-tick code reads, so that a plain evaluator
   and goal switches) to 1e-12. A new ``kind`` within version 2: every other document is as
   before.
 
-A GMM, a TP-HSMM or a demonstration set is refused: none of them is evaluated by a controller
-at every tick (a GMM is a density; the TP-HSMM's activation does not follow a partner in
-closed loop, see :class:`~compliant.policies.transport.TransportSkill`).
+* **A full-pose GMM on time** (``fit gmm --fields t,x,quat``, R¹ × R³ × S³; kind
+  ``pose_gmm``, new within version 2): its marginal on [t, x, q], the constants of the
+  manifold GMR (:mod:`compliant.models.gmr_manifold`: the Fréchet mean's iteration count and
+  tolerance), the time span ``simulate`` plays and both stiffness maps with the position σ
+  range of that grid (:mod:`compliant.sim.pose_skill`); the evaluator's ``PoseGmmSkill``
+  reproduces x̄(t), q̄(t), the tangent covariance, K(t) and K_R(t) to 1e-12, on the grid and
+  far from it. A **full-pose TP-GMM** is exported at given object poses as the GMM of its
+  product there (Eq. 1 on the manifold), the same kind.
+
+A GMM without orientation, a TP-HSMM or a demonstration set is refused: none of them is
+evaluated by a controller at every tick (a GMM is a density; the TP-HSMM's activation does not
+follow a partner in closed loop, see :class:`~compliant.policies.transport.TransportSkill`).
 
 Floats are written by Python's :mod:`json`, which prints the shortest ``repr`` that reads back
 to the same double: an exported array read with ``json.load`` is bit-for-bit the model's.
@@ -79,7 +88,7 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
 
     Parameters
     ----------
-    model : SEDS, LPVDS, TPGMM or DMP
+    model : SEDS, LPVDS, TPGMM, GMM (full pose), DMP or QuaternionDMP
         As :func:`compliant.skills.load_model` returns it.
     start : array_like, shape (3,), optional
         SEDS, LPVDS: where the reference that calibrates the σ range starts [m]; default the first
@@ -87,7 +96,9 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
     smap : StiffnessMap, optional
         SEDS, LPVDS: Eq. 19–20 with σ in rescaled units; default ``StiffnessMap(50, 300, 1, 4)``.
     poses : (Pose or None, Pose or None), optional
-        Transport: the object's initial and target poses; default the first demonstration's.
+        Transport and full-pose TP-GMM: the object's initial and target poses (frames 0 and
+        1; a full-pose frame at the height of the recorded one); default the first
+        demonstration's.
 
     Raises
     ------

@@ -721,3 +721,8 @@ def test_cli_exports_a_full_pose_gmm_and_tpgmm_that_were_refused(pose_models, tm
         == 2
     )
     assert "--goal-pose: an option of a TP-GMM" in capsys.readouterr().err
+    # Without time there is no reference to play: still refused, naming MODEL.
+    argv = ["fit", "gmm", str(d / "carry.npz"), "-k", "3", "--fields", "x,quat"]
+    assert main([*argv, "-o", str(tmp_path / "no_time.npz")]) == 0
+    assert main(["export", str(tmp_path / "no_time.npz"), "--out", str(tmp_path / "n.json")]) == 2
+    assert "MODEL: a full-pose GMM runs on the arm as t → [x, quat]" in capsys.readouterr().err
