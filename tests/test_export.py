@@ -619,7 +619,8 @@ def test_full_pose_gmm_export_reproduces_reference_covariance_and_both_stiffness
     assert doc["time_span"] == [t0, t1] and doc["steps"] == len(ref.t) - 1
     grid = ref.t + t0
     # The grid's least and largest position σ: where the rescaled map reaches its bounds.
-    sigma = np.sqrt(np.linalg.eigvalsh(sk.predict(grid)[2][:, :3, :3]))
+    grid_cov = gmm.regress([0], list(range(1, 8))).predict(grid[:, None])[1]
+    sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(grid_cov[:, :3, :3]), 0.0))
     ends = grid[[int(np.argmin(sigma.min(axis=1))), int(np.argmax(sigma.max(axis=1)))]]
     t = np.concatenate([grid[::25], ends, [t0 - 30.0, t1 + 30.0, t1 + 1e3, -1e3]])
     K, K_R = _pose_agrees(sk, gmm, doc, t)
