@@ -602,6 +602,7 @@ def run_seds_on_arm(
     quick: bool = False,
     robot: str = "lwr4",
     tank: bool = False,
+    orientation=None,
 ) -> ExperimentResult:
     """Run a learned SEDS + stiffness skill on a simulated arm (module docstring).
 
@@ -634,6 +635,14 @@ def run_seds_on_arm(
         of the map, bounds 0.01 J and 1 J, starting at 0.01 J; one tank a run). Default
         False: the gains are applied as the map gives them (the report's law). With it the
         metrics hold ``tank`` (per run: ticks refused, energy paid and filled, final [J]).
+    orientation : GMM or SedsOrientation, optional
+        The tool's orientation learned as a function of position
+        (:mod:`compliant.policies.seds_orientation`): a GMM on [x, quat] ∈ R³ × S³ fitted to
+        the same demonstrations (``fit gmm --fields x,quat``). Each tick the flange is held at
+        q̄(x_d) (ω_d from its change along the reference) with K_R =
+        ``RotationalStiffnessMap()``(Σ_q(x_d)), beside K(x); the metrics then hold
+        ``orientation`` (errors against q̄(x_d) [deg], the turn, the K_R range) and a claim
+        (within 5° along the run). Not with ``tank``. Default: the tool held pointing down.
 
     Returns
     -------
@@ -659,7 +668,7 @@ def run_seds_on_arm(
         arm cannot reach, an impulse after the end of the run, or (naming ``robot``) an
         unknown arm or a user's MJCF that fails its checks.
     """
-    return run_seds_skill(seds, smap, start, impulse, duration, quick, robot, tank)
+    return run_seds_skill(seds, smap, start, impulse, duration, quick, robot, tank, orientation)
 
 
 def run_pose_on_arm(

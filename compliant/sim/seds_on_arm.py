@@ -108,12 +108,29 @@ def seds_start(seds: SEDS, start, argument: str) -> tuple[np.ndarray, str]:
 
 
 def run_seds_skill(
-    seds, smap=None, start=None, impulse=None, duration=None, quick=False, robot="lwr4", tank=False
+    seds,
+    smap=None,
+    start=None,
+    impulse=None,
+    duration=None,
+    quick=False,
+    robot="lwr4",
+    tank=False,
+    orientation=None,
 ) -> ExperimentResult:
-    """The run of :func:`compliant.skills.run_seds_on_arm` (its parameters, result and errors)."""
+    """The run of :func:`compliant.skills.run_seds_on_arm` (its parameters, result and errors);
+    ``orientation`` a GMM on [x, quat] or a
+    :class:`~compliant.policies.seds_orientation.SedsOrientation` (whose controls it obeys)."""
     smap, start, start_from, duration = _checked(seds, smap, start, impulse, duration, tank)
+    tool = _tool(orientation, tank)
     arm, robot_name, wrist_gains, orientation, held = arm_for(robot)
     X_ref, settled = seds_reference(seds, smap, start, arm.dt, quick, duration, impulse)
+    rot = None
+    if tool is not None:
+        from compliant.manifolds import quat_to_matrix
+
+        rot = orientation_ticks(tool, X_ref, arm.dt, robot)
+        orientation, held = quat_to_matrix(rot["quat_d"][0]), "at its learned orientation"
     t = arm.dt * np.arange(len(X_ref))
     if impulse is not None and impulse.time + impulse.duration > t[-1]:
         raise ValueError(
@@ -128,11 +145,13 @@ def run_seds_skill(
     make, tanks = impedance_controllers(
         arm, orientation, q0, wrist_gains, smap.s_min if tank else None
     )
-    free = arm_run(arm, make, skill.policy, X_ref, None, q0)
+    free = arm_run(arm, make, skill.policy, X_ref, None, q0, rot)
     metrics, data, claims = _free_scores(skill, free)
+    if rot is not None:
+        claims = claims + orientation_scores(tool, rot, free, metrics, data)
     windows = free["windows"]
     if impulse is not None:
-        pushed = arm_run(arm, make, skill.policy, X_ref, impulse, q0)
+        pushed = arm_run(arm, make, skill.policy, X_ref, impulse, q0, rot)
         windows = np.concatenate([windows, pushed["windows"]])
         claims = _pushed_scores(skill, impulse, free, pushed, metrics, data, claims)
     claims = void_claims(claims, free["failure"], "the free run")
@@ -143,7 +162,76 @@ def run_seds_skill(
     metrics["realtime_factor"] = arm.dt / per_step if per_step > 0 else float("nan")
     metrics["settings"] = _settings(skill, robot)
     summary = _summary(skill, impulse, metrics)
+    if tool is not None:
+        m = metrics["orientation"]
+        summary += (
+            f" The tool's orientation is learned as a function of position: q̄(x_d) and K_R = "
+            f"{tool.rmap!r}(Σ_q(x_d)) by GMR of a GMM on [x, q] (K = {len(tool.gmm.priors_)}); "
+            f"the flange turned {m['reference_turn_deg']:.1f}° with it, "
+            f"{m['orientation_error_max_deg']:.2f}° off at most."
+        )
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
+
+
+def _tool(orientation, tank):
+    """``orientation`` as a :class:`~compliant.policies.seds_orientation.SedsOrientation`
+    (None stays None); the tank pays translational stiffness only here, so not both."""
+    if orientation is None:
+        return None
+    from compliant.policies.seds_orientation import SedsOrientation
+
+    if tank is True:
+        raise ValueError(
+            "orientation: a learned orientation with tank=True is not supported (the SEDS "
+            "skill's tank pays the translational stiffness only)"
+        )
+    return orientation if isinstance(orientation, SedsOrientation) else SedsOrientation(orientation)
+
+
+def orientation_ticks(tool, X_ref, dt: float, robot) -> dict:
+    """The per-tick orientation commands of ``tool`` along ``X_ref``: ``quat_d``, ``omega_d``,
+    ``K_R`` (× the arm's wrist factor, :data:`compliant.sim.pose_skill.WRISTS`) and
+    ``D_R`` = 2√(K_R I_R); with the learned ``quat`` the run is scored against."""
+    from compliant.sim.pose_skill import wrist
+    from compliant.sim.pose_tracking import _sqrt_psd
+
+    factor, inertia = wrist(robot)
+    rot = tool.reference(X_ref, dt)
+    rot["K_R"] = factor * rot["K_R"]
+    rot["D_R"] = 2.0 * _sqrt_psd(rot["K_R"] * inertia)
+    return rot
+
+
+def orientation_scores(tool, rot, free, metrics, data) -> list:
+    """The free run's orientation against the learned q̄(x_d), into ``metrics`` and ``data``;
+    its claim (the flange follows it within
+    :data:`~compliant.sim.pose_skill.ORIENTATION_BOUND`)."""
+    from compliant.manifolds import UnitQuaternion, quat_from_matrix
+    from compliant.sim.pose_skill import ORIENTATION_BOUND, angle_between
+
+    quat = quat_from_matrix(free["R"])
+    err = np.linalg.norm(UnitQuaternion().log(rot["quat"], quat), axis=1)
+    s = np.linalg.eigvalsh(rot["K_R"])
+    metrics["orientation"] = {
+        "orientation_error_max_deg": float(np.degrees(err.max())),
+        "orientation_error_rms_deg": float(np.degrees(np.sqrt(np.mean(err**2)))),
+        "orientation_error_final_deg": float(np.degrees(err[-1])),
+        "reference_turn_deg": float(np.degrees(angle_between(rot["quat"][0], rot["quat"][-1]))),
+        "rotational_stiffness_eigenvalue_range_N_m_per_rad": [float(s.min()), float(s.max())],
+        "hold": tool.hold,
+        "rotational_stiffness": tool.rotational_stiffness,
+        "rotational_stiffness_map": repr(tool.rmap),
+    }
+    data.update(quat=quat, quat_d=rot["quat"], orientation_error=err, rotational_stiffness=s)
+    m = metrics["orientation"]
+    return [
+        Claim(
+            "the flange follows the learned orientation q̄(x_d) "
+            f"(error ≤ {np.degrees(ORIENTATION_BOUND):g}° along the run)",
+            f"{m['orientation_error_max_deg']:.2f}° at most, turn {m['reference_turn_deg']:.1f}°",
+            bool(err.max() <= ORIENTATION_BOUND),
+        )
+    ]
 
 
 def _checked(seds, smap, start, impulse, duration, tank):
@@ -235,17 +323,19 @@ def arm_for(robot):
     return arm, name, {}, rotation, "with the tool at its home orientation"
 
 
-def arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
-    """One run at rest from ``q0`` following the reference; flange positions, timing, why the
-    run failed (:func:`run_failure`), and the largest energy the translational impedance
-    element created (:func:`~compliant.gains.passivity.impedance_energy_excess`; what a tank
-    paid for the Coriolis term counts as the element's work)."""
+def arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0, rot=None):
+    """One run at rest from ``q0`` following the reference; flange positions and rotations,
+    timing, why the run failed (:func:`run_failure`), and the largest energy the translational
+    impedance element created (:func:`~compliant.gains.passivity.impedance_energy_excess`;
+    what a tank paid for the Coriolis term counts as the element's work). ``rot``: per-tick
+    ``quat_d``, ``omega_d``, ``K_R``, ``D_R`` for the law (:func:`orientation_ticks`)."""
     arm.reset(q0)
     ctrl = ctrl_factory()
     dt = arm.dt
     n_steps = len(X_ref) - 1
     i_imp = round(impulse.time / dt) if impulse is not None else -1
     X = np.empty((n_steps + 1, 3))
+    R = np.empty((n_steps + 1, 3, 3))
     F = np.zeros((n_steps, 3))  # the impedance element's force [N], K applied [N/m]
     K_applied = np.zeros((n_steps + 1, 3, 3))
     T = np.zeros(n_steps + 1)  # the tank's energy and what it paid for the Coriolis term [J]
@@ -257,10 +347,14 @@ def arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
         if i == i_imp:
             arm.apply_wrench("flange", impulse.force, impulse.duration)
         q, qd = arm.q, arm.qd
-        x = fk(q, "flange")[0]
+        x, R[i] = fk(q, "flange")
         # The reference does not depend on the arm (precomputed); K and D at the measured x.
         v_d, K, D = policy(X_ref[i], x)
-        step(torque(q, qd, X_ref[i], v_d, K, D))
+        if rot is None:
+            step(torque(q, qd, X_ref[i], v_d, K, D))
+        else:
+            kw = {key: rot[key][i] for key in ("quat_d", "omega_d", "K_R", "D_R")}
+            step(torque(q, qd, X_ref[i], v_d, K, D, **kw))
         X[i] = x
         F[i] = ctrl.last_wrench[:3]
         if tank is None:
@@ -271,9 +365,11 @@ def arm_run(arm, ctrl_factory, policy, X_ref, impulse: Impulse | None, q0):
             toc = time.perf_counter()
             windows.append((toc - tic) / TIMING_WINDOW)
             tic = toc
-    X[n_steps] = fk(arm.q, "flange")[0]
+    X[n_steps], R[n_steps] = fk(arm.q, "flange")
     K_applied[n_steps], T[n_steps] = K_applied[n_steps - 1], T[n_steps - 1]
-    return _run_record(arm, ctrl, X, X_ref, F, K_applied, None if tank is None else T, windows)
+    record = _run_record(arm, ctrl, X, X_ref, F, K_applied, None if tank is None else T, windows)
+    record["R"] = R
+    return record
 
 
 def _run_record(arm, ctrl, X, X_ref, F, K_applied, T, windows) -> dict:
