@@ -1,0 +1,110 @@
+"""A SEDS skill on the arm with its tool orientation learned as a function of position
+(issue 22 §3): ``run_seds_on_arm(seds, orientation=gmm)`` with q̄(x) and K_R(x) by GMR of a GMM
+on [x, q] ∈ R³ × S³, against the controls that hold the orientation or drop K_R."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from compliant import skills
+from compliant.data import Demonstration, DemoSet
+from compliant.data.synthetic import POINT_TO_POINT_GOAL, point_to_point_3d
+from compliant.manifolds import Euclidean, Product, UnitQuaternion
+from compliant.models import GMM
+from compliant.policies.seds_orientation import SedsOrientation
+from compliant.policies.stiffness import point_to_point_model
+from compliant.sim.arm import REPORT_START, TOOL_DOWN
+from compliant.sim.pose_skill import ORIENTATION_BOUND
+
+#: The tool's turn about the base z along the path [deg] and the tilt spread about the base x
+#: at the start [deg], narrowing linearly to 0 at the target.
+TURN, TILT = 40.0, 8.0
+
+
+def turning_tool(demos: DemoSet, seed: int = 0) -> DemoSet:
+    """The Fig. 5 demonstrations with the tool (down) turning by TURN about z with the
+    progress s = 1 − |x − g| / |x(0) − g|, tilted about x by noise of σ = TILT (1 − s) degrees
+    (not predictable from x: a spread), the quaternion signs flipped at random."""
+    rng = np.random.default_rng(seed)
+    down = Rotation.from_matrix(TOOL_DOWN)
+    out = []
+    for d in demos:
+        dist = np.linalg.norm(d.x - POINT_TO_POINT_GOAL, axis=1)
+        s = 1.0 - dist / dist[0]
+        tilt = math.radians(TILT) * (1.0 - s) * rng.normal(size=len(s))
+        rv = np.outer(math.radians(TURN) * s, [0.0, 0.0, 1.0]) + np.outer(tilt, [1.0, 0, 0])
+        q = (Rotation.from_rotvec(rv) * down).as_quat(scalar_first=True)
+        q *= np.where(rng.random(len(q)) < 0.3, -1.0, 1.0)[:, None]
+        out.append(Demonstration(d.t, d.x, quat=q))
+    return DemoSet(out)
+
+
+@pytest.fixture(scope="module")
+def skill():
+    demos = turning_tool(point_to_point_3d(random_state=0))
+    X = np.vstack([np.hstack([d.x, d.quat]) for d in demos])
+    gmm = GMM(4, random_state=0, manifold=Product(Euclidean(3), UnitQuaternion())).fit(X)
+    return point_to_point_model(quick=True), gmm
+
+
+def run(skill, **control):
+    seds, gmm = skill
+    tool = SedsOrientation(gmm, **control) if control else gmm
+    return skills.run_seds_on_arm(seds, start=REPORT_START, quick=True, orientation=tool)
+
+
+def test_the_flange_follows_the_learned_turn_and_the_controls_that_drop_it_do_not(skill):
+    learned = run(skill)
+    m = learned.metrics
+    assert not m["diverged"], m["failure"]
+    assert m["orientation"]["reference_turn_deg"] > TURN - 2.0  # q̄(x) turns as they did
+    assert m["orientation"]["orientation_error_max_deg"] < math.degrees(ORIENTATION_BOUND)
+    assert m["final_error_m"] < 0.005 and learned.all_claims_hold
+    # Orientation held at the start's (the law before), or no rotational stiffness: each
+    # misses the turn by far more than the bound, and its claim fails.
+    for control in ({"hold": True}, {"rotational_stiffness": 0.0}):
+        r = run(skill, **control)
+        assert not r.metrics["diverged"], control
+        err = r.metrics["orientation"]["orientation_error_max_deg"]
+        assert err > 4 * math.degrees(ORIENTATION_BOUND), control
+        assert not r.claims[-1].holds and not r.all_claims_hold
+
+
+def test_rotational_stiffness_is_stiffer_where_the_demonstrations_agree(skill):
+    tool = SedsOrientation(skill[1])
+    _, K_R = tool.learned(np.array([REPORT_START, POINT_TO_POINT_GOAL]))
+    start, target = K_R
+    # The tilt about x spreads by 8° at the start and not at the target: K_R softens about x
+    # there, while z (the turn, agreed on) and y stay stiff.
+    assert start[0, 0] < 0.5 * target[0, 0]
+    assert start[2, 2] > 0.9 * target[2, 2]
+    assert np.linalg.eigvalsh(target).min() > 0.9 * tool.rmap.s_max
+
+
+def test_without_an_orientation_the_run_has_no_orientation_metrics(skill):
+    r = skills.run_seds_on_arm(skill[0], start=REPORT_START, quick=True)
+    assert "orientation" not in r.metrics and len(r.claims) == 1
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"orientation": "gmm.npz"}, "orientation: expected a fitted GMM"),
+        ({"orientation": GMM(2)}, "orientation: expected a fitted GMM"),
+        ({"tank": True}, "orientation: a learned orientation with tank=True"),
+    ],
+)
+def test_run_seds_on_arm_names_a_bad_orientation(skill, kwargs, match):
+    kwargs = {"orientation": skill[1], **kwargs}
+    with pytest.raises(ValueError, match=match):
+        skills.run_seds_on_arm(skill[0], start=REPORT_START, quick=True, **kwargs)
+
+
+def test_an_orientation_gmm_without_x_and_quat_is_refused():
+    X = np.random.default_rng(0).normal(size=(50, 3))
+    with pytest.raises(ValueError, match="orientation: a SEDS skill's orientation"):
+        SedsOrientation(GMM(2, random_state=0).fit(X))
