@@ -255,6 +255,13 @@ CASES = [
     ("simulate {tp.npz} --out {out} --impulse 1,2,3@0.1", "--impulse"),
     ("simulate {tp.npz} --out {out} --robot wam", "--robot"),
     ("simulate {seds.npz} --out {out} --tank yes", "--tank"),
+    ("simulate {seds.npz} --out {out} --orientation missing.npz", "--orientation"),
+    (
+        "simulate {seds.npz} --out {out} --orientation {gmm.npz}",
+        "--orientation",
+        "a SEDS skill's orientation is a GMM on x → quat",
+    ),
+    ("simulate {tp.npz} --out {out} --orientation {gmm.npz}", "--orientation"),
     ("simulate {tp.npz} --out {out} --tank yes", "--tank"),
     ("simulate {gmm.npz} --out {out}", "MODEL", "holds a GMM without orientation"),
     ("simulate missing.npz --out {out}", "MODEL"),

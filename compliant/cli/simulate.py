@@ -42,6 +42,7 @@ _SIMULATE_OPTIONS = {
     "partner": "--partner",
     "robot": "--robot",
     "tank": "--tank",
+    "orientation": "--orientation",
 }
 
 #: ``simulate --partner``'s keys: the :class:`~compliant.sim.transport.Variation` field each
@@ -111,6 +112,12 @@ def _add_seds_options(sim: argparse.ArgumentParser) -> None:
         help="seds: simulated time [s] (default: until the reference settles, + 2 s)",
     )
     add_stiffness_option(sim)
+    sim.add_argument(
+        "--orientation",
+        help="seds: GMM.npz fitted with --fields x,quat on the same demonstrations: the tool's "
+        "orientation q̄(x) and rotational stiffness K_R(x) = RotationalStiffnessMap(Σ_q(x)) by "
+        "GMR along the reference (not with --tank on); default the tool held pointing down",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -191,6 +198,7 @@ def _pose_job(args: argparse.Namespace, model):
     from compliant.sim.user_arm import TASK_DOF, load_arm
 
     others = ("impulse", "impulse_duration", "start", "duration", "stiffness", "partner")
+    others += ("orientation",)
     poses = () if isinstance(model, TPGMM) else tuple(POSE_OPTIONS)
     for option in (*others, *poses):
         if getattr(args, option) is not None:
@@ -226,6 +234,14 @@ def _seds_job(args: argparse.Namespace, model):
     start = vector("--start", args.start, 3)
     _check_duration(args.duration)
     smap = stiffness_map(args.stiffness)
+    orientation = None
+    if args.orientation is not None:
+        from compliant.policies.seds_orientation import SedsOrientation
+
+        gmm = loaded("--orientation", skills.load_model, args.orientation)
+        orientation = SedsOrientation(gmm)  # checked before the run
+        if args.tank == "on":
+            raise ValueError("--tank: on is not supported with --orientation")
     return partial(
         skills.run_seds_on_arm,
         model,
@@ -236,6 +252,7 @@ def _seds_job(args: argparse.Namespace, model):
         quick=args.quick,
         robot=args.robot,
         tank=args.tank == "on",
+        orientation=orientation,
     )
 
 
@@ -248,7 +265,7 @@ def _transport_job(args: argparse.Namespace, model):
             f"--robot: the transport scene is built around the LWR4+; {args.robot!r} runs "
             "SEDS skills only"
         )
-    for option in ("impulse", "start", "stiffness", "duration", "impulse_duration"):
+    for option in ("impulse", "start", "stiffness", "duration", "impulse_duration", "orientation"):
         if getattr(args, option) is not None:
             raise ValueError(
                 f"--{option.replace('_', '-')}: an option of a SEDS skill, not of a TP-GMM"
