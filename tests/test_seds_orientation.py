@@ -4,6 +4,7 @@ on [x, q] ∈ R³ × S³, against the controls that hold the orientation or drop
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -108,3 +109,23 @@ def test_an_orientation_gmm_without_x_and_quat_is_refused():
     X = np.random.default_rng(0).normal(size=(50, 3))
     with pytest.raises(ValueError, match="orientation: a SEDS skill's orientation"):
         SedsOrientation(GMM(2, random_state=0).fit(X))
+
+
+def test_simulate_runs_a_seds_skill_with_its_learned_orientation(skill, tmp_path):
+    from compliant.cli import main
+    from compliant.data import write_csv
+
+    write_csv(turning_tool(point_to_point_3d(random_state=0)), tmp_path / "turn.csv")
+    gmm_file, seds_file = tmp_path / "gmm.npz", tmp_path / "seds.npz"
+    fit = ["fit", "gmm", str(tmp_path / "turn.csv"), "-k", "4", "--fields", "x,quat"]
+    assert main([*fit, "-o", str(gmm_file)]) == 0
+    skill[0].save(seds_file, info={"starts": [REPORT_START.tolist()]})
+    out = tmp_path / "out"
+    argv = ["simulate", str(seds_file), "--quick", "--orientation", str(gmm_file)]
+    assert main([*argv, "--out", str(out)]) == 0
+    folder = out / "simulate"
+    m = json.loads((folder / "metrics.json").read_text())
+    assert m["orientation"]["orientation_error_max_deg"] < math.degrees(ORIENTATION_BOUND)
+    assert (folder / "orientation.png").stat().st_size > 0
+    assert (folder / "path.png").stat().st_size > 0
+    assert "learned as a function of position" in (folder / "report.md").read_text()

@@ -478,13 +478,16 @@ def simulation_figures(result: ExperimentResult, note: str = "") -> dict[str, Fi
     SEDS runs: ``path`` (top view and positions over time), ``stiffness`` (tracking error and
     the stiffness eigenvalues), ``impulse`` (deviation from the free run, with a push).
     TP-GMM runs: ``paths`` (hand, reference and object) and ``forces``. Full-pose runs:
-    ``orientation`` (orientation, its error and K_R along the run). ``note`` (a
+    ``orientation`` (orientation, its error and K_R along the run; beside the SEDS figures
+    for a SEDS skill with a learned orientation). ``note`` (a
     sentence, e.g. which of two skills ran) is added to every caption.
     """
     if "orientation_error" in result.data:  # a full-pose skill (compliant.sim.pose_skill)
         from compliant.plots.orientation import pose_run_figures
 
         figures = pose_run_figures(result.data)
+        if "x_d" in result.data:  # a SEDS skill with a learned orientation: both
+            figures = {**_seds_run_figures(result.data), **figures}
     elif "log" in result.data:
         figures = _transport_run_figures(result.data)
     else:

@@ -222,7 +222,14 @@ def orientation_scores(tool, rot, free, metrics, data) -> list:
         "rotational_stiffness": tool.rotational_stiffness,
         "rotational_stiffness_map": repr(tool.rmap),
     }
-    data.update(quat=quat, quat_d=rot["quat"], orientation_error=err, rotational_stiffness=s)
+    S3 = UnitQuaternion()
+    data.update(  # what compliant.plots.orientation.pose_run_figures reads, beside the SEDS's
+        orientation_error=err,
+        rotational_stiffness_eigenvalues=s,
+        rotation_vector=S3.log(rot["quat"][0], quat),
+        rotation_vector_d=S3.log(rot["quat"][0], rot["quat"]),
+        orientation_bound=ORIENTATION_BOUND,
+    )
     m = metrics["orientation"]
     return [
         Claim(
