@@ -46,7 +46,16 @@ from compliant.gains.stiffness import RotationalStiffnessMap, StiffnessMap, pose
 from compliant.manifolds import UnitQuaternion, quat_to_matrix
 from compliant.models import GMM, TPGMM, QuaternionDMP
 from compliant.results import Claim, ExperimentResult, failure_sentence, void_claims
-from compliant.sim.pose_tracking import ROTATIONAL_INERTIA, pose_reference, track_pose
+
+# The bound and the wrists live in pose_tracking, shared with seds_on_arm (which must not
+# import this module back); export reads WRISTS here.
+from compliant.sim.pose_tracking import (
+    ORIENTATION_BOUND,
+    WRISTS,
+    pose_reference,
+    track_pose,
+    wrist,
+)
 from compliant.sim.seds_on_arm import (
     DEFAULT_STIFFNESS,
     GOAL_TOLERANCE,
@@ -56,12 +65,6 @@ from compliant.sim.seds_on_arm import (
     run_failure,
 )
 
-#: Largest orientation error along the run for the tracking claim [rad] (5°). Why: the
-#: rotational map holds the orientations the demonstrations agree on to within σ_min = 1° at
-#: its stiffest and lets go of those varying by σ_max = 10° (RotationalStiffnessMap); an arm
-#: that follows the learned orientation stays well inside the variation it was not allowed,
-#: half of σ_max, while one that holds its first orientation misses a turn of tens of degrees.
-ORIENTATION_BOUND = math.radians(5.0)
 #: Orientation error at the end of the hold for the final-pose claim [rad] (2°).
 FINAL_ORIENTATION_TOLERANCE = math.radians(2.0)
 #: Seconds the last pose is held at rest after the reference (with ``quick``: the second).
@@ -70,12 +73,6 @@ HOLD = (1.0, 0.3)
 #: (the rotational map's s_max).
 DMP_STIFFNESS = DEFAULT_STIFFNESS[1]
 DMP_ROTATIONAL_STIFFNESS = RotationalStiffnessMap().s_max
-#: Rotational gains for a light wrist, by robot name: a factor on K_R and the inertia I_R
-#: [kg m²] of its damping 2√(K_R I_R). The WAM's wrist (``assets/wam7.xml``: J7 3.9e-4 kg m²,
-#: 1.36 N m) saturates at the LWR4+'s K_R; × 0.1 takes the map's 3–20 N·m/rad to 0.3–2, 2 being
-#: the SEDS skill's WAM wrist stiffness (:data:`~compliant.sim.seds_on_arm.ROBOTS`). Other arms:
-#: (1, :data:`~compliant.sim.pose_tracking.ROTATIONAL_INERTIA`).
-WRISTS = {"wam": (0.1, 3.9e-4)}
 #: Tank bounds [J] and start (those of the SEDS skill's tank).
 TANK_ENERGY = (0.01, 1.0, 0.01)
 S3 = UnitQuaternion()
@@ -119,7 +116,7 @@ def run_pose_skill(
             "MODEL: expected a full-pose GMM or TP-GMM (fit gmm|tpgmm --fields t,x,quat) or a "
             f"QuaternionDMP (fit dmp --fields quat), got a {type(model).__name__}"
         )
-    factor, inertia = wrist(robot)
+    factor, inertia = wrist(robot, WRISTS)  # read here at the call: a test replaces it
     ref = replace(ref, K_R=factor * ref.K_R)
     q0 = reach(arm, ref, robot_name)
     energy_tank = _tank(arm.dt, factor) if tank else None
@@ -347,13 +344,6 @@ def reach(arm, ref, robot_name: str) -> np.ndarray:
             ) from exc
         first = q if first is None else first
     return first
-
-
-def wrist(robot) -> tuple[float, float]:
-    """The factor on K_R and the damping's I_R [kg m²] for ``robot`` (:data:`WRISTS`)."""
-    if isinstance(robot, str) and robot in WRISTS:
-        return WRISTS[robot]
-    return 1.0, ROTATIONAL_INERTIA
 
 
 def _tank(dt: float, factor: float):

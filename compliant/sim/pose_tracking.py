@@ -19,6 +19,7 @@ reference's last sample the run holds its last pose at rest for ``hold`` seconds
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,30 @@ DEFAULT_ROTATIONAL_STIFFNESS = 50.0
 #: The rotational inertia [kg m²] the default rotational damping is critical for:
 #: D_R = 2 √(K_R · I_R), which gives CartesianImpedance's D_r = 2 N m s/rad at K_R = 50.
 ROTATIONAL_INERTIA = 0.02
+
+#: Largest orientation error along the run for the tracking claim [rad] (5°). Why: the
+#: rotational map holds the orientations the demonstrations agree on to within σ_min = 1° at
+#: its stiffest and lets go of those varying by σ_max = 10° (RotationalStiffnessMap); an arm
+#: that follows the learned orientation stays well inside the variation it was not allowed,
+#: half of σ_max, while one that holds its first orientation misses a turn of tens of degrees.
+#: The claim of :mod:`compliant.sim.pose_skill` and of a SEDS skill with a learned
+#: orientation (:mod:`compliant.sim.seds_on_arm`).
+ORIENTATION_BOUND = math.radians(5.0)
+#: Rotational gains for a light wrist, by robot name: a factor on K_R and the inertia I_R
+#: [kg m²] of its damping 2√(K_R I_R). The WAM's wrist (``assets/wam7.xml``: J7 3.9e-4 kg m²,
+#: 1.36 N m) saturates at the LWR4+'s K_R; × 0.1 takes the map's 3–20 N·m/rad to 0.3–2, 2 being
+#: the SEDS skill's WAM wrist stiffness (``compliant.sim.seds_on_arm.ROBOTS``). Other arms:
+#: (1, :data:`ROTATIONAL_INERTIA`).
+WRISTS = {"wam": (0.1, 3.9e-4)}
+
+
+def wrist(robot, wrists=None) -> tuple[float, float]:
+    """The factor on K_R and the damping's I_R [kg m²] for ``robot`` in ``wrists`` (default
+    :data:`WRISTS`)."""
+    wrists = WRISTS if wrists is None else wrists
+    if isinstance(robot, str) and robot in wrists:
+        return wrists[robot]
+    return 1.0, ROTATIONAL_INERTIA
 
 
 @dataclass(frozen=True)

@@ -190,10 +190,9 @@ def _tool(orientation, tank):
 
 def orientation_ticks(tool, X_ref, dt: float, robot) -> dict:
     """The per-tick orientation commands of ``tool`` along ``X_ref``: ``quat_d``, ``omega_d``,
-    ``K_R`` (× the arm's wrist factor, :data:`compliant.sim.pose_skill.WRISTS`) and
+    ``K_R`` (× the arm's wrist factor, :data:`compliant.sim.pose_tracking.WRISTS`) and
     ``D_R`` = 2√(K_R I_R); with the learned ``quat`` the run is scored against."""
-    from compliant.sim.pose_skill import wrist
-    from compliant.sim.pose_tracking import _sqrt_psd
+    from compliant.sim.pose_tracking import _sqrt_psd, wrist
 
     factor, inertia = wrist(robot)
     rot = tool.reference(X_ref, dt)
@@ -205,24 +204,25 @@ def orientation_ticks(tool, X_ref, dt: float, robot) -> dict:
 def orientation_scores(tool, rot, free, metrics, data) -> list:
     """The free run's orientation against the learned q̄(x_d), into ``metrics`` and ``data``;
     its claim (the flange follows it within
-    :data:`~compliant.sim.pose_skill.ORIENTATION_BOUND`)."""
+    :data:`~compliant.sim.pose_tracking.ORIENTATION_BOUND`)."""
     from compliant.manifolds import UnitQuaternion, quat_from_matrix
-    from compliant.sim.pose_skill import ORIENTATION_BOUND, angle_between
+    from compliant.sim.pose_tracking import ORIENTATION_BOUND
 
     quat = quat_from_matrix(free["R"])
     err = np.linalg.norm(UnitQuaternion().log(rot["quat"], quat), axis=1)
     s = np.linalg.eigvalsh(rot["K_R"])
+    S3 = UnitQuaternion()
+    turn = np.linalg.norm(S3.log(rot["quat"][0], rot["quat"][-1]))
     metrics["orientation"] = {
         "orientation_error_max_deg": float(np.degrees(err.max())),
         "orientation_error_rms_deg": float(np.degrees(np.sqrt(np.mean(err**2)))),
         "orientation_error_final_deg": float(np.degrees(err[-1])),
-        "reference_turn_deg": float(np.degrees(angle_between(rot["quat"][0], rot["quat"][-1]))),
+        "reference_turn_deg": float(np.degrees(turn)),
         "rotational_stiffness_eigenvalue_range_N_m_per_rad": [float(s.min()), float(s.max())],
         "hold": tool.hold,
         "rotational_stiffness": tool.rotational_stiffness,
         "rotational_stiffness_map": repr(tool.rmap),
     }
-    S3 = UnitQuaternion()
     data.update(  # what compliant.plots.orientation.pose_run_figures reads, beside the SEDS's
         orientation_error=err,
         rotational_stiffness_eigenvalues=s,
