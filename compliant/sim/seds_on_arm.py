@@ -7,6 +7,10 @@ The DS reference is integrated from the start at the arm's 1 kHz
 through a :class:`~compliant.gains.StiffnessMap`
 (:class:`~compliant.policies.stiffness.StiffnessPolicy`), and the Cartesian impedance law of
 Eq. 21–22 (:func:`compliant.policies.stiffness_skill.impedance_controllers`) drives the arm.
+With a learned orientation (``orientation``: a GMM on [x, q],
+:class:`~compliant.policies.seds_orientation.SedsOrientation`) the law also tracks q̄(x_d) with
+ω_d and K_R(x_d) precomputed along the reference (:func:`orientation_ticks`), and the free run's
+orientation error to q̄(x_d) is scored and claimed (:func:`orientation_scores`).
 A push (:class:`Impulse`) repeats the run beside the free one. The result carries the
 metrics, the claims (the flange reaches the target, free and pushed; void when a run failed)
 and the summary.
