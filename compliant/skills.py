@@ -642,7 +642,8 @@ def run_seds_on_arm(
         q̄(x_d) (ω_d from its change along the reference) with K_R =
         ``RotationalStiffnessMap()``(Σ_q(x_d)), beside K(x); the metrics then hold
         ``orientation`` (errors against q̄(x_d) [deg], the turn, the K_R range) and a claim
-        (within 5° along the run). Not with ``tank``. Default: the tool held pointing down.
+        (within 5° along the run). With ``tank`` the tank pays K_R's changes too (floor: the
+        rotational map's s_min). Default: the tool held pointing down.
 
     Returns
     -------

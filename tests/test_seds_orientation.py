@@ -96,13 +96,23 @@ def test_without_an_orientation_the_run_has_no_orientation_metrics(skill):
     [
         ({"orientation": "gmm.npz"}, "orientation: expected a fitted GMM"),
         ({"orientation": GMM(2)}, "orientation: expected a fitted GMM"),
-        ({"tank": True}, "orientation: a learned orientation with tank=True"),
     ],
 )
 def test_run_seds_on_arm_names_a_bad_orientation(skill, kwargs, match):
     kwargs = {"orientation": skill[1], **kwargs}
     with pytest.raises(ValueError, match=match):
         skills.run_seds_on_arm(skill[0], start=REPORT_START, quick=True, **kwargs)
+
+
+def test_with_the_tank_the_learned_orientation_is_paid_for_and_still_followed(skill):
+    seds, gmm = skill
+    r = skills.run_seds_on_arm(seds, start=REPORT_START, quick=True, orientation=gmm, tank=True)
+    assert not r.metrics["diverged"], r.metrics["failure"]
+    tank = r.metrics["tank"]
+    assert tank["rotational_stiffness_floor_Nm_per_rad"] == SedsOrientation(gmm).rmap.s_min
+    assert tank["energy_min_J"] <= tank["free"]["energy_final_J"] <= tank["energy_max_J"]
+    assert r.metrics["orientation"]["orientation_error_max_deg"] < math.degrees(ORIENTATION_BOUND)
+    assert r.all_claims_hold
 
 
 def test_an_orientation_gmm_without_x_and_quat_is_refused():

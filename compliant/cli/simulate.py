@@ -116,7 +116,8 @@ def _add_seds_options(sim: argparse.ArgumentParser) -> None:
         "--orientation",
         help="seds: GMM.npz fitted with --fields x,quat on the same demonstrations: the tool's "
         "orientation q̄(x) and rotational stiffness K_R(x) = RotationalStiffnessMap(Σ_q(x)) by "
-        "GMR along the reference (not with --tank on); default the tool held pointing down",
+        "GMR along the reference (with --tank on the tank pays K_R too, floor 3 N m/rad); default "
+        "the tool held pointing down",
     )
 
 
@@ -240,8 +241,6 @@ def _seds_job(args: argparse.Namespace, model):
 
         gmm = loaded("--orientation", skills.load_model, args.orientation)
         orientation = SedsOrientation(gmm)  # checked before the run
-        if args.tank == "on":
-            raise ValueError("--tank: on is not supported with --orientation")
     return partial(
         skills.run_seds_on_arm,
         model,

@@ -83,7 +83,9 @@ def seds_reference(seds, smap, start, dt: float, quick=False, duration=None, imp
     return X_ref[: max(round(run_time / dt), 1) + 1], settled
 
 
-def impedance_controllers(arm, orientation, posture, wrist_gains: dict, tank_floor=None):
+def impedance_controllers(
+    arm, orientation, posture, wrist_gains: dict, tank_floor=None, rotational_floor=None
+):
     """What makes the controller of each run of a SEDS skill, and the tanks it made.
 
     Parameters
@@ -101,6 +103,10 @@ def impedance_controllers(arm, orientation, posture, wrist_gains: dict, tank_flo
         :class:`~compliant.control.energy_tank.EnergyTank` per run (fallback stiffness
         ``tank_floor I`` [N/m]), which also pays for the Coriolis compensation, the law's
         other non-passive term; without it the gains are applied as given (the report's law).
+    rotational_floor : float, optional
+        With ``tank_floor``: the tank also pays every change of a per-tick rotational
+        stiffness K_R (fallback ``rotational_floor I`` [N·m/rad]; a learned orientation,
+        :mod:`compliant.policies.seds_orientation`).
 
     Returns
     -------
@@ -121,7 +127,7 @@ def impedance_controllers(arm, orientation, posture, wrist_gains: dict, tank_flo
             return ctrl
         from compliant.control.energy_tank import EnergyTank, TankedImpedance
 
-        tanks.append(EnergyTank(tank_floor, dt=arm.dt))
+        tanks.append(EnergyTank(tank_floor, dt=arm.dt, rotational_stiffness_floor=rotational_floor))
         return TankedImpedance(ctrl, tanks[-1], coriolis="tank")
 
     return make, tanks

@@ -126,7 +126,7 @@ def run_seds_skill(
     ``orientation`` a GMM on [x, quat] or a
     :class:`~compliant.policies.seds_orientation.SedsOrientation` (whose controls it obeys)."""
     smap, start, start_from, duration = _checked(seds, smap, start, impulse, duration, tank)
-    tool = _tool(orientation, tank)
+    tool = _tool(orientation)
     arm, robot_name, wrist_gains, orientation, held = arm_for(robot)
     X_ref, settled = seds_reference(seds, smap, start, arm.dt, quick, duration, impulse)
     rot = None
@@ -146,9 +146,8 @@ def run_seds_skill(
     from compliant.policies.stiffness import StiffnessPolicy
 
     skill.policy = StiffnessPolicy.calibrate(seds, smap, X_ref)
-    make, tanks = impedance_controllers(
-        arm, orientation, q0, wrist_gains, smap.s_min if tank else None
-    )
+    floors = (smap.s_min, None if rot is None else rot["rotational_floor"]) if tank else (None,) * 2
+    make, tanks = impedance_controllers(arm, orientation, q0, wrist_gains, *floors)
     free = arm_run(arm, make, skill.policy, X_ref, None, q0, rot)
     metrics, data, claims = _free_scores(skill, free)
     if rot is not None:
@@ -177,31 +176,28 @@ def run_seds_skill(
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
 
 
-def _tool(orientation, tank):
+def _tool(orientation):
     """``orientation`` as a :class:`~compliant.policies.seds_orientation.SedsOrientation`
-    (None stays None); the tank pays translational stiffness only here, so not both."""
+    (None stays None)."""
     if orientation is None:
         return None
     from compliant.policies.seds_orientation import SedsOrientation
 
-    if tank is True:
-        raise ValueError(
-            "orientation: a learned orientation with tank=True is not supported (the SEDS "
-            "skill's tank pays the translational stiffness only)"
-        )
     return orientation if isinstance(orientation, SedsOrientation) else SedsOrientation(orientation)
 
 
 def orientation_ticks(tool, X_ref, dt: float, robot) -> dict:
     """The per-tick orientation commands of ``tool`` along ``X_ref``: ``quat_d``, ``omega_d``,
     ``K_R`` (× the arm's wrist factor, :data:`compliant.sim.pose_tracking.WRISTS`) and
-    ``D_R`` = 2√(K_R I_R); with the learned ``quat`` the run is scored against."""
+    ``D_R`` = 2√(K_R I_R); with the learned ``quat`` the run is scored against, and the
+    ``rotational_floor`` [N·m/rad] a tank falls back to (the map's s_min × the factor)."""
     from compliant.sim.pose_tracking import _sqrt_psd, wrist
 
     factor, inertia = wrist(robot)
     rot = tool.reference(X_ref, dt)
     rot["K_R"] = factor * rot["K_R"]
     rot["D_R"] = 2.0 * _sqrt_psd(rot["K_R"] * inertia)
+    rot["rotational_floor"] = factor * tool.rmap.s_min
     return rot
 
 
@@ -512,6 +508,8 @@ def tank_metrics(tanks, pushed: bool) -> dict:
         "energy_initial_J": first.energy_initial,
         "stiffness_floor_N_per_m": float(first.stiffness_floor[0, 0]),
     }
+    if first.rotational_stiffness_floor is not None:  # a learned orientation's K_R is paid too
+        out["rotational_stiffness_floor_Nm_per_rad"] = float(first.rotational_stiffness_floor[0, 0])
     for name, t in zip(("free", "pushed") if pushed else ("free",), tanks, strict=True):
         out[name] = t.record()
     return out
