@@ -684,56 +684,65 @@ def sqrt_psd(A) -> np.ndarray:
     return np.einsum("nij,nj,nkj->nik", E, np.sqrt(np.maximum(lam, 0.0)), E)
 
 
-class PoseGmmSkill:
-    """A full-pose GMM on time, t → [x, q] (schema ``pose_gmm``), for times t (N,) [s]."""
+class ManifoldGmr:
+    """GMR of a mixture on R^i × R^e × S³ on its Euclidean input (the first i columns):
+    the output's mean [x̄, q̄] on R^e × S³ and its covariance in the tangent space there
+    (Zeestraten et al., RA-L 2017). Shared by :class:`PoseGmmSkill` (i = 1: time, e = 3) and
+    :meth:`SedsSkill.orientation` (i = 3: position, e = 0).
 
-    def __init__(self, doc: dict):
-        if doc.get("layout") != ["t", "x_0", "x_1", "x_2", "quat_w", "quat_x", "quat_y", "quat_z"]:
-            raise ValueError(f"layout: expected t, x (3), quat (4), got {doc.get('layout')!r}")
-        self.priors = np.array(doc["priors"], dtype=float)
-        self.means = np.array(doc["means"], dtype=float)
-        S = np.array(doc["covariances"], dtype=float)
-        k = len(self.priors)
-        if self.means.shape != (k, 8) or S.shape != (k, 7, 7):
-            raise ValueError(f"means, covariances: expected ({k}, 8) and ({k}, 7, 7)")
-        if np.any(np.abs(np.linalg.norm(self.means[:, 4:], axis=1) - 1.0) > 1e-9):
+    Parameters
+    ----------
+    priors : (K,); means : (K, i + e + 4), the quaternion [w, x, y, z] last;
+    covariances : (K, i + e + 3, i + e + 3) in the tangent space at each mean;
+    n_in : i; max_iter, tol : the Fréchet mean's iteration; weighted : the covariance rule.
+    """
+
+    def __init__(self, priors, means, covariances, n_in, max_iter, tol, weighted):
+        self.priors, self.means, self.n_in = priors, means, int(n_in)
+        self.n_e = means.shape[1] - self.n_in - 4
+        k, i = len(priors), self.n_in
+        t = i + self.n_e + 3
+        if means.shape != (k, t + 1) or covariances.shape != (k, t, t) or self.n_e < 0:
+            raise ValueError(f"means, covariances: expected ({k}, {t + 1}) and ({k}, {t}, {t})")
+        if np.any(np.abs(np.linalg.norm(means[:, -4:], axis=1) - 1.0) > 1e-9):
             raise ValueError("means: the quaternion columns are not unit")
-        if doc.get("covariance_rule") not in ("total", "weighted"):
-            raise ValueError(f"covariance_rule: got {doc.get('covariance_rule')!r}")
-        self.weighted = doc["covariance_rule"] == "weighted"
-        fm = doc["frechet_mean"]
-        self.max_iter, self.tol = int(fm["max_iter"]), float(fm["tol"])
-        self.var_t = S[:, 0, 0]
-        if np.any(self.var_t <= 0):
-            raise ValueError("covariances: a component's time variance is not positive")
-        self.W = S[:, 1:, 0] / self.var_t[:, None]  # Σ_oi Σ_ii⁻¹ (K, 6)
-        C = S[:, 1:, 1:] - self.W[:, :, None] * S[:, None, 0, 1:]
-        self.C = 0.5 * (C + np.swapaxes(C, 1, 2))  # conditional covariances in T_μk (K, 6, 6)
-        self.translational = StiffnessMap(doc["stiffness"])
-        self.rotational = StiffnessMap(doc["rotational_stiffness"])
-        if self.rotational.range is not None:
-            raise ValueError("rotational_stiffness: its σ is not rescaled (no sigma_range)")
-        self.inertia = float(doc["damping"]["rotational_inertia"])
-        self.time_span = tuple(doc["time_span"])
+        S = covariances
+        S_ii = S[:, :i, :i]
+        if np.any(np.linalg.eigvalsh(0.5 * (S_ii + np.swapaxes(S_ii, 1, 2))) <= 0):
+            raise ValueError("covariances: a component's input covariance is not positive")
+        self.var_in = S_ii
+        self.L = np.linalg.cholesky(S_ii)
+        self.W = np.swapaxes(np.linalg.solve(S_ii, S[:, :i, i:]), 1, 2)  # Σ_oi Σ_ii⁻¹
+        C = S[:, i:, i:] - self.W @ S[:, :i, i:]
+        self.C = 0.5 * (C + np.swapaxes(C, 1, 2))  # conditional covariances in T_μk
+        self.max_iter, self.tol, self.weighted = int(max_iter), float(tol), bool(weighted)
 
-    def responsibilities(self, t) -> np.ndarray:
-        """h_k(t), (N, K): π_k N(t | μ_k,t, σ²_k,t) normalised in the log domain."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+    def responsibilities(self, X) -> np.ndarray:
+        """h_k(x), (N, K): π_k N(x | μ_k,in, Σ_k,in) normalised in the log domain."""
+        X = np.asarray(X, dtype=float).reshape(-1, self.n_in)
         with np.errstate(divide="ignore"):
-            log_w = np.log(self.priors) - 0.5 * np.log(self.var_t)
-        log_w = log_w - 0.5 * (t[:, None] - self.means[:, 0]) ** 2 / self.var_t
+            log_w = np.log(self.priors) - np.log(np.diagonal(self.L, axis1=1, axis2=2)).sum(1)
+        if self.n_in == 1:  # the time input: no solve
+            log_w = log_w - 0.5 * (X - self.means[:, 0]) ** 2 / self.var_in[:, 0, 0]
+        else:
+            for c in range(len(self.priors)):
+                z = np.linalg.solve(self.L[c], (X - self.means[c, : self.n_in]).T)
+                log_w[..., c] = log_w[..., c] - 0.5 * np.sum(z * z, axis=0)
+            log_w = np.broadcast_to(log_w, (len(X), len(self.priors))).copy()
         log_w -= log_w.max(axis=1, keepdims=True)
         h = np.exp(log_w)
         return h / h.sum(axis=1, keepdims=True)
 
-    def _one(self, h, t):
-        """x̄ (3), q̄ (4) and Σ̂ (6, 6) at one time t, weights h (K,)."""
-        k = len(h)
-        V = self.W * (t - self.means[:, 0])[:, None]  # tangent conditional means (K, 6)
-        xk = self.means[:, 1:4] + V[:, :3]
-        qk = np.array([qmul(qexp(V[c, 3:]), self.means[c, 4:]) for c in range(k)])
+    def _one(self, h, x):
+        """x̄ (e), q̄ (4) and Σ̂ (e + 3, e + 3) at one input x (i,), weights h (K,)."""
+        k, i, e = len(h), self.n_in, self.n_e
+        V = self.W @ (x - self.means[:, :i])[:, :, None]  # tangent conditional means
+        V = V[:, :, 0]
+        xk = self.means[:, i : i + e] + V[:, :e]
+        qm = self.means[:, i + e :]
+        qk = np.array([qmul(qexp(V[c, e:]), qm[c]) for c in range(k)])
         qk /= np.linalg.norm(qk, axis=1, keepdims=True)
-        x = h @ xk
+        xbar = h @ xk
         best = int(np.argmax(h))
         signs = np.where(qk @ qk[best] < 0.0, -1.0, 1.0)
         mu = (h * signs) @ qk
@@ -745,23 +754,71 @@ class PoseGmmSkill:
             if math.sqrt(float(step @ step)) <= self.tol:
                 break
         q = -mu if mu[0] < 0.0 else mu
-        cov = np.zeros((6, 6))
+        cov = np.zeros((e + 3, e + 3))
         for c in range(k):
-            T = np.eye(6)
-            T[3:, 3:] = transport_matrix(qk[c], q) @ transport_matrix(self.means[c, 4:], qk[c])
+            T = np.eye(e + 3)
+            T[e:, e:] = transport_matrix(qk[c], q) @ transport_matrix(qm[c], qk[c])
             w = h[c] * h[c] if self.weighted else h[c]
             cov += w * (T @ self.C[c] @ T.T)
             if not self.weighted:
-                d = np.concatenate([xk[c] - x, qlog(qmul(qk[c], qconj(q)))])
+                d = np.concatenate([xk[c] - xbar, qlog(qmul(qk[c], qconj(q)))])
                 cov += h[c] * np.outer(d, d)
-        return x, q, 0.5 * (cov + cov.T)
+        return xbar, q, 0.5 * (cov + cov.T)
+
+    def predict(self, X):
+        """x̄ (N, e), q̄ (N, 4) (w ≥ 0) and Σ̂ (N, e + 3, e + 3) for inputs X (N, i)."""
+        X = np.asarray(X, dtype=float).reshape(-1, self.n_in)
+        h = self.responsibilities(X)
+        out = [self._one(h[n], X[n]) for n in range(len(X))]
+        return tuple(np.array([o[j] for o in out]) for j in range(3))
+
+
+def _manifold_gmr(doc: dict, layout: list, n_in: int) -> ManifoldGmr:
+    """The :class:`ManifoldGmr` of a document's (or block's) mixture, its layout checked."""
+    if doc.get("layout") != layout:
+        raise ValueError(f"layout: expected {layout}, got {doc.get('layout')!r}")
+    if doc.get("covariance_rule") not in ("total", "weighted"):
+        raise ValueError(f"covariance_rule: got {doc.get('covariance_rule')!r}")
+    fm = doc["frechet_mean"]
+    return ManifoldGmr(
+        np.array(doc["priors"], dtype=float),
+        np.array(doc["means"], dtype=float),
+        np.array(doc["covariances"], dtype=float),
+        n_in,
+        fm["max_iter"],
+        fm["tol"],
+        doc["covariance_rule"] == "weighted",
+    )
+
+
+QUAT = ["quat_w", "quat_x", "quat_y", "quat_z"]
+
+
+def _rotational_map(st: dict) -> StiffnessMap:
+    rotational = StiffnessMap(st)
+    if rotational.range is not None:
+        raise ValueError("rotational_stiffness: its σ is not rescaled (no sigma_range)")
+    return rotational
+
+
+class PoseGmmSkill:
+    """A full-pose GMM on time, t → [x, q] (schema ``pose_gmm``), for times t (N,) [s]."""
+
+    def __init__(self, doc: dict):
+        self.gmr = _manifold_gmr(doc, ["t", "x_0", "x_1", "x_2", *QUAT], 1)
+        self.priors, self.means = self.gmr.priors, self.gmr.means
+        self.translational = StiffnessMap(doc["stiffness"])
+        self.rotational = _rotational_map(doc["rotational_stiffness"])
+        self.inertia = float(doc["damping"]["rotational_inertia"])
+        self.time_span = tuple(doc["time_span"])
+
+    def responsibilities(self, t) -> np.ndarray:
+        """h_k(t), (N, K): π_k N(t | μ_k,t, σ²_k,t) normalised in the log domain."""
+        return self.gmr.responsibilities(np.atleast_1d(np.asarray(t, dtype=float)))
 
     def predict(self, t):
         """x̄ (N, 3) [m], q̄ (N, 4) (w ≥ 0) and Σ̂ (N, 6, 6) in the tangent space at [x̄, q̄]."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        h = self.responsibilities(t)
-        out = [self._one(h[n], t[n]) for n in range(len(t))]
-        return tuple(np.array([o[i] for o in out]) for i in range(3))
+        return self.gmr.predict(np.atleast_1d(np.asarray(t, dtype=float)))
 
     def gains(self, cov, rotational_factor: float = 1.0, inertia=None):
         """K [N/m], K_R [N·m/rad] and the damping D = 2√K, D_R = 2√(K_R I_R), each (N, 3, 3),
