@@ -83,7 +83,9 @@ VERSION = 2
 DT = 0.001
 
 
-def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None) -> dict:
+def export_skill(
+    model, start=None, smap: StiffnessMap | None = None, poses=None, orientation=None
+) -> dict:
     """The skill document of a fitted model (a JSON-ready dict; see the module notes).
 
     Parameters
@@ -99,6 +101,9 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
         Transport and full-pose TP-GMM: the object's initial and target poses (frames 0 and
         1; a full-pose frame at the height of the recorded one); default the first
         demonstration's.
+    orientation : GMM or SedsOrientation, optional
+        SEDS, LPVDS: the learned tool orientation (a GMM on [x, quat], as ``simulate
+        --orientation``): the document gains an ``orientation`` block (:func:`orientation_block`).
 
     Raises
     ------
@@ -106,10 +111,17 @@ def export_skill(model, start=None, smap: StiffnessMap | None = None, poses=None
         Naming ``MODEL`` for a kind without a per-tick skill or a model that cannot run as
         one, or the option that is wrong.
     """
-    if isinstance(model, SEDS):
-        return seds_skill(model, start=start, smap=smap)
-    if isinstance(model, LPVDS):
-        return lpvds_skill(model, start=start, smap=smap)
+    if isinstance(model, SEDS | LPVDS):
+        write = seds_skill if isinstance(model, SEDS) else lpvds_skill
+        doc = write(model, start=start, smap=smap)
+        if orientation is not None:
+            doc["orientation"] = orientation_block(orientation)
+        return doc
+    if orientation is not None:
+        raise ValueError(
+            f"orientation: a SEDS or LPV-DS skill's learned orientation; MODEL holds a "
+            f"{type(model).__name__}"
+        )
     if _is_full_pose_mixture(model):
         if isinstance(model, TPHSMM):
             pass  # refused below, as every TP-HSMM
@@ -507,6 +519,62 @@ def pose_gmm_skill(gmm: GMM) -> dict:
     if frames is not None:
         doc["frames"] = frames
     return doc
+
+
+def orientation_block(orientation) -> dict:
+    """A SEDS (or LPV-DS) skill's learned tool orientation as ``run_seds_on_arm(...,
+    orientation=gmm)`` runs it (:class:`~compliant.policies.seds_orientation.SedsOrientation`,
+    ``docs/skill_schema.md``): the [x, q] mixture (``priors``, ``means`` (K, 7), tangent
+    ``covariances`` (K, 6, 6) on [x, θ]), the manifold GMR's constants, the rotational map
+    (Σ_q → K_R, not rescaled), and the damping D_R = 2√(K_R I_R) with the wrists' factors.
+
+    ``orientation``: a GMM on [x, quat] or a SedsOrientation without controls (``hold``,
+    ``rotational_stiffness``: those are not the learned skill)."""
+    from compliant.models import riemannian
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.sim.pose_tracking import ROTATIONAL_INERTIA, WRISTS
+
+    tool = orientation if isinstance(orientation, SedsOrientation) else None
+    if tool is None:
+        tool = SedsOrientation(orientation)
+    elif tool.hold or tool.rotational_stiffness is not None:
+        raise ValueError(
+            "orientation: a SedsOrientation with a control (hold, rotational_stiffness) is not "
+            "the learned skill; export its GMM"
+        )
+    gmm, cols = tool.gmm, tool.cols
+    M = gmm.manifold_
+    tan = M.tangent_index()
+    qt = next(ts for a, ts in M.quaternion_blocks if a.start == cols[3])
+    tcols = np.array([*(int(tan[c]) for c in cols[:3]), *range(qt.start, qt.stop)])
+    return {
+        "layout": ["x_0", "x_1", "x_2", "quat_w", "quat_x", "quat_y", "quat_z"],
+        "units": {
+            "position": "m (the arm's base frame)",
+            "quaternion": "unit, [w, x, y, z], base frame",
+            "tangent": "[x m, θ rad]: θ the base-frame rotation vector at the mean",
+            "rotational_stiffness": "N m/rad (σ in rad)",
+            "rotational_inertia": "kg m²",
+        },
+        "priors": _floats(gmm.priors_),
+        "means": _floats(gmm.means_[:, cols]),
+        "covariances": _floats(gmm.covariances_[:, tcols[:, None], tcols]),
+        "covariance_rule": "total",
+        "frechet_mean": {
+            "max_iter": riemannian.MOMENT_ITER,
+            "tol": riemannian.MOMENT_TOL,
+            "series_below": 1e-8,
+        },
+        "evaluated_along": "the reference x_d(t) (not the measured flange)",
+        "angular_velocity": "second-order differences in time of q̄(x_d(t)) at dt",
+        "rotational_stiffness": _map_parameters(tool.rmap),
+        "damping": {
+            "rotational_inertia": ROTATIONAL_INERTIA,
+            "wrists": {k: list(v) for k, v in WRISTS.items()},
+            "rule": "D_R = 2 sqrt(K_R I_R); K_R and I_R by the arm's wrist (factor, I_R)",
+        },
+        "tank_floor": "rotational_stiffness.s_min × the wrist factor [N m/rad]",
+    }
 
 
 def pose_tpgmm_skill(tp: TPGMM, start=None, goal=None) -> dict:

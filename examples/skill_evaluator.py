@@ -14,7 +14,8 @@ follower's phase law is not the one this evaluator runs (``PartnerFollower`` ref
 Each class reads one kind of document and evaluates it as compliant does:
 
 * :class:`SedsSkill` — the reference velocity ẋ_d = f(x) of SEDS (Eq. 13–14) and the
-  state-dependent stiffness K(x) and damping D(x) (Eq. 16–20, §2.3);
+  state-dependent stiffness K(x) and damping D(x) (Eq. 16–20, §2.3); with an ``orientation``
+  block its learned tool orientation q̄(x), Σ_q(x), K_R(x), D_R(x) (:class:`ManifoldGmr` on x);
 * :class:`LpvdsSkill` — the same for an LPV-DS (Figueroa & Billard 2018), with its Lyapunov
   function V(x) = (x − x*)ᵀP(x − x*);
 * :class:`EnergyTank` — the tank ``simulate --tank on`` puts in front of that stiffness
@@ -114,6 +115,23 @@ class SedsSkill:
         self.scale = (self.sig_hi - self.sig_lo) / (hi - lo)
         self.offset = self.sig_lo - lo * self.scale
 
+        block = doc.get("orientation")
+        self.tool = None if block is None else _orientation_block(block)
+
+    def orientation(self, X, rotational_factor: float = 1.0, inertia=None):
+        """The learned tool orientation at points X (N, 3) [m] (the ``orientation`` block):
+        q̄(x) (N, 4) (w ≥ 0; a controller keeps its sign continuous along its path), Σ_q(x)
+        (N, 3, 3) [rad²] in the tangent space at q̄, K_R(x) [N·m/rad] (× ``rotational_factor``,
+        the arm's wrist factor) and D_R = 2√(K_R I_R) [N·m·s/rad], each (N, 3, 3)."""
+        if self.tool is None:
+            raise ValueError("orientation: this skill has no orientation block")
+        gmr, rotational, doc_inertia = self.tool
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        _, q, cov = gmr.predict(X)
+        K_R = rotational_factor * rotational(cov)
+        inertia = doc_inertia if inertia is None else inertia
+        return q, cov, K_R, 2.0 * sqrt_psd(K_R * inertia)
+
     def responsibilities(self, X) -> np.ndarray:
         """h_k(x) of Eq. 14, (N, K): π_k N(x; μ_k, Σ_k) normalised, in the log domain."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -170,6 +188,17 @@ class SedsSkill:
         K = np.einsum("nij,nj,nkj->nik", E, s, E)
         D = np.einsum("nij,nj,nkj->nik", E, 2.0 * np.sqrt(s), E)
         return K, D
+
+
+def _orientation_block(block: dict):
+    """The GMR on x of an ``orientation`` block's [x, q] mixture, its rotational map and I_R."""
+    if not isinstance(block, dict):
+        raise ValueError("orientation: expected an object")
+    gmr = _manifold_gmr(block, ["x_0", "x_1", "x_2", *QUAT], 3)
+    inertia = float(block["damping"]["rotational_inertia"])
+    if not inertia > 0:
+        raise ValueError(f"orientation.damping.rotational_inertia: expected > 0, got {inertia}")
+    return gmr, _rotational_map(block["rotational_stiffness"]), inertia
 
 
 class LpvdsSkill(SedsSkill):
@@ -712,9 +741,15 @@ class ManifoldGmr:
             raise ValueError("covariances: a component's input covariance is not positive")
         self.var_in = S_ii
         self.L = np.linalg.cholesky(S_ii)
-        self.W = np.swapaxes(np.linalg.solve(S_ii, S[:, :i, i:]), 1, 2)  # Σ_oi Σ_ii⁻¹
+        # W = Σ_oi Σ_ii⁻¹ = (Σ_oi L⁻ᵀ) L⁻¹: far from the data W x is large, and this
+        # order of rounding is the library's (compliant.gaussian.condition).
+        L_inv = np.tril(np.linalg.inv(self.L))
+        self.W = (S[:, i:, :i] @ np.swapaxes(L_inv, 1, 2)) @ L_inv
         C = S[:, i:, i:] - self.W @ S[:, :i, i:]
         self.C = 0.5 * (C + np.swapaxes(C, 1, 2))  # conditional covariances in T_μk
+        # v_k = W_k x + b_k with b_k = −W_k μ_k,in: far from the data |v| is large and this
+        # order of rounding is the library's (one form of the same affine map).
+        self.b = -np.einsum("koi,ki->ko", self.W, means[:, :i])
         self.max_iter, self.tol, self.weighted = int(max_iter), float(tol), bool(weighted)
 
     def responsibilities(self, X) -> np.ndarray:
@@ -725,10 +760,10 @@ class ManifoldGmr:
         if self.n_in == 1:  # the time input: no solve
             log_w = log_w - 0.5 * (X - self.means[:, 0]) ** 2 / self.var_in[:, 0, 0]
         else:
+            log_w = np.repeat(log_w[None, :], len(X), axis=0)
             for c in range(len(self.priors)):
                 z = np.linalg.solve(self.L[c], (X - self.means[c, : self.n_in]).T)
-                log_w[..., c] = log_w[..., c] - 0.5 * np.sum(z * z, axis=0)
-            log_w = np.broadcast_to(log_w, (len(X), len(self.priors))).copy()
+                log_w[:, c] -= 0.5 * np.sum(z * z, axis=0)
         log_w -= log_w.max(axis=1, keepdims=True)
         h = np.exp(log_w)
         return h / h.sum(axis=1, keepdims=True)
@@ -736,8 +771,9 @@ class ManifoldGmr:
     def _one(self, h, x):
         """x̄ (e), q̄ (4) and Σ̂ (e + 3, e + 3) at one input x (i,), weights h (K,)."""
         k, i, e = len(h), self.n_in, self.n_e
-        V = self.W @ (x - self.means[:, :i])[:, :, None]  # tangent conditional means
-        V = V[:, :, 0]
+        V = self.b.copy()  # tangent conditional means (K, e + 3)
+        for j in range(i):
+            V += x[j] * self.W[:, :, j]
         xk = self.means[:, i : i + e] + V[:, :e]
         qm = self.means[:, i + e :]
         qk = np.array([qmul(qexp(V[c, e:]), qm[c]) for c in range(k)])
