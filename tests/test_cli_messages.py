@@ -307,6 +307,13 @@ CASES = [
     ("export {seds.npz}", "--out"),
     ("export {seds.npz} -o {out}.json --tank on", "--tank"),
     ("export {seds.npz} -o {out}.json --quick", "--quick"),
+    ("export {seds.npz} -o {out}.json --orientation missing.npz", "--orientation"),
+    (
+        "export {seds.npz} -o {out}.json --orientation {gmm.npz}",
+        "--orientation",
+        "a SEDS skill's orientation is a GMM on x → quat",
+    ),
+    ("export {dmp.npz} -o {out}.json --orientation {gmm.npz}", "--orientation"),
     # import
     ("import bag missing -o {out}", "--joints"),
     ("import bag missing --joints /j -o {out}.npz", "FILE"),

@@ -14,6 +14,7 @@ from compliant.cli.arguments import (
     check_suffix,
     loaded,
     object_poses,
+    renamed,
     stiffness_map,
     vector,
 )
@@ -33,6 +34,11 @@ def add_parser(sub) -> None:
         "(default: first demonstration's, as simulate)",
     )
     add_stiffness_option(exp)
+    exp.add_argument(
+        "--orientation",
+        help="seds, lpvds: GMM.npz fitted with --fields x,quat (as simulate --orientation): the "
+        "document gains an orientation block, the tool's q̄(x), Σ_q(x) and K_R(x) by GMR",
+    )
     add_pose_options(exp)
     exp.set_defaults(func=run)
 
@@ -48,12 +54,19 @@ def run(args: argparse.Namespace) -> int:
     model = loaded("MODEL", load_model, args.path)
     _check_kind_options(args, model)
     poses = object_poses(args)
-    doc = export_skill(
-        model,
-        start=vector("--start", args.start, 3),
-        smap=stiffness_map(args.stiffness),
-        poses=poses,
-    )
+    orientation = None
+    if args.orientation is not None:
+        orientation = loaded("--orientation", load_model, args.orientation)
+    try:
+        doc = export_skill(
+            model,
+            start=vector("--start", args.start, 3),
+            smap=stiffness_map(args.stiffness),
+            poses=poses,
+            orientation=orientation,
+        )
+    except ValueError as exc:
+        raise renamed(exc, {"orientation": "--orientation"}) from exc
     size = write_skill(doc, args.out)
     print("\n".join(_summary(doc, poses)))
     shown = f"{size / 1e6:.2f} MB" if size >= 1e6 else f"{size / 1e3:.1f} kB"
@@ -66,7 +79,7 @@ def _check_kind_options(args: argparse.Namespace, model) -> None:
     from compliant.models import STABLE_DS, TPGMM
 
     for options, kind, model_type in (
-        (("start", "stiffness"), "SEDS or LPV-DS", STABLE_DS),
+        (("start", "stiffness", "orientation"), "SEDS or LPV-DS", STABLE_DS),
         (("start_pose", "goal_pose"), "TP-GMM transport", TPGMM),
     ):
         for option in options:
@@ -88,6 +101,12 @@ def _summary(doc: dict, poses: list) -> list[str]:
             f"[{lo:.4g}, {hi:.4g}] m, calibrated as simulate does along the "
             f"{along['steps'] * along['dt']:.2f} s reference from {along['start_from']}"
         )
+        if "orientation" in doc:
+            rt = doc["orientation"]["rotational_stiffness"]
+            lines.append(
+                f"orientation: GMM x → q (K = {len(doc['orientation']['priors'])}), K_R from "
+                f"s ∈ [{rt['s_min']:g}, {rt['s_max']:g}] N m/rad"
+            )
     elif doc["kind"] == "transport":
         given = [
             f"{role} {'given' if p is not None else 'of the first demonstration'}"
