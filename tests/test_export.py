@@ -727,3 +727,152 @@ def test_cli_exports_a_full_pose_gmm_and_tpgmm_that_were_refused(pose_models, tm
     assert main([*argv, "-o", str(tmp_path / "no_time.npz")]) == 0
     assert main(["export", str(tmp_path / "no_time.npz"), "--out", str(tmp_path / "n.json")]) == 2
     assert "MODEL: a full-pose GMM runs on the arm as t → [x, quat]" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------- SEDS with a learned orientation
+@pytest.fixture(scope="module")
+def seds_tool():
+    """A SEDS skill and a GMM on [x, q] of its demonstrations with the tool turning by 40° and
+    tilting by a spread that narrows to the target (tests/test_seds_orientation.py's data)."""
+    from compliant.manifolds import Euclidean, Product, UnitQuaternion
+    from compliant.policies.stiffness import point_to_point_model
+    from tests.test_seds_orientation import turning_tool
+
+    demos = turning_tool(point_to_point_3d(random_state=0))
+    X = np.vstack([np.hstack([d.x, d.quat]) for d in demos])
+    gmm = GMM(4, random_state=0, manifold=Product(Euclidean(3), UnitQuaternion())).fit(X)
+    return point_to_point_model(quick=True), gmm, X
+
+
+def _orientation_agrees(sk, tool, P, robot=None):
+    """The evaluator's q̄, Σ_q, K_R and D_R at points P against SedsOrientation's and
+    seds_on_arm's per-tick commands (K_R × the wrist factor, D_R = 2√(K_R I_R))."""
+    from compliant.sim.pose_tracking import wrist
+    from compliant.sim.seds_on_arm import orientation_ticks
+
+    factor, inertia = wrist(robot)
+    q, cov, K_R, D_R = sk.orientation(P, rotational_factor=factor, inertia=inertia)
+    mean, cov_lib = tool.gmr.predict(P)
+    # Both keep w ≥ 0; the tool points down (w ≈ 1e-17), where that sign is rounding's: one
+    # rotation either way, so q is compared as a rotation (its sign aligned).
+    sign = np.where(np.sum(q * mean, axis=1) < 0.0, -1.0, 1.0)[:, None]
+    assert _close(q, sign * mean) and _close(cov, cov_lib)
+    ticks = orientation_ticks(tool, P, DT, robot)
+    assert _close(K_R, ticks["K_R"]) and _close(D_R, ticks["D_R"])
+    return K_R
+
+
+def test_seds_export_with_orientation_reproduces_the_learned_orientation(seds_tool, tmp_path):
+    """q̄(x), Σ_q(x), K_R(x) and D_R of simulate --orientation to 1e-12 at the data and 10⁴ m
+    away from it, on the LWR4+ and the WAM (its wrist factor), at both saturations of a
+    rotational map whose σ range lies inside the data's."""
+    from compliant.gains.stiffness import RotationalStiffnessMap
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.sim.arm import REPORT_START
+
+    seds, gmm, X = seds_tool
+    P = np.vstack([X[::40, :3], X[:3, :3] + 1e4, -1e4 * X[:2, :3]])
+    for rmap in (None, RotationalStiffnessMap(sigma_min=0.002, sigma_max=0.05)):
+        tool = SedsOrientation(gmm, rmap=rmap)
+        doc = export_skill(seds, start=REPORT_START, orientation=tool)
+        sk = ev.skill(_round_trip(doc, tmp_path))
+        for robot in (None, "wam"):
+            _orientation_agrees(sk, tool, P, robot)
+        # The position law is today's: the document is the one without orientation, plus it.
+        assert {k: v for k, v in doc.items() if k != "orientation"} == export_skill(
+            seds, start=REPORT_START
+        )
+    # The second map's both saturations are among the points compared (the LWR4+'s factor 1).
+    kr = np.linalg.eigvalsh(sk.orientation(P)[2])
+    rt = doc["orientation"]["rotational_stiffness"]
+    assert np.isclose(kr.max(), rt["s_max"], rtol=1e-9)
+    assert np.isclose(kr.min(), rt["s_min"], rtol=1e-9)
+
+
+def test_lpvds_export_carries_the_same_orientation(seds_tool, tmp_path):
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.sim.arm import REPORT_START
+    from compliant.skills import fit_lpvds
+
+    _, gmm, X = seds_tool
+    ds = fit_lpvds(point_to_point_3d(random_state=0), n_components=2).model
+    doc = export_skill(ds, start=REPORT_START, orientation=gmm)
+    assert doc["kind"] == "lpvds"
+    sk = ev.skill(_round_trip(doc, tmp_path))
+    _orientation_agrees(sk, SedsOrientation(gmm), X[::60, :3])
+
+
+def _mutated(doc, path, value):
+    doc = json.loads(json.dumps(doc))
+    block = doc["orientation"]
+    for key in path[:-1]:
+        block = block[key]
+    block[path[-1]] = value
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "match"),
+    [
+        (("means", 0, 3), 0.9, "quaternion columns are not unit"),
+        (("layout",), ["x_0", "x_1", "x_2", "quat_x", "quat_y", "quat_z", "quat_w"], "layout"),
+        (("rotational_stiffness", "sigma_range"), [0.0, 1.0], "not rescaled"),
+        (("covariance_rule",), "mean", "covariance_rule"),
+        (("damping", "rotational_inertia"), 0.0, "rotational_inertia"),
+        (("covariances", 0, 0, 0), -1.0, "input covariance is not positive"),
+    ],
+)
+def test_a_mutated_orientation_block_is_refused(seds_tool, path, value, match):
+    from compliant.sim.arm import REPORT_START
+
+    seds, gmm, _ = seds_tool
+    doc = export_skill(seds, start=REPORT_START, orientation=gmm)
+    ev.skill(doc)  # the block as written reads
+    with pytest.raises(ValueError, match=match):
+        ev.skill(_mutated(doc, path, value))
+
+
+def test_a_mutated_orientation_covariance_disagrees(seds_tool):
+    """The comparison can fail: one component's rotational covariance scaled by 1.5 moves
+    Σ_q and K_R far beyond 1e-12."""
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.sim.arm import REPORT_START
+
+    seds, gmm, X = seds_tool
+    doc = export_skill(seds, start=REPORT_START, orientation=gmm)
+    cov = np.array(doc["orientation"]["covariances"])
+    cov[:, 3:, 3:] *= 1.5
+    sk = ev.skill(_mutated(doc, ("covariances",), cov.tolist()))
+    with pytest.raises(AssertionError):
+        _orientation_agrees(sk, SedsOrientation(gmm), X[::40, :3])
+
+
+def test_orientation_is_refused_for_a_skill_without_a_position_law(seds_tool):
+    _, gmm, _ = seds_tool
+    dmp = fit_dmp(point_to_point_3d(random_state=0)).model
+    with pytest.raises(ValueError, match="orientation: a SEDS or LPV-DS skill's"):
+        export_skill(dmp, orientation=gmm)
+    with pytest.raises(ValueError, match="orientation: this skill has no orientation block"):
+        ev.skill(
+            export_skill(
+                fit_seds(point_to_point_3d(random_state=0), n_components=2, max_iter=5).model,
+                start=[0.5, 0.0, 0.4],
+            )
+        ).orientation(np.zeros((1, 3)))
+
+
+def test_cli_exports_a_seds_skill_with_its_orientation(seds_tool, tmp_path, capsys):
+    from compliant.sim.arm import REPORT_START
+
+    seds, gmm, X = seds_tool
+    seds.save(tmp_path / "seds.npz")
+    gmm.save(tmp_path / "gmm.npz")
+    out = tmp_path / "s.json"
+    start = ",".join(str(v) for v in REPORT_START)
+    argv = ["export", str(tmp_path / "seds.npz"), "-o", str(out), "--start", start]
+    assert main([*argv, "--orientation", str(tmp_path / "gmm.npz")]) == 0
+    assert "orientation: GMM x → q (K = 4)" in capsys.readouterr().out
+    doc = ev.load(out)
+    assert doc["orientation"]["means"] == gmm.means_.tolist()
+    q, _, _, _ = ev.skill(doc).orientation(X[:2, :3])
+    assert q.shape == (2, 4)
