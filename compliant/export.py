@@ -17,7 +17,8 @@ numbers the library's own per-tick code reads, so that a plain evaluator
   matrix ``P``; kind ``lpvds``, new within version 2.
 * Either with a **learned tool orientation** (``export --orientation GMM.npz``, a GMM on
   [x, q] as ``simulate --orientation`` takes,
-  :class:`~compliant.policies.seds_orientation.SedsOrientation`): an ``orientation`` block (:func:`orientation_block`); the evaluator's ``SedsSkill.orientation``
+  :class:`~compliant.policies.seds_orientation.SedsOrientation`): an ``orientation`` block
+  (:func:`orientation_block`); the evaluator's ``SedsSkill.orientation``
   reproduces q̄(x), Σ_q(x), K_R(x) and D_R to 1e-12. Without it the document is as before.
 * **A transport skill** (TP-GMM on t, x, ẋ, f in 2 frames, report §1.2, Eq. 1–9): the
   minimal-intervention plan for the demonstrated (or given) object poses as a gain schedule —
