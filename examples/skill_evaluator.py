@@ -886,6 +886,10 @@ def main(argv=None) -> int:
         K, _ = sk.gains(x)
         print(f"at {x.tolist()} m: velocity {sk.velocity(x)[0].tolist()} m/s")
         print(f"stiffness eigenvalues {np.linalg.eigvalsh(K[0]).tolist()} N/m")
+        if sk.tool is not None:
+            q, _, K_R, _ = sk.orientation(x)
+            print(f"orientation {q[0].tolist()}, K_R eigenvalues ", end="")
+            print(f"{np.linalg.eigvalsh(K_R[0]).tolist()} N m/rad")
     elif isinstance(sk, TransportSkill):
         ref = sk.reference[0]
         print(f"{sk.last + 1} ticks of {sk.dt} s; u at tick 0 on the reference:")
