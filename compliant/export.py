@@ -398,14 +398,7 @@ def dmp_skill(dmp: DMP) -> dict:
     doc.update(
         dimension=int(dmp.n_dims),
         n_basis=int(dmp.n_basis),
-        alpha=float(dmp.alpha_),
-        beta=float(dmp.beta_),
-        gamma=float(dmp.gamma_),
-        phase_end=float(dmp.phase_end),
-        overlap=float(dmp.overlap),
-        centres=_floats(dmp.centres_),
-        widths=_floats(dmp.widths_),
-        weights=_floats(dmp.weights_),
+        **_forcing_fields(dmp),
         y0=_floats(dmp.y0_),
         goal=_floats(dmp.goal_),
         duration=float(dmp.duration_),
@@ -414,6 +407,21 @@ def dmp_skill(dmp: DMP) -> dict:
         amplitude_tol=float(dmp.amplitude_tol),
     )
     return doc
+
+
+def _forcing_fields(dmp) -> dict:
+    """The transformation system's gains, the phase and the forcing term's basis and weights,
+    shared by both DMP kinds (in the documents' key order)."""
+    return dict(
+        alpha=float(dmp.alpha_),
+        beta=float(dmp.beta_),
+        gamma=float(dmp.gamma_),
+        phase_end=float(dmp.phase_end),
+        overlap=float(dmp.overlap),
+        centres=_floats(dmp.centres_),
+        widths=_floats(dmp.widths_),
+        weights=_floats(dmp.weights_),
+    )
 
 
 def quaternion_dmp_skill(dmp: QuaternionDMP) -> dict:
@@ -434,14 +442,7 @@ def quaternion_dmp_skill(dmp: QuaternionDMP) -> dict:
     doc.update(
         formulation=str(dmp.formulation),
         n_basis=int(dmp.n_basis),
-        alpha=float(dmp.alpha_),
-        beta=float(dmp.beta_),
-        gamma=float(dmp.gamma_),
-        phase_end=float(dmp.phase_end),
-        overlap=float(dmp.overlap),
-        centres=_floats(dmp.centres_),
-        widths=_floats(dmp.widths_),
-        weights=_floats(dmp.weights_),
+        **_forcing_fields(dmp),
         q0=_floats(dmp.q0_),
         goal=_floats(dmp.goal_),
         e0=_floats(dmp.e0_),
