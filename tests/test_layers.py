@@ -85,6 +85,7 @@ EXPERIMENT_OF = {
     # The transport where orientation matters (issue 22, §5): its rotational trade-off is
     # judged by the transport's own Pareto test.
     "compliant.experiments.tray": "transport",
+    "compliant.experiments.transport_arm": "transport",
 }
 #: Known departures, (importer, imported module, name), each to go with the move it names.
 DEPARTURES = {

@@ -23,29 +23,25 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.stats import spearmanr
 
+from compliant.experiments.transport_arm import ArmJob, arm_jobs, arm_metrics, run_arm_job
 from compliant.gains.minimal_intervention import (
     REPORT_R,
     MinimalIntervention,
     MIPlan,
     force_input_weight,
 )
-from compliant.gains.passivity import kronander_billard, largest_rise, passivity_run
 from compliant.models import TPGMM
 from compliant.policies.transport import (
     FIELDS,
     MI_FLOORS,
-    MIElement,
     PartnerPhase,
     impedance_controller,
     mi_controller,
-    mi_stiffness_floor,
-    mi_tank,
     partner_controller,
     reference,
 )
 from compliant.progress import progress
 from compliant.results import Claim, ExperimentResult
-from compliant.sim.arm_reproductions import run_transport_on_arm
 from compliant.sim.failure import DEFAULT_LIMITS
 from compliant.sim.transport import (
     GOAL_BOX,
@@ -308,6 +304,12 @@ def sweep_stiffnesses(plans: list[MIPlan], n: int) -> np.ndarray:
     return np.geomspace(max(float(eig.min()), 1e-3), float(eig.max()), n)
 
 
+def _run_job(job):
+    """One run of the experiment, in the task space or on the arm (module level, so that a
+    process pool can run it)."""
+    return run_arm_job(job) if isinstance(job, ArmJob) else _simulate_task(job)
+
+
 def _simulate_task(task) -> TransportLog:
     """One run of the task-space world; ``task`` = (scene, start, goal, controller, ζ̄,
     partner) with the controller an :class:`MIPlan` (time-driven MI), ``("timefree",
@@ -325,133 +327,6 @@ def _simulate_task(task) -> TransportLog:
     if isinstance(spec, tuple):
         log.phase = np.asarray(control.phases)
     return log
-
-
-def arm_partners(
-    model: TPGMM, scene: TransportScene, runs: list[dict], r_v: float, tank: bool = False
-) -> dict:
-    """Every partner variation on the LWR4+ for both controllers of
-    :data:`PARTNER_CONTROLLERS`: ``{variation: {controller: scores}}`` (aggregates of
-    :func:`run_transport_on_arm` over ``runs``). ``tank``: both controllers pay their
-    element's stiffness from a tank (:class:`~compliant.policies.transport.MIElement`,
-    :func:`~compliant.policies.transport.mi_tank`)."""
-    dt = scene.dt
-
-    def phase():
-        return PartnerPhase.from_model(model, dt)
-
-    if tank:
-        controllers = {
-            "mi": lambda plan: MIElement(plan, dt, mi_tank(plan, dt)),
-            "timefree": lambda plan: MIElement(plan, dt, mi_tank(plan, dt), phase()),
-        }
-    else:
-        controllers = {
-            "mi": mi_controller,
-            "timefree": lambda plan: partner_controller(plan, phase()),
-        }
-    return {
-        name: {
-            who: run_transport_on_arm(
-                model, scene, runs, r_v=r_v, controller=controllers[who], partner_change=change
-            )
-            for who in PARTNER_CONTROLLERS
-        }
-        for name, change in progress(list(PARTNER_VARIATIONS.items()), "arm partners")
-    }
-
-
-#: What the passivity block says the numbers are for (metrics["passivity"]["element"]).
-PASSIVITY_ELEMENT = (
-    "the minimal-intervention hand impedance per unit apparent mass (J per kg): spring "
-    "K^P (storage ½ x̃ᵀ sym(K^P) x̃) and damper K^V on x̃ = x − x̄ at the grip, on the LWR4+"
-)
-
-
-def _element_runs(model, scene, runs, quick: bool, r_v: float, tank: bool):
-    """The time-driven MI as demonstrated on the arm, each run's element recorded
-    (:class:`~compliant.policies.transport.MIElement`), with or without a tank: the scores of
-    :func:`run_transport_on_arm` and ``[(run index, element, log)]`` of the runs made."""
-    made, logs = [], []
-
-    def build(plan):
-        tank_ = mi_tank(plan, scene.dt) if tank else None
-        made.append(MIElement(plan, scene.dt, tank_))
-        return made[-1]
-
-    scores = run_transport_on_arm(
-        model, scene, runs, quick=quick, r_v=r_v, controller=build, logs=logs
-    )
-    index = {id(r["plan"]): n for n, r in enumerate(runs)}
-    return scores, [(index[id(e.plan)], e, log) for e, log in zip(made, logs, strict=True)]
-
-
-def _element_numbers(element, log) -> dict:
-    """One run's entry of the passivity block (without the tank's record)."""
-    E = element.energy_excess()
-    return {
-        "energy_excess_J": largest_rise(E),
-        "tracking_error_rms_m": element.tracking_error_rms(),
-        "diverged": bool(log.diverged),
-        "reference_work_J": largest_rise(element.reference_work()),
-        "terms_mps2": element.term_sizes(),
-    }
-
-
-def arm_passivity(model, scene, runs, quick: bool, r_v: float) -> tuple[dict, dict, dict]:
-    """The time-driven MI as demonstrated on the arm with and without the tank on its element.
-
-    Each reproduction run on the arm (those of :func:`run_transport_on_arm` at ``quick``)
-    is one run of the block, named ``"mi:rep<n>"`` (n its index in ``runs``; the last is the
-    extrapolation). ``kronander_billard_fraction`` is for the plan's schedule sym(K^P)(t),
-    sym(K^V)(t) with a unit mass (the schedule run without the tank; with the tank the
-    applied stiffness depends on the run, not on the plan alone).
-
-    Returns
-    -------
-    block : dict
-        ``{"element", "runs"}`` of ``metrics["passivity"]`` (the caller adds ``"tank"``).
-    scores : dict
-        ``{"without_tank": ..., "with_tank": ...}``: :func:`run_transport_on_arm`'s scores.
-    extra : dict
-        Per run and variant, numbers outside the block's shape: the peak force on the
-        partner's hand [N], the
-        tank's floor [1/s²] and the plan's largest ‖skew K^P‖ / ‖K^P‖ (Frobenius).
-    """
-    variants = {
-        v: _element_runs(model, scene, runs, quick, r_v, v == "with_tank")
-        for v in ("without_tank", "with_tank")
-    }
-    block, extra = {"element": PASSIVITY_ELEMENT, "runs": {}}, {}
-    without = {n: (e, log) for n, e, log in variants["without_tank"][1]}
-    for n, tanked, log in variants["with_tank"][1]:
-        if n not in without:
-            continue
-        pair = {"without_tank": without[n], "with_tank": (tanked, log)}
-        numbers = {v: _element_numbers(e, lg) for v, (e, lg) in pair.items()}
-        numbers["with_tank"]["tank"] = tanked.record()
-        plan = runs[n]["plan"]
-        cert = kronander_billard(_sym(plan.KP), _sym(plan.KV), scene.dt, mass=1.0)
-        name = f"mi:rep{n}"
-        block["runs"][name] = passivity_run(
-            numbers["without_tank"], numbers["with_tank"], cert, scene.dt
-        )
-        skew = np.linalg.norm(plan.KP - _sym(plan.KP), axis=(1, 2))
-        extra[name] = {
-            "stiffness_floor_per_s2": mi_stiffness_floor(plan)[0],
-            "skew_fraction_max": float((skew / np.linalg.norm(plan.KP, axis=(1, 2))).max()),
-        }
-        for v, (_, lg) in pair.items():
-            extra[name][v] = {"partner_peak_force_N": _peak(lg.partner_force[: lg.steps])}
-    return block, {v: sc for v, (sc, _) in variants.items()}, extra
-
-
-def _sym(A: np.ndarray) -> np.ndarray:
-    return 0.5 * (A + np.swapaxes(A, -1, -2))
-
-
-def _peak(force: np.ndarray) -> float:
-    return float(np.linalg.norm(force, axis=1).max()) if len(force) else 0.0
 
 
 #: The partner's hand at its grasp of the object (ISO/TS 15066 Annex A region).
@@ -616,6 +491,7 @@ def run_transport(
         runs.append({"start": start, "goal": goal, "zeta_bar": zeta_bar, "cov": cov, "plan": plan})
     stiffnesses = sweep_stiffnesses([r["plan"] for r in runs], cfg.n_sweep)
 
+    span = PartnerPhase.from_model(model, scene.dt).chord_span
     tasks, keys = [], []
     for n, (run, partner) in enumerate(zip(runs, partners, strict=True)):
         # Eq. 5 verbatim: it can make the rigid grasp diverge (see MinimalIntervention).
@@ -628,7 +504,6 @@ def run_transport(
             keys.append((n, name))
         # Partners who do not follow the script: the time-driven MI (its clock is the limit
         # of §1.3) and the same plan indexed by the partner's phase.
-        span = PartnerPhase.from_model(model, scene.dt).chord_span
         for name, change in PARTNER_VARIATIONS.items():
             varied = replace(partner, **change)
             for who, spec in (("mi", run["plan"]), ("timefree", ("timefree", run["plan"], span))):
@@ -636,8 +511,16 @@ def run_transport(
                     continue  # the partner as it is: that is the "mi" run, not run twice
                 tasks.append((scene, run["start"], run["goal"], spec, run["zeta_bar"], varied))
                 keys.append((n, f"partner:{name}:{who}"))
+    # The runs on the arm (report §1.3 on the LWR4+), the longest, go first, and beside the
+    # task-space runs: one map keeps every core busy to its end.
+    jobs = arm_jobs(
+        scene, runs, quick, tank, span, ARM_PARTNER_REPRODUCTIONS[quick], PARTNER_VARIATIONS
+    )
     # Counted as they come back, not as they are handed out (a pool takes them all at once).
-    logs = list(progress(map_fn(_simulate_task, tasks), "transport runs", total=len(tasks)))
+    results = list(
+        progress(map_fn(_run_job, [*jobs, *tasks]), "transport runs", total=len(jobs) + len(tasks))
+    )
+    arm_results, logs = results[: len(jobs)], results[len(jobs) :]
     for (n, name), log in zip(keys, logs, strict=True):
         runs[n].setdefault("logs", {})[name] = log
     for run in runs:
@@ -704,19 +587,12 @@ def run_transport(
             "em_iterations": model.n_iter_,
         }
     )
-    # The same reproductions with the simulated LWR4+ as the robot (report §1.3 on an arm).
-    block, variants, extra = arm_passivity(model, scene, runs, quick, r_v)
-    metrics["passivity"] = {"tank": tank, **block}
-    if tank:
-        metrics["arm"] = variants["with_tank"]
-    else:  # the report's law as printed (its per-run scores keep the task-space comparison)
-        metrics["arm"] = run_transport_on_arm(model, scene, runs, quick=quick, r_v=r_v)
-    arm = metrics["arm"]
+    on_arm = arm_metrics(jobs, arm_results, runs, tank)
+    metrics["passivity"] = {"tank": tank, **on_arm["passivity"]}
+    arm = metrics["arm"] = on_arm["arm"]
     arm["tank"] = tank
-    arm["passivity_extra"] = extra
-    arm["partner"] = arm_partners(
-        model, scene, runs[: ARM_PARTNER_REPRODUCTIONS[quick]], r_v, tank=tank
-    )
+    arm["passivity_extra"] = on_arm["extra"]
+    arm["partner"] = on_arm["partner"]
     claims = [
         tradeoff_claim(metrics["mi"], metrics["sweep"]),
         failure_claim(metrics["mi"], len(runs)),

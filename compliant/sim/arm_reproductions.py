@@ -105,62 +105,42 @@ def run_transport_on_arm(
         missing = [k for k in ("start", "goal") if k not in run]
         if missing:
             raise ValueError(f"runs[{i}]: lacks {missing} (expected run_transport's runs)")
-    if quick and len(runs) > QUICK_REPRODUCTIONS:
-        runs = [*runs[: QUICK_REPRODUCTIONS - 1], runs[-1]]
-
+    runs = arm_runs(runs, quick)
     world = ArmTransportWorld(scene)
     planner = MinimalIntervention(dim=3, r=REPORT_R, r_v=r_v, reg=MI_FLOORS, couple_force=False)
     per, nominal, total_steps, total_wall = [], 0, 0, 0.0
     for run in progress(runs, "arm reproductions"):
-        start, goal = run["start"], run["goal"]
-        try:  # a pose the arm cannot reach is a failed reproduction, not a crash
-            world.hand_configuration(pregrasp(scene, start, -1.0))
-        except ValueError as exc:
-            per.append(_unreachable(str(exc)))
+        unreachable = unreachable_start(world, run["start"])
+        if unreachable is not None:
+            per.append(unreachable)
             continue
         if "plan" in run and "zeta_bar" in run:
             zeta_bar, plan = run["zeta_bar"], run["plan"]
         else:
-            zeta_bar, cov = reference(model, scene, start, goal)
+            zeta_bar, cov = reference(model, scene, run["start"], run["goal"])
             plan = planner.plan(zeta_bar, cov, scene.dt)
         partner = run.get("partner")
         nominal += partner is None
         if partner_change:
             partner = replace(partner or Variation(), **partner_change)
+        label = partner_label(partner, partner_change)
         control = controller(plan)
-        log: ArmTransportLog = simulate_on_arm(
-            scene,
-            start,
-            goal,
+        score, log = arm_reproduction(
+            world,
+            run["start"],
+            run["goal"],
+            zeta_bar,
             control,
             partner,
-            world=world,
-            friction_compensation=friction_compensation,
-        )
-        rep = log.report
-        # A controller indexed by a phase is scored against the reference at that phase.
-        score = score_transport(log, scene, goal, zeta_bar, getattr(control, "phases", None))
-        done = rep["steps"]
-        score.update(
-            {
-                "orientation_error_max_deg": float(
-                    np.rad2deg(log.orientation_error[:done].max()) if done else np.nan
-                ),
-                "joint_limit_margin_deg": rep["joint_limit_margin_deg"],
-                "saturated_steps": rep["saturated_steps"],
-                "refused_commands": rep["refused_commands"],
-                "us_per_step": rep["us_per_step"],
-                "partner_variation": "nominal"
-                if partner is None
-                else ("as in the task space" if not partner_change else str(partner_change)),
-            }
+            label,
+            friction_compensation,
         )
         task_score = run.get("scores", {}).get("mi")
         if task_score is not None and controller is mi_controller and not partner_change:
             score["task_space_placement_error_m"] = task_score["placement_error_m"]
         per.append(score)
-        total_steps += done
-        total_wall += rep["wall_time_s"]
+        total_steps += log.report["steps"]
+        total_wall += log.report["wall_time_s"]
         if logs is not None:
             logs.append(log)
     if nominal:
@@ -170,16 +150,94 @@ def run_transport_on_arm(
             RuntimeWarning,
             stacklevel=2,
         )
+    return arm_scores(per, total_steps, total_wall, world.dt, world.base)
 
+
+def arm_runs(runs: Sequence[dict], quick: bool) -> list[dict]:
+    """The reproductions :func:`run_transport_on_arm` runs of ``runs`` at ``quick``: all of
+    them, or at most :data:`QUICK_REPRODUCTIONS` (the first ones and the last, the
+    extrapolation)."""
+    runs = list(runs)
+    if quick and len(runs) > QUICK_REPRODUCTIONS:
+        runs = [*runs[: QUICK_REPRODUCTIONS - 1], runs[-1]]
+    return runs
+
+
+def partner_label(partner: Variation | None, partner_change: dict | None) -> str:
+    """What the partner of a run on the arm did, for its score's ``partner_variation``."""
+    if partner is None:
+        return "nominal"
+    return "as in the task space" if not partner_change else str(partner_change)
+
+
+def unreachable_start(world: ArmTransportWorld, start) -> dict | None:
+    """The score of a failed reproduction if the arm of ``world`` cannot reach the pre-grasp
+    pose at ``start`` (a pose the arm cannot reach is a failed reproduction, not a crash),
+    else ``None``."""
+    try:
+        world.hand_configuration(pregrasp(world.scene, start, -1.0))
+    except ValueError as exc:
+        return _unreachable(str(exc))
+    return None
+
+
+def arm_reproduction(
+    world: ArmTransportWorld,
+    start,
+    goal,
+    zeta_bar: np.ndarray,
+    control: Controller,
+    partner: Variation | None,
+    label: str,
+    friction_compensation: bool = False,
+) -> tuple[dict, ArmTransportLog]:
+    """One reproduction on the arm from a start it reaches (:func:`unreachable_start`),
+    scored: ``(score, log)``. ``control`` is the run's controller
+    (built for this run: it keeps its state), ``label`` its score's
+    ``partner_variation``; the score is :func:`run_transport_on_arm`'s per reproduction
+    (without ``task_space_placement_error_m``)."""
+    scene = world.scene
+    log: ArmTransportLog = simulate_on_arm(
+        scene,
+        start,
+        goal,
+        control,
+        partner,
+        world=world,
+        friction_compensation=friction_compensation,
+    )
+    rep = log.report
+    # A controller indexed by a phase is scored against the reference at that phase.
+    score = score_transport(log, scene, goal, zeta_bar, getattr(control, "phases", None))
+    done = rep["steps"]
+    score.update(
+        {
+            "orientation_error_max_deg": float(
+                np.rad2deg(log.orientation_error[:done].max()) if done else np.nan
+            ),
+            "joint_limit_margin_deg": rep["joint_limit_margin_deg"],
+            "saturated_steps": rep["saturated_steps"],
+            "refused_commands": rep["refused_commands"],
+            "us_per_step": rep["us_per_step"],
+            "partner_variation": label,
+        }
+    )
+    return score, log
+
+
+def arm_scores(per: list[dict], steps: int, wall: float, dt: float, base) -> dict:
+    """:func:`run_transport_on_arm`'s result from its reproductions' scores ``per``, the
+    steps they simulated, the wall-clock time [s] of their control loops, the arm world's
+    time step ``dt`` [s] and its ``base`` position (3,) [m]."""
     return {
         **aggregate(per),
         "per_reproduction": per,
         "torque_saturations": int(sum(p["saturated_steps"] for p in per)),
         "refused_commands": int(sum(p["refused_commands"] for p in per)),
-        "realtime_factor": total_steps * world.dt / total_wall if total_wall > 0 else 0.0,
-        "us_per_step": total_wall / max(total_steps, 1) * 1e6,
+        "realtime_factor": steps * dt / wall if wall > 0 else 0.0,
+        "us_per_step": wall / max(steps, 1) * 1e6,
         "n_reproductions": len(per),
-        "base_position_m": [float(v) for v in world.base],
+        "base_position_m": [float(v) for v in base],
     }
 
 

@@ -14,7 +14,6 @@ unilateral spring–damper with viscous friction.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from compliant.checks import as_float_array, as_generator
 from compliant.data import Demonstration, DemoSet, Frame
+from compliant.sim import transport_kernel as K
 from compliant.sim.failure import DEFAULT_LIMITS, FailureLimits, contact_reasons, failure_reasons
 
 GRAVITY = 9.81  # m/s²
@@ -364,96 +364,68 @@ def simulate(
     timing = timeline(scene, var)  # the partner's timing decides when the object is put down
     t = timing.times
     n = len(t)
-    dt = scene.dt
     partner_path, partner_vel, lift = partner_plan(scene, start, goal, var)
 
     log = TransportLog.zeros(t, timing=timing)
-    x = np.array(pregrasp(scene, start, -1.0) if robot_start is None else robot_start, dtype=float)
-    v = np.zeros(3)
-    h = pregrasp(scene, start, +1.0)
-    hv = np.zeros(3)
-    p = start.position.astype(float).copy()
-    pv = np.zeros(3)
-    yaw, w = float(start.yaw), 0.0
-    closed = [False, False]
-    grip = [np.zeros(3), np.zeros(3)]
-    weight = np.array([0.0, 0.0, -scene.object_mass * GRAVITY])
-    kg, dg = scene.grasp_stiffness, scene.grasp_damping
+    st = np.zeros(K.N_STATE)
+    x0 = pregrasp(scene, start, -1.0) if robot_start is None else robot_start
+    st[K.S_X : K.S_X + 3] = np.asarray(x0, dtype=float)
+    st[K.S_H : K.S_H + 3] = pregrasp(scene, start, +1.0)
+    st[K.S_P : K.S_P + 3] = start.position
+    st[K.S_YAW] = float(start.yaw)
+    grip, forces = np.zeros((2, 3)), np.zeros((4, 3))
+    consts = _constants(scene)
+    plan = np.empty((n, K.N_PLAN))
+    plan[:, K.P_PATH : K.P_PATH + 3] = partner_path
+    plan[:, K.P_VEL : K.P_VEL + 3] = partner_vel
+    plan[:, K.P_LIFT] = lift
+    plan[:, K.P_WINDOW] = (timing.t_grasp <= t) & (t < timing.t_release)
+    rows = np.zeros((n, K.N_ROW))
     stopped, done = "", 0
-    zero = np.zeros(3)
     for i in range(n):
-        c, s = math.cos(yaw), math.sin(yaw)
-        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        r_par = scene.handle_offset * R[:, 0]
-        rates = w * R[:, 1]  # d(axis)/dt
-        hr, hp = p - r_par, p + r_par
-        hr_v, hp_v = pv - scene.handle_offset * rates, pv + scene.handle_offset * rates
-        grasp_window = timing.t_grasp <= t[i] < timing.t_release
-        for j, (hand, handle) in enumerate(((x, hr), (h, hp))):
-            if not grasp_window:
-                closed[j] = False
-            elif not closed[j] and np.linalg.norm(hand - handle) < scene.grasp_capture:
-                # The hand grips the handle where it touches it: the spring's rest offset is
-                # the offset at closing, expressed in the object frame so that it turns along.
-                closed[j] = True
-                grip[j] = R.T @ (hand - handle)
-        # Grasp springs between each hand and its gripped point (anchored in the object frame).
-        f, fh, a_rob, a_par = zero, zero, zero, zero
-        if closed[0]:
-            anchor = R @ grip[0]
-            a_rob = anchor - r_par
-            f = kg * (hr + anchor - x) + dg * (
-                hr_v + w * np.array([-anchor[1], anchor[0], 0.0]) - v
-            )
-        if closed[1]:
-            anchor = R @ grip[1]
-            a_par = anchor + r_par
-            fh = kg * (hp + anchor - h) + dg * (
-                hp_v + w * np.array([-anchor[1], anchor[0], 0.0]) - hv
-            )
-
-        if not (np.all(np.isfinite(x)) and np.abs(x).max() < 10.0 and np.abs(p).max() < 10.0):
+        if not K.sense(i, st, grip, forces, consts, plan):
             stopped = f"stopped at t = {t[i]:.3f} s: the state left a 10 m box or became non-finite"
             break
         done = i + 1
+        x, v, f = st[K.S_X : K.S_X + 3].copy(), st[K.S_V : K.S_V + 3].copy(), forces[0].copy()
         u = np.asarray(controller(i, x, v, f), dtype=float)
-        log.x[i], log.dx[i], log.f[i], log.u[i] = x, v, f, u
-        log.object_position[i], log.object_yaw[i] = p, yaw
-        log.partner[i], log.partner_force[i] = h, fh
-        log.grasped[i] = closed
-
-        # Object: grasp reactions, weight, table support and friction.
-        force = weight - f - fh
-        # z of (lever × reaction) for each grasp; the reactions on the object are −f, −fh.
-        torque = (a_rob[1] * f[0] - a_rob[0] * f[1]) + (a_par[1] * fh[0] - a_par[0] * fh[1])
-        depth = scene.table_height - p[2]
-        if depth > 0:
-            normal = max(0.0, scene.table_stiffness * depth - scene.table_damping * pv[2])
-            force = force + np.array(
-                [-scene.table_friction * pv[0], -scene.table_friction * pv[1], normal]
-            )
-            torque -= scene.table_yaw_friction * w
-        partner_force = (
-            scene.partner_stiffness * (partner_path[i] - h)
-            + scene.partner_damping * (partner_vel[i] - hv)
-            + np.array([0.0, 0.0, lift[i]])
-            + fh
-        )
-        # Semi-implicit Euler: velocities first, then positions with the new velocities.
-        v = v + dt * (u + f)
-        x = x + dt * v
-        hv = hv + dt * partner_force / scene.partner_mass
-        h = h + dt * hv
-        pv = pv + dt * force / scene.object_mass
-        p = p + dt * pv
-        w = w + dt * torque / scene.yaw_inertia
-        yaw = yaw + dt * w
+        if u.shape != (3,):
+            u = np.broadcast_to(u, (3,))
+        K.advance(i, np.ascontiguousarray(u), st, forces, consts, plan, rows)
+    _unpack(rows[:done], log)
     log.steps = done
     log.failure = judge(log, object_plan(scene, start, goal, var)[0], done, limits)
     if stopped:
         log.failure.insert(0, stopped)
     log.diverged = bool(log.failure)
     return log
+
+
+def _constants(scene: TransportScene) -> np.ndarray:
+    """The scene's constants in the compiled step's layout (:mod:`transport_kernel`)."""
+    c = np.empty(K.N_CONST)
+    c[K.C_HANDLE], c[K.C_CAPTURE] = scene.handle_offset, scene.grasp_capture
+    c[K.C_KG], c[K.C_DG] = scene.grasp_stiffness, scene.grasp_damping
+    c[K.C_WEIGHT] = -scene.object_mass * GRAVITY
+    c[K.C_TABLE_H], c[K.C_TABLE_K] = scene.table_height, scene.table_stiffness
+    c[K.C_TABLE_D], c[K.C_FRICTION] = scene.table_damping, scene.table_friction
+    c[K.C_YAW_FRICTION] = scene.table_yaw_friction
+    c[K.C_PARTNER_K], c[K.C_PARTNER_D] = scene.partner_stiffness, scene.partner_damping
+    c[K.C_PARTNER_M], c[K.C_OBJECT_M] = scene.partner_mass, scene.object_mass
+    c[K.C_YAW_INERTIA], c[K.C_DT] = scene.yaw_inertia, scene.dt
+    return c
+
+
+def _unpack(rows: np.ndarray, log: TransportLog) -> None:
+    """The compiled step's log rows (done, 24) into ``log``'s first ``done`` rows."""
+    done = len(rows)
+    log.x[:done], log.dx[:done] = rows[:, K.L_X : K.L_X + 3], rows[:, K.L_V : K.L_V + 3]
+    log.f[:done], log.u[:done] = rows[:, K.L_F : K.L_F + 3], rows[:, K.L_U : K.L_U + 3]
+    log.object_position[:done] = rows[:, K.L_P : K.L_P + 3]
+    log.object_yaw[:done] = rows[:, K.L_YAW]
+    log.partner[:done] = rows[:, K.L_H : K.L_H + 3]
+    log.partner_force[:done] = rows[:, K.L_FH : K.L_FH + 3]
+    log.grasped[:done] = rows[:, K.L_CLOSED : K.L_CLOSED + 2] != 0.0
 
 
 def partner_hand_contacts(t: np.ndarray, partner_force: np.ndarray) -> list:
