@@ -236,3 +236,32 @@ def test_the_figures_can_be_read_on_their_own(result):
     for fig in figs.values():
         assert figure_problems(fig) == []
         plt.close(fig)
+
+
+def test_the_extrapolated_reference_turns_as_smoothly_as_the_demonstrations():
+    """Beyond the demonstrated yaws (seed 1, quick) the product of the joint components then
+    GMR handed over between two components within ~30 ms: q̄ turned 16° in yaw and x̄ moved
+    6 cm, dq̄/dt reached 17.1 rad/s against GMR's own ω̄ of 0.6 rad/s, and MI tilted the tray
+    1.81° (the level claim's bound 1.55°). GMR in each frame then the product keeps each
+    frame's time partition: dq̄/dt stays within twice the demonstrations' peak |ω| (the
+    extrapolation turns 1.35 rad where they turn at most 0.9; measured 1.55 against 1.20 rad/s)
+    and agrees with ω̄ to 0.90 rad/s, and dx̄/dt with x̄̇ to 0.54 m/s (were 16.5, 4.4)."""
+    from compliant.experiments.tray import (
+        TraySettings,
+        demonstrations,
+        extrapolation_poses,
+        fit_model,
+        reference,
+    )
+    from compliant.manifolds import angular_velocity
+
+    cfg, scene = TraySettings.quick(), TrayScene()
+    demos, _, _ = demonstrations(cfg, scene, np.random.default_rng(1))
+    model = fit_model(demos, cfg.n_components, cfg.gmm_reg, 1)
+    zeta_bar, _ = reference(model, scene, *extrapolation_poses())
+    rate = angular_velocity(scene.times, zeta_bar[:, 3:7])
+    peak = max(np.linalg.norm(d.omega, axis=1).max() for d in demos)
+    assert np.linalg.norm(rate, axis=1).max() < 2.0 * peak
+    assert np.linalg.norm(zeta_bar[:, 10:13] - rate, axis=1).max() < peak
+    velocity = np.gradient(zeta_bar[:, :3], scene.dt, axis=0, edge_order=2)
+    assert np.linalg.norm(zeta_bar[:, 7:10] - velocity, axis=1).max() < 1.0

@@ -216,3 +216,44 @@ def test_scores_are_finite_and_parameters_counted_in_the_tangent_space(pose_tpgm
     assert np.all(np.isfinite(pose_tpgmm.score_samples(X[:50], A[:50], b[:50])))
     assert pose_tpgmm.covariances_.shape == (2, 8, 7, 7)
     assert pose_tpgmm.n_parameters() == 7 + 2 * 8 * (7 + 28)
+
+
+# ------------------------------------------------------------- GMR in each frame, then product
+def test_gmr_in_one_frame_is_that_frames_product_then_gmr(pose_tpgmm):
+    """With one frame the two retrievals are one: the frame acts on every component and on
+    their GMR alike (an isometry on the orientation)."""
+    A, b = frames(np.deg2rad(70), np.array([0.2, -0.1, 0.3]))
+    one = TPGMM(8, manifold=M)
+    one._set_params(pose_tpgmm.priors_, pose_tpgmm.means_[1:], pose_tpgmm.covariances_[1:], M)
+    t = np.linspace(0.0, 1.0, 11)[:, None]
+    mean, cov = one.regress_in_frames(A[1:], b[1:], [0], range(1, 8), t)
+    ref_mean, ref_cov = one.product(A[1:], b[1:]).regress([0], range(1, 8)).predict(t)
+    np.testing.assert_allclose(mean[:, :3], ref_mean[:, :3], atol=1e-10)
+    assert angle(mean[:, 3:], ref_mean[:, 3:]).max() < 1e-10
+    np.testing.assert_allclose(cov, ref_cov, atol=1e-10)
+
+
+def test_gmr_in_each_frame_generalises_to_a_frame_rotated_beyond_every_demonstration(
+    pose_tpgmm,
+):
+    goal = np.array([0.5, 0.1, 0.0])
+    x_end, q_end = target(np.deg2rad(90), goal)
+    t = np.array([[0.0], [1.0]])
+    mean, cov = pose_tpgmm.regress_in_frames(*frames(np.deg2rad(90), goal), [0], range(1, 8), t)
+    assert angle(mean[1, 3:], q_end) < 0.01  # the goal frame's orientation, 60° beyond
+    assert np.linalg.norm(mean[1, :3] - x_end) < 5e-3
+    # At the start the goal frame, 90° away, still pulls a little by its precision: measured
+    # 0.0104 rad (the product of the joint components: 0.002).
+    assert angle(mean[0, 3:], START) < 0.02
+    assert cov.shape == (2, 6, 6) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_gmr_in_each_frame_refuses_frames_that_act_on_the_inputs(pose_tpgmm):
+    A, b = frames(0.3, np.array([0.5, 0.1, 0.0]))
+    t = np.array([[0.5]])
+    shifted = b.copy()
+    shifted[1, 0] = 0.1  # a frame that moves time
+    with pytest.raises(ValueError, match="A, b: each frame must leave the inputs unchanged"):
+        pose_tpgmm.regress_in_frames(A, shifted, [0], range(1, 8), t)
+    with pytest.raises(ValueError, match="in_dims, out_dims: expected every one of the 8"):
+        pose_tpgmm.regress_in_frames(A, b, [0], range(1, 4), t)

@@ -114,6 +114,17 @@ class TraySettings:
         return cls(n_reproductions=3, n_sweep=6)
 
 
+def demonstrations(cfg: TraySettings, scene: TrayScene, rng):
+    """The run's demonstrations (:func:`level_tray_transport`, yaws drawn from ``rng`` first)
+    and their start and goal yaws [rad], (n_demos,) each."""
+    start_yaws = rng.uniform(-START_YAW, START_YAW, cfg.n_demos)
+    goal_yaws = rng.uniform(*GOAL_YAWS, cfg.n_demos)
+    demos = level_tray_transport(
+        start_yaws, goal_yaws, cfg.n_steps, random_state=rng, duration=scene.duration
+    )
+    return demos, start_yaws, goal_yaws
+
+
 def fit_model(demos, n_components: int, reg: float, random_state=0, frames=(0, 1)) -> TPGMM:
     """TP-GMM on [t, x, q, ẋ, ω, f, τ] in the demonstrations' ``frames`` (indices)."""
     X, lengths = demos.stack(POSE_FIELDS)
@@ -130,8 +141,7 @@ def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, f
         Frame.from_pose(poses[j].position, rot_z(poses[j].yaw)).expand(POSE_FIELDS) for j in frames
     ]
     A, b = np.stack([f.A for f in fr]), np.stack([f.b for f in fr])
-    gmr = model.product(A, b).regress([0], list(range(1, 20)))
-    return gmr.predict(scene.times[:, None])
+    return model.regress_in_frames(A, b, [0], list(range(1, 20)), scene.times[:, None])
 
 
 def plan_controller(plan: PoseMIPlan):
@@ -389,11 +399,7 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
     cfg = TraySettings.quick() if quick else TraySettings()
     rng = np.random.default_rng(random_state)
     scene = TrayScene()
-    start_yaws = rng.uniform(-START_YAW, START_YAW, cfg.n_demos)
-    goal_yaws = rng.uniform(*GOAL_YAWS, cfg.n_demos)
-    demos = level_tray_transport(
-        start_yaws, goal_yaws, cfg.n_steps, random_state=rng, duration=scene.duration
-    )
+    demos, start_yaws, goal_yaws = demonstrations(cfg, scene, rng)
     tic = time.perf_counter()
     model = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state)
     fit_s = time.perf_counter() - tic

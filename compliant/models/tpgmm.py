@@ -342,6 +342,86 @@ class TPGMM:
         gmm._set_params(priors, means, covs, M)
         return gmm
 
+    def regress_in_frames(self, A, b, in_dims, out_dims, X) -> tuple[np.ndarray, np.ndarray]:
+        """GMR in each frame, then the product of the frames' predictions (time-based TP-GMR).
+
+        For each frame j the local mixture {π_k, μ_k^(j), Σ_k^(j)} is regressed on the inputs,
+        N(ξ̂^(j)(x), Σ̂^(j)(x)); it is seen through the frame's output block and the P
+        Gaussians are multiplied at each query (Calinon 2016, §3: the retrieval by GMR in
+        each frame followed by the product, as PbDlib's time-driven TP-GMR does; on a manifold
+        the product of :func:`riemannian.product`). :meth:`product` then GMR multiplies the
+        joint components instead, the inputs included: where the frames disagree (a frame
+        rotated beyond the demonstrations) that product moves and narrows the components'
+        input marginals, and their GMR hands over from one component to the next within a
+        few ms. Here each frame keeps the input partition it learned, so the prediction is
+        as smooth in the input as each frame's.
+
+        Parameters
+        ----------
+        A, b : array_like, shape (P, D, D), (P, D)
+            One frame set (e.g. ``Frame.expand``); on the inputs each must be the identity
+            with a zero offset (the inputs, e.g. time, are the same in every frame).
+        in_dims, out_dims : sequence of int
+            Ambient columns; together every column once (a quaternion block whole).
+        X : array_like, shape (N, len(in_dims))
+
+        Returns
+        -------
+        mean : ndarray, shape (N, len(out_dims))
+            On the output manifold (quaternions with w ≥ 0).
+        cov : ndarray, shape (N, t_out, t_out)
+            In the tangent space at ``mean``.
+
+        Raises
+        ------
+        ValueError
+            Naming the argument: frames of the wrong shape or acting on the inputs, dims that
+            do not split the columns.
+        """
+        self._check_fitted()
+        D = self.n_features_in_
+        A_arr = as_float_array("A", A, ndim=3)
+        A_arr, b_arr = _check_frames(A_arr, b, D, 1, self.n_frames_, check_condition=False)
+        in_dims = np.asarray(in_dims, dtype=int).ravel()
+        out_dims = np.asarray(out_dims, dtype=int).ravel()
+        if sorted(np.concatenate([in_dims, out_dims]).tolist()) != list(range(D)):
+            raise ValueError(
+                f"in_dims, out_dims: expected every one of the {D} columns once between them, "
+                f"got {in_dims.tolist()} and {out_dims.tolist()}"
+            )
+        A_arr, b_arr = A_arr[0], b_arr[0]
+        io = A_arr[:, in_dims[:, None], in_dims[None, :]]
+        cross = np.abs(A_arr[:, in_dims[:, None], out_dims[None, :]]).max(initial=0.0) + np.abs(
+            A_arr[:, out_dims[:, None], in_dims[None, :]]
+        ).max(initial=0.0)
+        if not np.allclose(io, np.eye(len(in_dims))) or cross > 0 or np.any(b_arr[:, in_dims]):
+            raise ValueError(
+                "A, b: each frame must leave the inputs unchanged (identity on in_dims, no "
+                "coupling to the outputs, zero offset) for GMR in each frame"
+            )
+        M = self.manifold_
+        if self._riemannian:
+            riemannian.check_frames(M, A_arr[None], b_arr[None])
+        M_out, _ = M.select(out_dims, "out_dims")
+        A_out = A_arr[:, out_dims[:, None], out_dims[None, :]]
+        b_out = b_arr[:, out_dims]
+        mus, covs = [], []
+        for j in range(self.n_frames_):
+            local = GMM(n_components=len(self.priors_), reg=self.reg, manifold=M)
+            local._set_params(self.priors_, self.means_[j], self.covariances_[j], M)
+            mu, cov = local.regress(in_dims, out_dims).predict(X)
+            if self._riemannian:
+                At = riemannian.tangent_frames(M_out, A_out[j])
+                mu, cov = riemannian.transform(M_out, mu, cov, A_out[j], b_out[j], At)
+            else:
+                mu, cov = gaussian.transform(mu, cov, A_out[j], b_out[j])
+            mus.append(mu)
+            covs.append(cov)
+        if self._riemannian:
+            mean, cov, _ = riemannian.product(M_out, np.stack(mus), np.stack(covs))
+            return mean, cov
+        return gaussian.product(np.stack(mus), np.stack(covs), axis=0)
+
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike, info: dict | None = None):
         """Write the parameters to ``path`` (.npz, atomic, no pickle).

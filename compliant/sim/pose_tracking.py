@@ -29,6 +29,7 @@ from compliant.control import CartesianImpedance
 from compliant.control.energy_tank import EnergyTank, TankedImpedance
 from compliant.control.robot import orientation_error
 from compliant.gains.passivity import largest_rise, pose_energy_excess
+from compliant.gains.stiffness import RotationalStiffnessMap
 from compliant.manifolds import (
     UnitQuaternion,
     angular_velocity,
@@ -54,12 +55,26 @@ ROTATIONAL_INERTIA = 0.02
 #: The claim of :mod:`compliant.sim.pose_skill` and of a SEDS skill with a learned
 #: orientation (:mod:`compliant.sim.seds_on_arm`).
 ORIENTATION_BOUND = math.radians(5.0)
+#: The WAM's wrist (``assets/wam7.xml``, from Barrett's published figures): the torque limits of
+#: J5, J6, J7 [N m] (the motors' continuous torque times the drive ratios) and J7's inertia about
+#: its axis with the drive's reflected inertia [kg m²] (the lightest of the three).
+WAM_WRIST_TORQUE_LIMITS = (3.37, 3.37, 1.36)
+WAM_WRIST_INERTIA = 3.9e-4
+#: The highest rotational stiffness [N m/rad] the WAM's wrist renders up to the tracking claim's
+#: error: at ORIENTATION_BOUND (5°) the spring asks K_R · 0.0873 rad, which the weakest wrist
+#: joint (J7, 1.36 N m) gives up to K_R = 15.6 N m/rad; stiffer, it saturates before the error
+#: reaches the bound the claim accepts. The inertia does not bind below it: critically damped,
+#: the wrist's loop has √(K_R / I) = 200 rad/s at this K_R, ω_n δt = 0.2 at the arm's 1 ms
+#: tick and D_R δt / I = 0.4, well inside the explicit step's stability (< 2).
+WAM_WRIST_STIFFNESS_MAX = min(WAM_WRIST_TORQUE_LIMITS) / ORIENTATION_BOUND
+#: The rotational map's ceiling the factor scales: RotationalStiffnessMap()'s s_max [N m/rad].
+MAP_STIFFNESS_MAX = RotationalStiffnessMap().s_max
+
 #: Rotational gains for a light wrist, by robot name: a factor on K_R and the inertia I_R
-#: [kg m²] of its damping 2√(K_R I_R). The WAM's wrist (``assets/wam7.xml``: J7 3.9e-4 kg m²,
-#: 1.36 N m) saturates at the LWR4+'s K_R; × 0.1 takes the map's 3–20 N·m/rad to 0.3–2, 2 being
-#: the SEDS skill's WAM wrist stiffness (``compliant.sim.seds_on_arm.ROBOTS``). Other arms:
-#: (1, :data:`ROTATIONAL_INERTIA`).
-WRISTS = {"wam": (0.1, 3.9e-4)}
+#: [kg m²] of its damping 2√(K_R I_R). The WAM's factor takes the map's ceiling (20 N·m/rad) to
+#: :data:`WAM_WRIST_STIFFNESS_MAX` (× 0.78: 3–20 N·m/rad become 2.3–15.6); its I_R is
+#: :data:`WAM_WRIST_INERTIA`. Other arms: (1, :data:`ROTATIONAL_INERTIA`).
+WRISTS = {"wam": (WAM_WRIST_STIFFNESS_MAX / MAP_STIFFNESS_MAX, WAM_WRIST_INERTIA)}
 
 
 def wrist(robot, wrists=None) -> tuple[float, float]:
