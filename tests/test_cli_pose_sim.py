@@ -21,6 +21,7 @@ from compliant.plots.orientation import pose_run_figures
 from compliant.sim import pose_skill
 from compliant.sim.arm import REPORT_START, TOOL_DOWN
 from compliant.sim.pose_skill import ORIENTATION_BOUND, gmm_reference, run_pose_skill
+from compliant.sim.pose_tracking import WAM_WRIST_STIFFNESS_MAX
 from compliant.skills import load_model
 
 BOUND_DEG = math.degrees(ORIENTATION_BOUND)
@@ -151,7 +152,9 @@ def test_quaternion_dmp_tracks_its_rollout_with_the_flange_held_on_each_arm(mode
     assert m["reference_turn_deg"] == pytest.approx(math.degrees(turn.magnitude()), abs=1e-6)
     wam = run_pose_skill(dmp, quick=True, robot="wam")
     assert wam.all_claims_hold, wam.metrics["failure"]
-    assert wam.metrics["rotational_stiffness_eigenvalue_range_Nm_per_rad"][1] == pytest.approx(2.0)
+    assert wam.metrics["rotational_stiffness_eigenvalue_range_Nm_per_rad"][1] == pytest.approx(
+        WAM_WRIST_STIFFNESS_MAX
+    )  # the constant 20 N·m/rad times the wrist's factor
 
 
 def test_a_users_mjcf_arm_runs_the_quaternion_dmp(models, tmp_path):

@@ -75,6 +75,37 @@ def test_the_flange_follows_the_learned_turn_and_the_controls_that_drop_it_do_no
         assert not r.claims[-1].holds and not r.all_claims_hold
 
 
+def test_on_the_wam_the_flange_follows_the_learned_turn_at_its_wrists_stiffness(skill, monkeypatch):
+    """The WAM's K_R is the map's scaled to the stiffness its weakest wrist joint renders up
+    to the claim's bound (J7: 1.36 N m at 5°, 15.6 N m/rad): it follows the 39.7° turn within
+    2.25° (measured). The former factor 0.1 (K_R 0.6–2 N m/rad) let the light wrist lag by
+    13.5°: the translational force at the flange, 0.06 m off the wrist's axes, turns the tool
+    against a spring that soft. Kept here as the control that fails the claim."""
+    from compliant.sim import pose_tracking
+    from compliant.sim.pose_tracking import WAM_WRIST_STIFFNESS_MAX, WAM_WRIST_TORQUE_LIMITS
+
+    seds, gmm = skill
+    assert WAM_WRIST_STIFFNESS_MAX * ORIENTATION_BOUND == pytest.approx(
+        min(WAM_WRIST_TORQUE_LIMITS)
+    )
+    wam = skills.run_seds_on_arm(seds, start=REPORT_START, quick=True, orientation=gmm, robot="wam")
+    m = wam.metrics
+    assert not m["diverged"], m["failure"]
+    lo, hi = m["orientation"]["rotational_stiffness_eigenvalue_range_N_m_per_rad"]
+    assert hi == pytest.approx(WAM_WRIST_STIFFNESS_MAX) and lo > 0.2 * hi
+    assert m["orientation"]["orientation_error_max_deg"] < math.degrees(ORIENTATION_BOUND)
+    assert wam.all_claims_hold
+    monkeypatch.setitem(pose_tracking.WRISTS, "wam", (0.1, pose_tracking.WAM_WRIST_INERTIA))
+    soft = skills.run_seds_on_arm(
+        seds, start=REPORT_START, quick=True, orientation=gmm, robot="wam"
+    )
+    assert not soft.metrics["diverged"]
+    assert soft.metrics["orientation"]["orientation_error_max_deg"] > 2 * math.degrees(
+        ORIENTATION_BOUND
+    )
+    assert not soft.claims[-1].holds
+
+
 def test_rotational_stiffness_is_stiffer_where_the_demonstrations_agree(skill):
     tool = SedsOrientation(skill[1])
     _, K_R = tool.learned(np.array([REPORT_START, POINT_TO_POINT_GOAL]))
