@@ -34,6 +34,10 @@ Provenance (what comes from where):
 The wrist is light (J7: 3.9e-4 kg m^2 with the armature) and weak (1.36 N m): controllers need
 wrist gains far below those of the LWR4+ (rotational damping of about 0.05 N m s/rad at a 1 ms
 step; larger values integrate beyond the stability limit of the explicit step).
+The full-pose skills' tracking law takes a rotational stiffness up to 15.6 N m/rad on this wrist
+(J7's 1.36 N m at a 5 deg error; damping 2 sqrt(K_R 3.9e-4) <= 0.16 N m s/rad); the skills the
+README measures on the WAM ran at it without
+saturating: compliant.sim.pose_tracking.WAM_WRIST_STIFFNESS_MAX.
 
 Frames (sites): "shoulder" (J2 axis), "elbow" (J4 axis), "wrist" (J6 axis) and "flange"
 (0.06 m beyond the wrist; z out of the flange). A 1 g "tool" body is welded at the flange so
