@@ -3,8 +3,9 @@
 The object's yaw at the start and at the goal varies across the demonstrations; roll and pitch
 are what they agree on (the tray is carried level). The skill learns the hand's full pose and
 wrench, [t, x, q, ẋ, ω, f, τ], with a TP-GMM on R⁴ × S³ × R¹² in the frames of the tray's
-initial and target poses (:func:`compliant.data.synthetic.level_tray_transport`), and
-reproduces the carry for new poses — the last with a goal yaw beyond the demonstrated range —
+initial and target poses (:func:`compliant.data.synthetic.level_tray_transport`), retrieves
+the reference by GMR in each frame then the product (:func:`reference`), and reproduces the
+carry for new poses — the last with a goal yaw beyond the demonstrated range —
 with minimal intervention on the full pose (:class:`~compliant.gains.PoseMinimalIntervention`,
 decoupled translation/rotation) in the task-space world of :mod:`compliant.sim.tray_world`,
 where a partner holding the other side applies the demonstrated wrench plus its own: a yaw
@@ -135,7 +136,25 @@ def fit_model(demos, n_components: int, reg: float, random_state=0, frames=(0, 1
 
 
 def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, frames=(0, 1)):
-    """ζ̄ (T, 19) and Σ̂ (T, 18, 18) on the scene's time grid for these poses."""
+    """ζ̄ (T, 19) and Σ̂ (T, 18, 18) on the scene's time grid for these poses: GMR on t in each
+    frame, then the product of the frames' predictions (:meth:`TPGMM.regress_in_frames`).
+
+    Why not :meth:`TPGMM.product` then GMR (the report's order, which the translational
+    transport keeps): beyond the demonstrated yaws the frames disagree, and the product of the
+    joint components moves and narrows their time marginals (seed 1, quick: the extrapolated
+    pose's time standard deviations 0.047–0.097 s, the means pulled apart around t = 2 s), so
+    their GMR hands over within ~30 ms — q̄ turned 16° in yaw and x̄ moved 6 cm, dq̄/dt
+    reached 10–23 rad/s at seeds 0–5 against the demonstrations' peak of 1.0–1.4 rad/s, while
+    GMR's ω̄ stayed near 0.6 rad/s — and MI, pulled by q̄ and held back by ω̄, tilted the tray
+    there (seed 1: 1.81° against the level claim's 1.55°).
+    In each frame the time partition is the demonstrations': dq̄/dt peaks at 1.5–2.1 rad/s
+    on the same poses (the extrapolation turns 1.35 rad, the demonstrations at most 0.9).
+    Deriving ω̄ from q̄ instead (ω̄ := dq̄/dt, the reference's angular velocity made consistent
+    with its orientation) keeps the hand-over and makes the hand follow it: seed 1, quick, the
+    partner's peak torque went from 9.4 to 32 N·m (mean) and the trade-off claim failed. Both
+    velocity references stay GMR's outputs, x̄̇ and ω̄, as in the translational transport
+    (:meth:`~compliant.gains.PoseMinimalIntervention.reference_derivative`).
+    """
     poses = [start, goal]
     fr = [
         Frame.from_pose(poses[j].position, rot_z(poses[j].yaw)).expand(POSE_FIELDS) for j in frames
