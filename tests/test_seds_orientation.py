@@ -85,9 +85,8 @@ def test_on_the_wam_the_flange_follows_the_learned_turn_at_its_wrists_stiffness(
     from compliant.sim.pose_tracking import WAM_WRIST_STIFFNESS_MAX, WAM_WRIST_TORQUE_LIMITS
 
     seds, gmm = skill
-    assert WAM_WRIST_STIFFNESS_MAX * ORIENTATION_BOUND == pytest.approx(
-        min(WAM_WRIST_TORQUE_LIMITS)
-    )
+    torque_at_bound = WAM_WRIST_STIFFNESS_MAX * ORIENTATION_BOUND  # [N m]
+    assert torque_at_bound == pytest.approx(min(WAM_WRIST_TORQUE_LIMITS))
     wam = skills.run_seds_on_arm(seds, start=REPORT_START, quick=True, orientation=gmm, robot="wam")
     m = wam.metrics
     assert not m["diverged"], m["failure"]
