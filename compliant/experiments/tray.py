@@ -36,13 +36,13 @@ The claims' failing controls (``tests/test_experiment_tray.py``): a TP-GMM of th
 alone fails (a); MI's translational law with no rotational feedback fails (b); a constant
 impedance between two sweep points fails (c); MI's K^P_R permuted in time fails (c) and (d).
 The level claim (b) is weak: every constant impedance of the sweep passes it too (their worst
-peak tilt at quick scale, seed 0, 1.14° against the 1.35° bound); (c) is what separates MI
-from them.
+peak tilt at quick scale, seed 0, 0.89° against the 1.35° bound: the sweep spans the
+stiffnesses MI uses); (c) is what separates MI from them.
 
-At other seeds (``--quick``) seeds 2 and 3 hold every claim; seed 1 fails (b) on the
-extrapolation (1.81° against 1.55°): beyond the demonstrated yaws the TP-GMM's reference
-switches between components within ~30 ms and its regressed ω̄ departs from dq̄/dt by up to
-0.56 rad/s about horizontal axes, which MI's velocity gains follow.
+At seeds 0–5 every claim holds at ``--quick``; at full scale seeds 2 and 4 fail (c) (and seed
+2 (b), 1.50° against 1.41°) on reproductions whose random poses lie beyond that seed's
+demonstrations too (README). With the product of the joint components then GMR (the report's
+order) seed 1 failed (b) on the extrapolation at ``--quick`` (:func:`reference` says why).
 """
 
 from __future__ import annotations
@@ -202,7 +202,7 @@ def isotropic_rotation_plan(plan: PoseMIPlan) -> PoseMIPlan:
     """MI's rotational stiffness made isotropic at its smallest eigenvalue at each step
     (compliant about every axis where the demonstrations varied about one: yaw), MI's other
     gains unchanged: what the anisotropy buys (``metrics["isotropic"]``). It passes the level
-    claim (quick, seed 0: peak tilts 0.35°, 0.62°, 0.52° within 1.35°) and the anisotropy
+    claim (quick, seed 0: peak tilts 0.37°, 0.57°, 0.41° within 1.35°) and the anisotropy
     claim (:func:`anisotropy_claim`); it is not one of the claims' failing controls."""
     KP = plan.KP.copy()
     sym = 0.5 * (KP[:, 3:, 3:] + np.swapaxes(KP[:, 3:, 3:], 1, 2))
@@ -334,7 +334,7 @@ def anisotropy_claim(mi: dict, own_sweep: list[dict], who: str = "MI") -> Claim:
 
     What it does not isolate: the anisotropy. MI's stiffness made isotropic at its smallest
     eigenvalue at each step (:func:`isotropic_rotation_plan`: its schedule in time kept, its
-    axes lost) passes it too (quick, seed 0: distance 0.57 against MI's 0.43 and the nearest
+    axes lost) passes it too (quick, seed 0: distance 0.52 against MI's 0.25 and the nearest
     k's 0.61); the anisotropy is what lowers the tilt from that control's at the same
     partner torque (``metrics["isotropic"]``)."""
     failed = mi["diverged"] or any(p["diverged"] for p in own_sweep)
