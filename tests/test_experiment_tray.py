@@ -240,8 +240,8 @@ def test_the_figures_can_be_read_on_their_own(result):
 
 def test_the_extrapolated_reference_turns_as_smoothly_as_the_demonstrations():
     """Beyond the demonstrated yaws (seed 1, quick) the product of the joint components then
-    GMR handed over between two components within ~30 ms: q̄ turned 16° in yaw and x̄ moved
-    6 cm, dq̄/dt reached 17.1 rad/s against GMR's own ω̄ of 0.6 rad/s, and MI tilted the tray
+    GMR handed over between two components within ~50 ms: q̄ turned 16° in yaw and x̄ moved
+    7.5 cm, dq̄/dt reached 17.1 rad/s against GMR's own ω̄ of 0.6 rad/s, and MI tilted the tray
     1.81° (the level claim's bound 1.55°). GMR in each frame then the product keeps each
     frame's time partition: dq̄/dt stays within twice the demonstrations' peak |ω| (the
     extrapolation turns 1.35 rad where they turn at most 0.9; measured 1.55 against 1.20 rad/s)

@@ -143,7 +143,7 @@ def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, f
     transport keeps): beyond the demonstrated yaws the frames disagree, and the product of the
     joint components moves and narrows their time marginals (seed 1, quick: the extrapolated
     pose's time standard deviations 0.047–0.097 s, the means pulled apart around t = 2 s), so
-    their GMR hands over within ~30 ms — q̄ turned 16° in yaw and x̄ moved 6 cm, dq̄/dt
+    their GMR hands over within ~50 ms — q̄ turned 16° in yaw and x̄ 7.5 cm, dq̄/dt
     reached 10–23 rad/s at seeds 0–5 against the demonstrations' peak of 1.0–1.4 rad/s, while
     GMR's ω̄ stayed near 0.6 rad/s — and MI, pulled by q̄ and held back by ω̄, tilted the tray
     there (seed 1: 1.81° against the level claim's 1.55°).
