@@ -352,8 +352,8 @@ class TPGMM:
         the product of :func:`riemannian.product`). :meth:`product` then GMR multiplies the
         joint components instead, the inputs included: where the frames disagree (a frame
         rotated beyond the demonstrations) that product moves and narrows the components'
-        input marginals, and their GMR hands over from one component to the next within a
-        few ms. Here each frame keeps the input partition it learned, so the prediction is
+        input marginals, and their GMR hands over from one component to the next within
+        tens of ms. Here each frame keeps the input partition it learned, so the prediction is
         as smooth in the input as each frame's.
 
         Parameters
