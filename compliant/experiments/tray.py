@@ -3,8 +3,9 @@
 The object's yaw at the start and at the goal varies across the demonstrations; roll and pitch
 are what they agree on (the tray is carried level). The skill learns the hand's full pose and
 wrench, [t, x, q, ẋ, ω, f, τ], with a TP-GMM on R⁴ × S³ × R¹² in the frames of the tray's
-initial and target poses (:func:`compliant.data.synthetic.level_tray_transport`), and
-reproduces the carry for new poses — the last with a goal yaw beyond the demonstrated range —
+initial and target poses (:func:`compliant.data.synthetic.level_tray_transport`), retrieves
+the reference by GMR in each frame then the product (:func:`reference`), and reproduces the
+carry for new poses — the last with a goal yaw beyond the demonstrated range —
 with minimal intervention on the full pose (:class:`~compliant.gains.PoseMinimalIntervention`,
 decoupled translation/rotation) in the task-space world of :mod:`compliant.sim.tray_world`,
 where a partner holding the other side applies the demonstrated wrench plus its own: a yaw
@@ -35,13 +36,13 @@ The claims' failing controls (``tests/test_experiment_tray.py``): a TP-GMM of th
 alone fails (a); MI's translational law with no rotational feedback fails (b); a constant
 impedance between two sweep points fails (c); MI's K^P_R permuted in time fails (c) and (d).
 The level claim (b) is weak: every constant impedance of the sweep passes it too (their worst
-peak tilt at quick scale, seed 0, 1.14° against the 1.35° bound); (c) is what separates MI
-from them.
+peak tilt at quick scale, seed 0, 0.89° against the 1.35° bound: the sweep spans the
+stiffnesses MI uses); (c) is what separates MI from them.
 
-At other seeds (``--quick``) seeds 2 and 3 hold every claim; seed 1 fails (b) on the
-extrapolation (1.81° against 1.55°): beyond the demonstrated yaws the TP-GMM's reference
-switches between components within ~30 ms and its regressed ω̄ departs from dq̄/dt by up to
-0.56 rad/s about horizontal axes, which MI's velocity gains follow.
+At seeds 0–5 every claim holds at ``--quick``; at full scale seeds 2 and 4 fail (c) (and seed
+2 (b), 1.50° against 1.41°) on reproductions whose random poses lie beyond that seed's
+demonstrations too (README). With the product of the joint components then GMR (the report's
+order) seed 1 failed (b) on the extrapolation at ``--quick`` (:func:`reference` says why).
 """
 
 from __future__ import annotations
@@ -114,6 +115,17 @@ class TraySettings:
         return cls(n_reproductions=3, n_sweep=6)
 
 
+def demonstrations(cfg: TraySettings, scene: TrayScene, rng):
+    """The run's demonstrations (:func:`level_tray_transport`, yaws drawn from ``rng`` first)
+    and their start and goal yaws [rad], (n_demos,) each."""
+    start_yaws = rng.uniform(-START_YAW, START_YAW, cfg.n_demos)
+    goal_yaws = rng.uniform(*GOAL_YAWS, cfg.n_demos)
+    demos = level_tray_transport(
+        start_yaws, goal_yaws, cfg.n_steps, random_state=rng, duration=scene.duration
+    )
+    return demos, start_yaws, goal_yaws
+
+
 def fit_model(demos, n_components: int, reg: float, random_state=0, frames=(0, 1)) -> TPGMM:
     """TP-GMM on [t, x, q, ẋ, ω, f, τ] in the demonstrations' ``frames`` (indices)."""
     X, lengths = demos.stack(POSE_FIELDS)
@@ -124,14 +136,31 @@ def fit_model(demos, n_components: int, reg: float, random_state=0, frames=(0, 1
 
 
 def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, frames=(0, 1)):
-    """ζ̄ (T, 19) and Σ̂ (T, 18, 18) on the scene's time grid for these poses."""
+    """ζ̄ (T, 19) and Σ̂ (T, 18, 18) on the scene's time grid for these poses: GMR on t in each
+    frame, then the product of the frames' predictions (:meth:`TPGMM.regress_in_frames`).
+
+    Why not :meth:`TPGMM.product` then GMR (the report's order, which the translational
+    transport keeps): beyond the demonstrated yaws the frames disagree, and the product of the
+    joint components moves and narrows their time marginals (seed 1, quick: the extrapolated
+    pose's time standard deviations 0.047–0.097 s, the means pulled apart around t = 2 s), so
+    their GMR hands over within ~50 ms — q̄ turned 16° in yaw and x̄ 7.5 cm, dq̄/dt
+    reached 10–23 rad/s at seeds 0–5 against the demonstrations' peak of 1.0–1.4 rad/s, while
+    GMR's ω̄ stayed near 0.6 rad/s — and MI, pulled by q̄ and held back by ω̄, tilted the tray
+    there (seed 1: 1.81° against the level claim's 1.55°).
+    In each frame the time partition is the demonstrations': dq̄/dt peaks at 1.5–2.1 rad/s
+    on the same poses (the extrapolation turns 1.35 rad, the demonstrations at most 0.9).
+    Deriving ω̄ from q̄ instead (ω̄ := dq̄/dt, the reference's angular velocity made consistent
+    with its orientation) keeps the hand-over and makes the hand follow it: seed 1, quick, the
+    partner's peak torque went from 9.4 to 32 N·m (mean) and the trade-off claim failed. Both
+    velocity references stay GMR's outputs, x̄̇ and ω̄, as in the translational transport
+    (:meth:`~compliant.gains.PoseMinimalIntervention.reference_derivative`).
+    """
     poses = [start, goal]
     fr = [
         Frame.from_pose(poses[j].position, rot_z(poses[j].yaw)).expand(POSE_FIELDS) for j in frames
     ]
     A, b = np.stack([f.A for f in fr]), np.stack([f.b for f in fr])
-    gmr = model.product(A, b).regress([0], list(range(1, 20)))
-    return gmr.predict(scene.times[:, None])
+    return model.regress_in_frames(A, b, [0], list(range(1, 20)), scene.times[:, None])
 
 
 def plan_controller(plan: PoseMIPlan):
@@ -173,7 +202,7 @@ def isotropic_rotation_plan(plan: PoseMIPlan) -> PoseMIPlan:
     """MI's rotational stiffness made isotropic at its smallest eigenvalue at each step
     (compliant about every axis where the demonstrations varied about one: yaw), MI's other
     gains unchanged: what the anisotropy buys (``metrics["isotropic"]``). It passes the level
-    claim (quick, seed 0: peak tilts 0.35°, 0.62°, 0.52° within 1.35°) and the anisotropy
+    claim (quick, seed 0: peak tilts 0.37°, 0.57°, 0.41° within 1.35°) and the anisotropy
     claim (:func:`anisotropy_claim`); it is not one of the claims' failing controls."""
     KP = plan.KP.copy()
     sym = 0.5 * (KP[:, 3:, 3:] + np.swapaxes(KP[:, 3:, 3:], 1, 2))
@@ -305,7 +334,7 @@ def anisotropy_claim(mi: dict, own_sweep: list[dict], who: str = "MI") -> Claim:
 
     What it does not isolate: the anisotropy. MI's stiffness made isotropic at its smallest
     eigenvalue at each step (:func:`isotropic_rotation_plan`: its schedule in time kept, its
-    axes lost) passes it too (quick, seed 0: distance 0.57 against MI's 0.43 and the nearest
+    axes lost) passes it too (quick, seed 0: distance 0.52 against MI's 0.25 and the nearest
     k's 0.61); the anisotropy is what lowers the tilt from that control's at the same
     partner torque (``metrics["isotropic"]``)."""
     failed = mi["diverged"] or any(p["diverged"] for p in own_sweep)
@@ -389,11 +418,7 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
     cfg = TraySettings.quick() if quick else TraySettings()
     rng = np.random.default_rng(random_state)
     scene = TrayScene()
-    start_yaws = rng.uniform(-START_YAW, START_YAW, cfg.n_demos)
-    goal_yaws = rng.uniform(*GOAL_YAWS, cfg.n_demos)
-    demos = level_tray_transport(
-        start_yaws, goal_yaws, cfg.n_steps, random_state=rng, duration=scene.duration
-    )
+    demos, start_yaws, goal_yaws = demonstrations(cfg, scene, rng)
     tic = time.perf_counter()
     model = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state)
     fit_s = time.perf_counter() - tic
