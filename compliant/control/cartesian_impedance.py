@@ -225,6 +225,21 @@ class CartesianImpedance(LatchedTargets):
         self._dynamics = robot_dynamics(robot)
 
     @property
+    def last_wrench(self) -> np.ndarray:
+        """F (6,) of the last accepted step: force [N] then torque [N m], base frame."""
+        # A compiled skill's tick (compliant.policies.stiffness.StiffnessImpedance) leaves the
+        # wrench in its record, which it overwrites only with the next accepted one, and points
+        # _wrench_src at it: copied here, when read, instead of at every tick.
+        src = self._wrench_src
+        if src is not None:
+            self._last_wrench, self._wrench_src = src.copy(), None
+        return self._last_wrench
+
+    @last_wrench.setter
+    def last_wrench(self, F) -> None:
+        self._last_wrench, self._wrench_src = F, None
+
+    @property
     def orientation(self) -> np.ndarray | None:
         """R_d (3, 3), or None until the first command latches it."""
         return self._orientation

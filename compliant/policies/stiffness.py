@@ -333,6 +333,13 @@ class StiffnessImpedance:
             self._gains = (K.copy(), D.copy())
         self.x_d = _point("x0", x0).copy()
         self._given = np.zeros(3)  # a reference given to torque()
+        # What the compiled tick reads, looked up once: the law's parameters, its guard and
+        # the robot's dynamics (the objects live as long as the controller and the policy).
+        self._impedance_tick, self._params = k.impedance_tick, policy._params
+        self._row_F = self.row[k.R_F : k.R_F + 6]
+        if self._fused:
+            self._const, self._guard = controller._const, controller._guard
+            self._dynamics = controller._dynamics
 
     @staticmethod
     def fields(rows: np.ndarray) -> dict:
@@ -364,43 +371,33 @@ class StiffnessImpedance:
         # Types and shapes are the compiled call's to check (a TypeError or a status): the
         # arm's own q and q̇ cost no test here.
         if self._fused and ctrl._posture_set and ctrl._orientation is not None:
-            k = self.policy._kernel
             advance = x_d is None
             if advance:
                 ref = self.x_d
             else:
                 ref = self._given
                 ref[:] = _point("x_d", x_d)
-            robot = ctrl._dynamics(q, qd, ctrl.frame)
+            x, R, J, M, bias = self._dynamics(q, qd, ctrl.frame)
             tau = np.empty(self.n)
             row = self.row
             try:
-                status = k.impedance_tick(
-                    ref,
-                    advance,
-                    self.dt,
-                    self._variable,
-                    self.policy._params,
-                    q,
-                    qd,
-                    *robot,
-                    ctrl._const,
-                    tau,
-                    row,
-                )
+                status = self._impedance_tick(
+                    ref, advance, self.dt, self._variable, self._params, q, qd,
+                    x, R, J, M, bias, self._const, tau, row,
+                )  # fmt: skip
             except TypeError:  # not float64 arrays: checked and converted below
                 status = -1
             if status == 0:
-                ctrl._guard._hold_q = None  # CommandGuard.accept, inlined
-                ctrl.last_wrench = row[k.R_F : k.R_F + 6].copy()
+                self._guard._hold_q = None  # CommandGuard.accept, inlined
+                ctrl._wrench_src = self._row_F  # last_wrench, copied when read
                 return tau
             if status > 0:
-                F = row[k.R_F : k.R_F + 6].copy()
+                k = self.policy._kernel
                 row[k.R_F : k.R_F + 6] = ctrl.last_wrench  # until a command is accepted
                 xd_d = row[k.R_VD : k.R_VD + 3]
                 x_ref = row[k.R_XD : k.R_XD + 3]
-                args = (q, qd, x_ref, xd_d, self._K, self._D, *robot, ctrl._const)
-                tau = ctrl.settle(status, args, tau, F, checked=False)
+                args = (q, qd, x_ref, xd_d, self._K, self._D, x, R, J, M, bias, self._const)
+                tau = ctrl.settle(status, args, tau, np.empty(6), checked=False)
                 if tau is not None:
                     row[k.R_F : k.R_F + 6] = ctrl.last_wrench
                     return tau

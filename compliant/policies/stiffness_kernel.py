@@ -219,7 +219,7 @@ def impedance_tick(x_d, advance, dt, variable, p, q, qd, x, R, J, M, bias, const
         As :func:`~compliant.control.law_kernel.cartesian_impedance`.
     row : (R_Q + n,)
         The tick's record (layout ``R_*``): x, x_d (before the step), ẋ_d, K, D, the law's
-        wrench F (meaningful on OK only: the caller keeps the last accepted one), q.
+        wrench F (written on OK only: the record keeps the last accepted one), q.
 
     Returns
     -------
@@ -232,8 +232,11 @@ def impedance_tick(x_d, advance, dt, variable, p, q, qd, x, R, J, M, bias, const
     _velocity(x_d, p, v)
     if variable:
         _gains(x, p, K, D)
-    F = row[R_F : R_F + 6]
+    F = np.empty(6)
     status = _cartesian_impedance(q, qd, x_d, v, K, D, x, R, J, M, bias, const, False, tau, F)
+    if status == 0:  # the record keeps the last accepted wrench
+        for r in range(6):
+            row[R_F + r] = F[r]
     for r in range(3):
         row[R_X + r] = x[r]
         row[R_XD + r] = x_d[r]

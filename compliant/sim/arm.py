@@ -155,6 +155,13 @@ class MujocoArm:
         self._dyn_x = [np.zeros(3) for _ in range(m.nsite)]
         self._dyn_R = [np.zeros((3, 3)) for _ in range(m.nsite)]
         self._dyn_bias = np.zeros(n)
+        # ... and the addresses through which one compiled call runs MuJoCo's mj_jacSite and
+        # mj_fullM into them (None: the bindings are called instead; arm_kernel).
+        self._dyn_ptrs = [
+            arm_kernel.dynamics_pointers(m, d, i, self._dyn_J[i], self._dyn_M)
+            for i in range(m.nsite)
+        ]
+        self._jacobian_and_mass = arm_kernel.jacobian_and_mass
         self._qfrc_bias = d.qfrc_bias
         self._state_id = 0  # counts published states (steps and resets)
         # The configuration (and velocities) the scratch data holds, as the bytes of their
@@ -695,16 +702,20 @@ class MujocoArm:
         except (KeyError, TypeError):
             sid = self._site(frame)  # raises, naming the frames
         if q is self._q and qd is self._qd:  # the loop's case: the simulation's own state
-            m, d, tick = self.model, self.data, self._state_id
-            J = self._dyn_J[sid]
-            if self._dyn_tick[sid] != tick:
-                mujoco.mj_jacSite(m, d, *self._dyn_rows[sid], sid)
-                self._dyn_tick[sid] = tick
-            if self._dyn_M_tick != tick:
-                mujoco.mj_fullM(m, d, self._dyn_M)
-                self._dyn_M_tick = tick
+            tick = self._state_id
+            jac, mass = self._dyn_tick[sid] != tick, self._dyn_M_tick != tick
+            if jac or mass:
+                ptrs = self._dyn_ptrs[sid]
+                if ptrs is not None:  # MuJoCo's own functions, in one compiled call
+                    self._jacobian_and_mass(ptrs, jac, mass)
+                else:
+                    if jac:
+                        mujoco.mj_jacSite(self.model, self.data, *self._dyn_rows[sid], sid)
+                    if mass:
+                        mujoco.mj_fullM(self.model, self.data, self._dyn_M)
+                self._dyn_tick[sid] = self._dyn_M_tick = tick
             x, R = self._site_pose[sid]
-            return x, R, J, self._dyn_M, self._qfrc_bias
+            return x, R, self._dyn_J[sid], self._dyn_M, self._qfrc_bias
         m, d = self.model, self._data_at(q, qd, mass=True)
         J, x, R = self._dyn_J[sid], self._dyn_x[sid], self._dyn_R[sid]
         self._dyn_tick[sid] = self._dyn_M_tick = -1  # the buffers no longer hold the state's
