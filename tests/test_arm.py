@@ -401,3 +401,35 @@ def test_refused_commands_make_a_run_failed():
     with pytest.warns(RuntimeWarning, match="refused"):
         arm.step(np.full(7, np.nan))
     assert any("refused" in r for r in arm.failure_reasons())
+
+
+@pytest.mark.parametrize("which", ["lwr4", "wam", "three-joint user MJCF"])
+def test_dynamics_at_the_state_is_mujocos_own_jacobian_and_mass_bit_for_bit(which, tmp_path, rng):
+    """The loop's reads of J and M go through one compiled call of MuJoCo's C functions by
+    address (``arm_kernel``); they must be what the bindings' ``mj_jacSite``/``mj_fullM`` give
+    at every step, for every site, on a user's arm too."""
+    from conftest import THREE_JOINT_ARM
+
+    if which == "lwr4":
+        arm = MujocoArm.lwr4()
+    elif which == "wam":
+        arm = MujocoArm.wam()
+    else:
+        path = tmp_path / "three_joints.xml"
+        path.write_text(THREE_JOINT_ARM)
+        arm = MujocoArm(path)
+    assert all(p is not None for p in arm._dyn_ptrs)  # the compiled path, not the fallback
+    m, d, n = arm.model, arm.data, arm.n_joints
+    lim = np.minimum(arm.torque_limits, 20.0)
+    J, M = np.empty((6, n)), np.empty((n, n))
+    for _ in range(25):
+        for frame in arm.frames:
+            x, R, J_arm, M_arm, bias = arm.dynamics(arm.q, arm.qd, frame)
+            mujoco.mj_jacSite(m, d, J[:3], J[3:], arm.frames.index(frame))
+            mujoco.mj_fullM(m, d, M)
+            np.testing.assert_array_equal(J_arm, J)
+            np.testing.assert_array_equal(M_arm, M)
+            np.testing.assert_array_equal(bias, d.qfrc_bias)
+        tau = np.clip(arm.bias(arm.q, arm.qd) + rng.normal(scale=2.0, size=n), -lim, lim)
+        arm.step(tau)
+    assert np.abs(arm.q - arm.home).max() > 1e-3  # the states changed between the reads

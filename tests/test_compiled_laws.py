@@ -290,6 +290,33 @@ def test_compiled_tick_follows_a_given_reference_and_refuses_non_finite_ones(arm
     np.testing.assert_array_equal(tick.fields(tick.row[None])["F"][0], F)  # the last accepted
 
 
+def test_last_wrench_is_each_accepted_ticks_own_and_an_array_read_keeps_its_value(arm, policy):
+    """The compiled tick leaves F in its record and the law copies it only when read: what a
+    reader sees must still be the last accepted wrench, whoever computed it."""
+    arm.reset()
+    ctrl = CartesianImpedance(arm, orientation=TOOL_DOWN, posture=arm.home)
+    tick = StiffnessImpedance(policy, ctrl, REPORT_START)
+    seen = []
+    for _ in range(5):
+        arm.step(tick.torque(arm.q, arm.qd))
+        F = ctrl.last_wrench
+        np.testing.assert_array_equal(F, tick.fields(tick.row[None])["F"][0])
+        seen.append((F, F.copy()))
+    for F, value in seen:
+        np.testing.assert_array_equal(F, value)  # later ticks did not write into it
+    assert not np.array_equal(seen[0][1], seen[-1][1])
+    with pytest.warns(RuntimeWarning, match="refused"):
+        tick.torque(arm.q, arm.qd, np.full(3, np.nan))
+    np.testing.assert_array_equal(ctrl.last_wrench, seen[-1][1])  # the last accepted one
+    x = arm.forward_kinematics(arm.q)[0]
+    ctrl.torque(arm.q, arm.qd, x + 0.01, np.zeros(3), 100.0 * np.eye(3), 10.0 * np.eye(3))
+    direct = ctrl.last_wrench.copy()
+    assert not np.array_equal(direct, seen[-1][1])
+    np.testing.assert_array_equal(ctrl.last_wrench, direct)  # the law's own tick, not the record
+    tick.torque(arm.q, arm.qd)
+    np.testing.assert_array_equal(ctrl.last_wrench, tick.fields(tick.row[None])["F"][0])
+
+
 def test_policy_takes_lists_and_strided_points(policy, rng):
     X = REPORT_START[:, None] + rng.normal(scale=0.05, size=(3, 2))  # columns: strided
     for x in X.T:
