@@ -15,8 +15,9 @@ runs them.
 The reference, measured in the same run: a bare ``mujoco.mj_step`` of the same model
 replaying the loop's own torques from the loop's own start, so that it steps through the same
 states (the physics costs more while the arm moves than at rest). Both are timed over the same
-3 s of simulated time in windows of 250 steps; each window's least disturbed repeat counts
-(the machine is shared), and the per-step time is the mean over the windows. The bare step is
+3 s of simulated time in windows of 250 steps, the loop's run and the reference's replay in
+turn at every repeat (so that both meet the same load); each window's least disturbed repeat
+counts (the machine is shared), and the per-step time is the mean over the windows. The bare step is
 timed call by call (``perf_counter`` around ``mj_step`` alone, the timer's own cost
 subtracted), so the torque writes of the replay are not in it.
 
@@ -52,7 +53,7 @@ from compliant.sim import MujocoArm  # noqa: E402
 from compliant.sim.arm import REPORT_START, TOOL_DOWN  # noqa: E402
 
 N_STEPS = 3000  # 3 s of simulated time
-WINDOW = 250  # steps per timing window
+WINDOW = 50  # steps per timing window
 REPEATS = 7
 
 
@@ -71,10 +72,10 @@ class RealLoop:
             step(torque(arm.q, arm.qd))
 
 
-def loop_windows(arm: MujocoArm, policy: StiffnessPolicy) -> np.ndarray:
-    """Seconds per step of each window, the least disturbed of ``REPEATS`` fresh runs."""
+def loop_windows(arm: MujocoArm, policy: StiffnessPolicy, repeats: int = REPEATS) -> np.ndarray:
+    """Seconds per step of each window, the least disturbed of ``repeats`` fresh runs."""
     best = np.full(N_STEPS // WINDOW, np.inf)
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         loop = RealLoop(arm, policy)
         for w in range(len(best)):
             t0 = time.perf_counter()
@@ -106,13 +107,13 @@ def timer_overhead() -> float:
     return best
 
 
-def bare_windows(arm: MujocoArm, torques: np.ndarray) -> np.ndarray:
+def bare_windows(arm: MujocoArm, torques: np.ndarray, repeats: int = REPEATS) -> np.ndarray:
     """Seconds per bare ``mj_step`` of each window, replaying ``torques`` from the loop's
-    start (qpos = home, at rest), the least disturbed of ``REPEATS`` replays."""
+    start (qpos = home, at rest), the least disturbed of ``repeats`` replays."""
     m, pc = arm.model, time.perf_counter
     overhead = timer_overhead()
     best = np.full(N_STEPS // WINDOW, np.inf)
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         d = mujoco.MjData(m)
         d.qpos[:] = arm.home
         mujoco.mj_forward(m, d)
@@ -207,8 +208,13 @@ def main() -> None:
     )
     RealLoop(arm, policy).run(10)  # load the compiled kernels
     torques = loop_torques(arm, policy)
-    t_loop = float(loop_windows(arm, policy).mean())
-    t_bare = float(bare_windows(arm, torques).mean())
+    # Loop and reference in turn, one run of each per repeat, so that both meet the same load
+    # of a shared machine (whose speed changes by 2× from one minute to the next).
+    loop, bare = np.full(N_STEPS // WINDOW, np.inf), np.full(N_STEPS // WINDOW, np.inf)
+    for _ in range(REPEATS):
+        loop = np.minimum(loop, loop_windows(arm, policy, repeats=1))
+        bare = np.minimum(bare, bare_windows(arm, torques, repeats=1))
+    t_loop, t_bare = float(loop.mean()), float(bare.mean())
     seg = segments(arm, policy)
     report = arm.report()
 
