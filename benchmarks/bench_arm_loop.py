@@ -10,19 +10,21 @@ arm's M, J and bias; the Euler step of the reference; and one 1 ms :meth:`Mujoco
 (``mj_step2`` + ``mj_step1``, with what a run is judged by: the torque limits and saturation
 count, contacts, the joint-limit excess, MuJoCo's warning counters read by ``report()``).
 The policy and the law are one compiled call (:class:`StiffnessImpedance`), as the experiment
-runs them.
+runs them; so is the step while nothing touches the arm (:func:`compliant.sim.arm_kernel.advance`:
+the command's check, MuJoCo's own ``mj_step2`` and ``mj_step1`` called by address, and the
+next tick's J and M by ``mj_jacSite`` and ``mj_fullM``).
 
 The reference, measured in the same run: a bare ``mujoco.mj_step`` of the same model
 replaying the loop's own torques from the loop's own start, so that it steps through the same
 states (the physics costs more while the arm moves than at rest). Both are timed over the same
-3 s of simulated time in windows of 250 steps, the loop's run and the reference's replay in
-turn at every repeat (so that both meet the same load); each window's least disturbed repeat
-counts (the machine is shared), and the per-step time is the mean over the windows. The bare step is
-timed call by call (``perf_counter`` around ``mj_step`` alone, the timer's own cost
+3 s of simulated time in windows of 50 steps, the loop's run and the reference's replay in
+turn at every repeat (so that both meet the same load of a shared machine); each window's
+least disturbed repeat counts, and the per-step time is the mean over the windows. The bare
+step is timed call by call (``perf_counter`` around ``mj_step`` alone, the timer's own cost
 subtracted), so the torque writes of the replay are not in it.
 
-Prints the loop / bare ratio (goal ≤ 3×), the breakdown (policy, law, the compiled tick,
-``MujocoArm.step`` and its bookkeeping over the bare step), and the real-time factor
+Prints the loop / bare ratio (goal ≤ 3×), the breakdown (the compiled tick, ``MujocoArm.step``
+with its compiled call and its Python bookkeeping; policy and law apart), and the real-time factor
 (1 ms / step time; goal ≥ 20×). BLAS is single-threaded: tiny matrices gain nothing from
 threads.
 
@@ -130,40 +132,46 @@ def bare_windows(arm: MujocoArm, torques: np.ndarray, repeats: int = REPEATS) ->
 
 
 class _Timed:
-    """A MuJoCo function that adds its call's duration to ``total`` (for the breakdown)."""
+    """A function that adds its call's duration to ``total`` (for the breakdown)."""
 
     def __init__(self, fn):
         self.fn, self.total = fn, 0.0
 
-    def __call__(self, m, d):
+    def __call__(self, *args):
         t0 = time.perf_counter()
-        self.fn(m, d)
+        out = self.fn(*args)
         self.total += time.perf_counter() - t0
+        return out
 
 
 def segments(arm: MujocoArm, policy: StiffnessPolicy) -> dict:
     """Median seconds per tick of the loop's parts inside one run of it (timer cost
-    subtracted): the compiled tick and ``MujocoArm.step``, with MuJoCo's own ``mj_step2`` and
-    ``mj_step1`` timed inside the step; then the same ticks through the split path (the
+    subtracted): the compiled tick and ``MujocoArm.step``, with the step's compiled call
+    (``arm_kernel.advance``: the command's check, MuJoCo's ``mj_step2`` and ``mj_step1``, J
+    and M for the next tick) timed inside it, and the bindings' ``mj_step2``/``mj_step1``
+    where the step calls them instead; then the same ticks through the split path (the
     policy's call, then ``CartesianImpedance.torque``) in a run of their own, and the policy's
     queries through the models' public batched methods."""
     pc, overhead = time.perf_counter, timer_overhead()
     loop = RealLoop(arm, policy)
     t_tick, t_step, t_phys, t_iter = (np.empty(N_STEPS) for _ in range(4))
     step1, step2 = _Timed(mujoco.mj_step1), _Timed(mujoco.mj_step2)
+    advance = _Timed(arm._advance_kernel)
     mujoco.mj_step1, mujoco.mj_step2 = step1, step2  # the arm looks them up at every step
+    arm._advance_kernel = advance
     try:
         for i in range(N_STEPS):
-            before = step1.total + step2.total
+            before = step1.total + step2.total + advance.total
             t0 = pc()
             tau = loop.tick.torque(arm.q, arm.qd)
             t1 = pc()
             arm.step(tau)
             t2 = pc()
-            t_phys[i] = step1.total + step2.total - before
+            t_phys[i] = step1.total + step2.total + advance.total - before
             t_tick[i], t_step[i], t_iter[i] = t1 - t0, t2 - t1, pc() - t0
     finally:
         mujoco.mj_step1, mujoco.mj_step2 = step1.fn, step2.fn
+        arm._advance_kernel = advance.fn
     split = RealLoop(arm, policy)
     t_policy, t_law = np.empty(N_STEPS), np.empty(N_STEPS)
     x_d, dt = REPORT_START.copy(), arm.dt
@@ -188,7 +196,7 @@ def segments(arm: MujocoArm, policy: StiffnessPolicy) -> dict:
             ("law", t_law),
         )
     }
-    out["physics"] = float(np.median(t_phys)) - 2 * overhead
+    out["physics"] = float(np.median(t_phys)) - overhead  # one timed call a step, mostly
     x = REPORT_START + np.array([0.01, -0.005, 0.003])
     best = np.inf
     for _ in range(REPEATS):
@@ -230,10 +238,10 @@ def main() -> None:
         "   (goal ≥ 20)",
         "Breakdown, median per tick inside one run of the loop, each part timed (which adds",
         f"its own cost: {seg['iteration'] * us:.2f} µs a tick in all):",
-        f"  policy + law + M/J/bias reads, one compiled call          : {seg['tick'] * us:6.2f}",
+        f"  policy + law (M/J/bias read), one compiled call           : {seg['tick'] * us:6.2f}",
         f"  MujocoArm.step                                            : {seg['step'] * us:6.2f}",
-        f"    physics: its mj_step2 + mj_step1                        : {seg['physics'] * us:6.2f}",
-        f"    bookkeeping: limits, contacts, joint limits, new state  : "
+        f"    compiled: limits check, mj_step2, mj_step1, J and M     : {seg['physics'] * us:6.2f}",
+        f"    bookkeeping: contacts, joint limits, new state          : "
         f"{(seg['step'] - seg['physics']) * us:6.2f}",
         f"  the Python loop (the tick's time minus the two above)      : {rest * us:6.2f}",
         "The same ticks through the split path (a run of its own):",

@@ -424,7 +424,7 @@ def test_dynamics_at_the_state_is_mujocos_own_jacobian_and_mass_bit_for_bit(whic
     J, M = np.empty((6, n)), np.empty((n, n))
     for _ in range(25):
         for frame in arm.frames:
-            x, R, J_arm, M_arm, bias = arm.dynamics(arm.q, arm.qd, frame)
+            _, _, J_arm, M_arm, bias = arm.dynamics(arm.q, arm.qd, frame)
             mujoco.mj_jacSite(m, d, J[:3], J[3:], arm.frames.index(frame))
             mujoco.mj_fullM(m, d, M)
             np.testing.assert_array_equal(J_arm, J)
@@ -433,3 +433,52 @@ def test_dynamics_at_the_state_is_mujocos_own_jacobian_and_mass_bit_for_bit(whic
         tau = np.clip(arm.bias(arm.q, arm.qd) + rng.normal(scale=2.0, size=n), -lim, lim)
         arm.step(tau)
     assert np.abs(arm.q - arm.home).max() > 1e-3  # the states changed between the reads
+
+
+def _bindings_only(arm: MujocoArm) -> MujocoArm:
+    """The arm stepped and read through MuJoCo's Python bindings only (the fallback path)."""
+    arm._step_ptrs = None
+    arm._dyn_ptrs = [None] * len(arm._dyn_ptrs)
+    return arm
+
+
+def _same_state(a: MujocoArm, b: MujocoArm) -> None:
+    for name in ("qpos", "qvel", "qacc", "ctrl", "qfrc_bias", "sensordata"):
+        np.testing.assert_array_equal(getattr(a.data, name), getattr(b.data, name), err_msg=name)
+    for c, e in zip(a.contact_forces(), b.contact_forces(), strict=True):
+        assert (c.body1, c.body2, c.distance) == (e.body1, e.body2, e.distance)
+        np.testing.assert_array_equal(c.force, e.force)
+        np.testing.assert_array_equal(c.position, e.position)
+    assert a.report() == b.report()
+
+
+def test_compiled_step_is_the_bindings_step_bit_for_bit_through_contact_and_a_reset():
+    """``step`` runs MuJoCo's mj_step2/mj_step1 (and the loop's J, M) in one compiled call
+    while nothing touches the arm: the same states, contacts and report as the bindings give,
+    while the tool is pushed into a table and released, for zero commands, and when MuJoCo
+    resets the simulation inside mj_step2 (a bad acceleration)."""
+    from compliant.control import CartesianImpedance
+
+    table = Obstacle("table", "box", (0.2, 0.2, 0.05), (-0.56, -0.42, 0.10))
+    fast = MujocoArm.lwr4(obstacles=[table])
+    slow = _bindings_only(MujocoArm.lwr4(obstacles=[table]))
+    assert fast._step_ptrs is not None
+    laws = [CartesianImpedance(a, orientation=TOOL_DOWN, posture=a.home) for a in (fast, slow)]
+    x0 = fast.forward_kinematics(fast.q)[0]
+    K, D = 300.0 * np.eye(3), 35.0 * np.eye(3)
+    touched = False
+    for i in range(700):
+        x_d = x0 - [0.0, 0.0, 0.1] if i < 400 else x0  # into the table, then back up
+        for arm, law in zip((fast, slow), laws, strict=True):
+            arm.step(law.torque(arm.q, arm.qd, x_d, np.zeros(3), K, D))
+        _same_state(fast, slow)
+        touched |= bool(fast.contact_forces())
+    assert touched and not fast.contact_forces()  # both paths were taken
+    for arm in (fast, slow):  # zero commands: mj_step1 left to the bindings
+        arm.step(np.zeros(7))
+    _same_state(fast, slow)
+    for arm in (fast, slow):  # Coriolis accelerations past MuJoCo's bound: mj_step2 resets
+        arm.reset(qd=np.full(7, 1e6))
+        arm.step(np.full(7, 1.0))
+    _same_state(fast, slow)
+    assert "mjWARN_BADQACC" in fast.report()["mujoco_warnings"]

@@ -162,6 +162,11 @@ class MujocoArm:
             for i in range(m.nsite)
         ]
         self._jacobian_and_mass = arm_kernel.jacobian_and_mass
+        # step(): the compiled step while nothing touches the arm (None: the bindings'), and
+        # the site whose J the loop read last (-1: none since the reset), filled by the step.
+        self._step_ptrs = self._dyn_ptrs if m.nsite and self._dyn_ptrs[0] is not None else None
+        self._advance_kernel = arm_kernel.advance
+        self._dyn_site = -1
         self._qfrc_bias = d.qfrc_bias
         self._state_id = 0  # counts published states (steps and resets)
         # The configuration (and velocities) the scratch data holds, as the bytes of their
@@ -298,6 +303,7 @@ class MujocoArm:
         self._limit_excess = 0.0  # worst excursion past a joint limit [rad]
         self._n_refused = 0
         self._hold_q = None
+        self._dyn_site = -1
         mujoco.mj_forward(m, d)  # everything, so sensors and contacts are valid at t = 0
         self._read_contacts()
         self._publish_state()
@@ -324,6 +330,34 @@ class MujocoArm:
         d = self.data
         lim = self.torque_limits
         if self._act_identity:
+            if self._step_ptrs is not None and not (
+                self._perturbations or self._xfrc_dirty or self._contacts or d.ncon
+            ):
+                # The loop's case, touching nothing, in one compiled call: the command checked
+                # and written as below, MuJoCo's mj_step2 and mj_step1 (and J and M for the
+                # site the loop reads: dynamics()) by address (arm_kernel.advance).
+                sid = self._dyn_site
+                try:
+                    done = self._advance_kernel(
+                        tau, lim, self._ctrl, self._step_ptrs[max(sid, 0)], sid >= 0
+                    )
+                except TypeError:  # not a C-contiguous float64 array, as the signature wants
+                    done = 0
+                if done:
+                    self._hold_q = None
+                    if done == 1:  # arm_kernel.STEP1_LEFT: ctrl zero, perhaps MuJoCo's reset
+                        if d.ncon:
+                            self._read_contacts()
+                        mujoco.mj_step1(self.model, d)
+                    if d.nl:
+                        self._measure_limit_excess()
+                    self._n_steps += 1
+                    tick = self._state_id = self._state_id + 1
+                    if done == 2 and sid >= 0:  # arm_kernel.STEPPED: J and M are the new state's
+                        self._dyn_tick[sid] = self._dyn_M_tick = tick
+                    self._q = np.frombuffer(self._qpos.tobytes())
+                    self._qd = np.frombuffer(self._qvel.tobytes())
+                    return
             # The loop's case in one compiled call: a float64 array (n,) within the limits and
             # finite (NaN fails the test too), then written to the motors; anything else is
             # checked and handled below.
@@ -703,6 +737,7 @@ class MujocoArm:
             sid = self._site(frame)  # raises, naming the frames
         if q is self._q and qd is self._qd:  # the loop's case: the simulation's own state
             tick = self._state_id
+            self._dyn_site = sid  # the next step fills J and M for it
             jac, mass = self._dyn_tick[sid] != tick, self._dyn_M_tick != tick
             if jac or mass:
                 ptrs = self._dyn_ptrs[sid]

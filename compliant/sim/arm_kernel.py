@@ -38,10 +38,16 @@ _IN1 = types.Array(types.float64, 1, "C", readonly=True)
 _OUT1 = types.Array(types.float64, 1, "C")
 _PTRS = types.Array(types.int64, 1, "C", readonly=True)
 
-#: Layout of :func:`dynamics_pointers`' array: the addresses of ``mj_jacSite`` and
-#: ``mj_fullM``, of the ``mjModel`` and the ``mjData``, of the Jacobian's linear and angular
-#: rows (3, n) each, of the mass matrix (n, n), and the site's id.
-P_JAC, P_FULLM, P_MODEL, P_DATA, P_JACP, P_JACR, P_M, P_SITE = range(8)
+#: Layout of :func:`dynamics_pointers`' array: the addresses of ``mj_jacSite``,
+#: ``mj_fullM``, ``mj_step1`` and ``mj_step2``, of the ``mjModel`` and the ``mjData``, of the
+#: Jacobian's linear and angular rows (3, n) each, of the mass matrix (n, n), and the site's id.
+P_JAC, P_FULLM, P_STEP1, P_STEP2, P_MODEL, P_DATA, P_JACP, P_JACR, P_M, P_SITE = range(10)
+_FUNCTIONS = ("mj_jacSite", "mj_fullM", "mj_step1", "mj_step2")
+
+#: :func:`advance`'s answers: the command not taken (nothing done); taken and ``mj_step2`` run,
+#: ``mj_step1`` left to the caller (``ctrl`` is all zero after it: possibly MuJoCo's reset after
+#: a bad acceleration, whose new contacts the caller reads first); the whole step.
+NOT_TAKEN, STEP1_LEFT, STEPPED = 0, 1, 2
 
 
 @njit(types.boolean(_IN1, _IN1, _OUT1), cache=True)
@@ -93,6 +99,20 @@ def _call_full_m(typingctx, fn, m, d, dst):
     return sig, codegen
 
 
+@intrinsic
+def _call_md(typingctx, fn, m, d):
+    """``fn(m, d)`` (``mj_step1``, ``mj_step2``) through its address (all int64)."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.VoidType(), [_PTR, _PTR])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(a, _PTR) for a in args[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @njit(types.void(_PTRS, types.boolean, types.boolean), cache=True)
 def jacobian_and_mass(p, jac, mass) -> None:
     """MuJoCo's ``mj_jacSite`` (when ``jac``) and ``mj_fullM`` (when ``mass``) on the arrays
@@ -103,10 +123,44 @@ def jacobian_and_mass(p, jac, mass) -> None:
         _call_full_m(p[P_FULLM], p[P_MODEL], p[P_DATA], p[P_M])
 
 
+@njit(types.int64(_IN1, _IN1, _OUT1, _PTRS, types.boolean), cache=True)
+def advance(tau, limits, ctrl, p, dynamics) -> int:
+    """One step of the arm with nothing in contact: :func:`command`, then MuJoCo's
+    ``mj_step2`` and ``mj_step1`` and, when ``dynamics``, ``mj_jacSite`` and ``mj_fullM`` at the
+    new state (:func:`jacobian_and_mass`), by the addresses in ``p``.
+
+    ``mj_step2`` leaves the contacts of the state it started from (read by the caller before
+    the call: none), unless it reset the simulation after a bad acceleration (MuJoCo's
+    ``mj_checkAcc``, whose ``mj_resetData`` zeroes the motors' ``ctrl``); with ``ctrl`` all zero
+    after it (a reset, or a zero command) ``mj_step1`` is left to the caller, to read the
+    contacts first.
+
+    Returns
+    -------
+    int
+        ``NOT_TAKEN``, ``STEP1_LEFT`` or ``STEPPED``.
+    """
+    if not command(tau, limits, ctrl):
+        return NOT_TAKEN
+    _call_md(p[P_STEP2], p[P_MODEL], p[P_DATA])
+    zero = True
+    for i in range(ctrl.shape[0]):
+        if ctrl[i] != 0.0:
+            zero = False
+            break
+    if zero:
+        return STEP1_LEFT
+    _call_md(p[P_STEP1], p[P_MODEL], p[P_DATA])
+    if dynamics:
+        jacobian_and_mass(p, True, True)
+    return STEPPED
+
+
 @functools.cache
-def mujoco_functions() -> tuple[int, int] | None:
-    """The addresses of ``mj_jacSite`` and ``mj_fullM`` in the ``libmujoco`` the bindings
-    loaded, or None where it is not found (then the arm calls the bindings)."""
+def mujoco_functions() -> tuple[int, ...] | None:
+    """The addresses of ``mj_jacSite``, ``mj_fullM``, ``mj_step1`` and ``mj_step2`` in the
+    ``libmujoco`` the bindings loaded, or None where it is not found (then the arm calls the
+    bindings)."""
     folder = Path(mujoco.__file__).resolve().parent
     names = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
     if not names or not hasattr(mujoco.MjData, "_address"):
@@ -122,9 +176,6 @@ def mujoco_functions() -> tuple[int, int] | None:
     return None
 
 
-_FUNCTIONS = ("mj_jacSite", "mj_fullM")
-
-
 def dynamics_pointers(model, data, site: int, J: np.ndarray, M: np.ndarray) -> np.ndarray | None:
     """The read-only int64 array :func:`jacobian_and_mass` takes (layout ``P_*``) for ``site``
     of ``model``, ``data`` into ``J`` (6, n) and ``M`` (n, n), both C-contiguous float64; None
@@ -136,8 +187,8 @@ def dynamics_pointers(model, data, site: int, J: np.ndarray, M: np.ndarray) -> n
     for name, a, shape in (("J", J, (6, model.nv)), ("M", M, (model.nv, model.nv))):
         if a.dtype != np.float64 or a.shape != shape or not a.flags.c_contiguous:
             raise ValueError(f"{name}: expected a C-contiguous float64 array {shape}")
-    p = np.empty(8, dtype=np.int64)
-    p[P_JAC], p[P_FULLM] = functions
+    p = np.empty(10, dtype=np.int64)
+    p[P_JAC], p[P_FULLM], p[P_STEP1], p[P_STEP2] = functions
     p[P_MODEL], p[P_DATA] = model._address, data._address
     p[P_JACP], p[P_JACR] = J.ctypes.data, J[3:].ctypes.data
     p[P_M], p[P_SITE] = M.ctypes.data, site
