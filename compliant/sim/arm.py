@@ -11,10 +11,16 @@ accelerations, integration). After every :meth:`reset` and :meth:`step` the stat
 MuJoCo's results instead of recomputing them; :meth:`MujocoArm.dynamics` hands a compiled law
 everything it reads in one call (the site's pose, ``mj_jacSite`` and ``mj_fullM`` into
 preallocated arrays once a step, ``qfrc_bias``). Queries at any other configuration use a
-second ``MjData`` and leave the simulation untouched. The step's check of the command against
-the torque limits is compiled (:mod:`compliant.sim.arm_kernel`); what a run is judged by
+second ``MjData`` and leave the simulation untouched.
+
+While nothing touches the arm (no contact, no applied wrench), a step is one compiled call
+(:mod:`compliant.sim.arm_kernel`): the command's check against the torque limits, MuJoCo's own
+``mj_step2`` and ``mj_step1`` and, for the site the loop read last, ``mj_jacSite`` and
+``mj_fullM`` — the C functions called by address, so the same numbers as through the
+bindings, bit for bit (tested) — and the Python around it only reads the joint limits and
+publishes the state. Otherwise the bindings are called as before; what a run is judged by
 (saturation, refused commands, contacts, the joint-limit excess, MuJoCo's warning counters,
-read by :meth:`MujocoArm.report`) is kept as before.
+read by :meth:`MujocoArm.report`) is the same on both paths.
 
 Rendering is optional: only :meth:`MujocoArm.render` touches OpenGL, nothing at import.
 """
@@ -704,7 +710,8 @@ class MujocoArm:
         Optional fast path beyond the RobotModel protocol (the compiled laws of
         :mod:`compliant.control` use it when present). At the current state (``arm.q``,
         ``arm.qd`` themselves) it reads MuJoCo's own results of the step: the site's pose,
-        ``mj_jacSite`` and ``mj_fullM`` into preallocated arrays (once per step and frame) and
+        ``mj_jacSite`` and ``mj_fullM`` into preallocated arrays (once per step and frame, in
+        one compiled call, or by the step itself for the frame read at the step before) and
         ``qfrc_bias``; elsewhere it computes them on the scratch data, as the single queries do.
 
         Parameters

@@ -1,20 +1,29 @@
 """Compiled parts of :class:`compliant.sim.MujocoArm`'s loop (issue 21, item 5).
 
-Two per-tick jobs of the arm cost more in Python call overhead than in arithmetic:
+Three per-tick jobs of the arm cost more in Python call overhead than in arithmetic:
 
 - the command's check against the torque limits, the step's one loop over the joints (four
   small NumPy operations, about 1.5 µs, a sixth of MuJoCo's whole physics step);
 - a compiled law's reads of the Jacobian and the mass matrix at the simulation's state:
   ``mujoco.mj_jacSite`` and ``mujoco.mj_fullM`` through the Python bindings cost about 1.5 µs
-  for a few hundred floating-point operations and copies.
+  for a few hundred floating-point operations and copies;
+- the step's own calls of ``mujoco.mj_step2`` and ``mujoco.mj_step1``.
 
 :func:`command` does the first. :func:`jacobian_and_mass` calls MuJoCo's own ``mj_jacSite``
-and ``mj_fullM`` — the C functions of the ``libmujoco`` the bindings loaded, with the same
-arguments, so the same numbers bit for bit — from one compiled call: the functions' addresses
-and those of the ``mjModel``, the ``mjData`` and the output arrays are a small integer array
-made once per arm and site (:func:`dynamics_pointers`). Where that library cannot be found (a
-platform whose build of ``mujoco`` names it otherwise, a binding without ``_address``),
-:func:`mujoco_functions` returns None and the arm calls the bindings as before.
+and ``mj_fullM``, and :func:`advance` the whole step while nothing touches the arm (the
+command's check, ``mj_step2``, ``mj_step1`` and the next tick's J and M): the C functions of
+the ``libmujoco`` the bindings loaded, with the same arguments, so the same numbers bit for
+bit (tested against the bindings). The functions' addresses and those of the ``mjModel``, the
+``mjData`` and the output arrays are a small integer array made once per arm and site
+(:func:`dynamics_pointers`). Where that library cannot be found (a platform whose build of
+``mujoco`` names it otherwise, a binding without ``_address``), :func:`mujoco_functions`
+returns None and the arm calls the bindings as before.
+
+One difference remains: a MuJoCo fatal error (``mju_error``: the ``mjData`` arena exhausted,
+for instance) inside these calls ends the process with MuJoCo's message, where the bindings
+raise ``mujoco.FatalError``. The step takes this path only from a state without contacts
+(the arena then holds at most the first touch's contacts, found in that step's ``mj_step1``);
+from one with contacts, it calls the bindings.
 
 Numba is imported with this module, which the arm imports when it is made.
 """
