@@ -342,10 +342,10 @@ class MujocoArm:
                 # The loop's case, touching nothing, in one compiled call: the command checked
                 # and written as below, MuJoCo's mj_step2 and mj_step1 (and J and M for the
                 # site the loop reads: dynamics()) by address (arm_kernel.advance).
-                sid = self._dyn_site
+                sid = self._dyn_site  # -1: J and M for no site (the last one's addresses)
                 try:
                     done = self._advance_kernel(
-                        tau, lim, self._ctrl, self._step_ptrs[max(sid, 0)], sid >= 0
+                        tau, lim, self._ctrl, self._step_ptrs[sid], sid >= 0
                     )
                 except TypeError:  # not a C-contiguous float64 array, as the signature wants
                     done = 0
