@@ -364,28 +364,17 @@ class MujocoArm:
                     self._q = np.frombuffer(self._qpos.tobytes())
                     self._qd = np.frombuffer(self._qvel.tobytes())
                     return
-            # The loop's case in one compiled call: a float64 array (n,) within the limits and
-            # finite (NaN fails the test too), then written to the motors; anything else is
-            # checked and handled below.
+            # In contact, under a load (or without MuJoCo's library by address): the command in
+            # one compiled call, a float64 array (n,) within the limits and finite (NaN fails
+            # the test too) written to the motors, then the bindings; anything else is checked
+            # and handled below.
             try:
                 written = self._command(tau, lim, self._ctrl)
             except TypeError:  # not a C-contiguous float64 array, as the signature wants
                 written = False
-            if written:  # the loop's path, inlined: _advance and _publish_state
+            if written:
                 self._hold_q = None
-                m = self.model
-                if self._perturbations or self._xfrc_dirty:
-                    self._apply_perturbations()
-                mujoco.mj_step2(m, d)
-                if d.ncon or self._contacts:
-                    self._read_contacts()
-                mujoco.mj_step1(m, d)
-                if d.nl:
-                    self._measure_limit_excess()
-                self._n_steps += 1
-                self._state_id += 1
-                self._q = np.frombuffer(self._qpos.tobytes())
-                self._qd = np.frombuffer(self._qvel.tobytes())
+                self._advance(d)
                 return
         if not (tau.__class__ is np.ndarray and tau.dtype is _F64):
             tau = np.asarray(tau, dtype=float)
