@@ -11,10 +11,16 @@ accelerations, integration). After every :meth:`reset` and :meth:`step` the stat
 MuJoCo's results instead of recomputing them; :meth:`MujocoArm.dynamics` hands a compiled law
 everything it reads in one call (the site's pose, ``mj_jacSite`` and ``mj_fullM`` into
 preallocated arrays once a step, ``qfrc_bias``). Queries at any other configuration use a
-second ``MjData`` and leave the simulation untouched. The step's check of the command against
-the torque limits is compiled (:mod:`compliant.sim.arm_kernel`); what a run is judged by
+second ``MjData`` and leave the simulation untouched.
+
+While nothing touches the arm (no contact, no applied wrench), a step is one compiled call
+(:mod:`compliant.sim.arm_kernel`): the command's check against the torque limits, MuJoCo's own
+``mj_step2`` and ``mj_step1`` and, for the site the loop read last, ``mj_jacSite`` and
+``mj_fullM`` — the C functions called by address, so the same numbers as through the
+bindings, bit for bit (tested) — and the Python around it only reads the joint limits and
+publishes the state. Otherwise the bindings are called as before; what a run is judged by
 (saturation, refused commands, contacts, the joint-limit excess, MuJoCo's warning counters,
-read by :meth:`MujocoArm.report`) is kept as before.
+read by :meth:`MujocoArm.report`) is the same on both paths.
 
 Rendering is optional: only :meth:`MujocoArm.render` touches OpenGL, nothing at import.
 """
@@ -155,6 +161,18 @@ class MujocoArm:
         self._dyn_x = [np.zeros(3) for _ in range(m.nsite)]
         self._dyn_R = [np.zeros((3, 3)) for _ in range(m.nsite)]
         self._dyn_bias = np.zeros(n)
+        # ... and the addresses through which one compiled call runs MuJoCo's mj_jacSite and
+        # mj_fullM into them (None: the bindings are called instead; arm_kernel).
+        self._dyn_ptrs = [
+            arm_kernel.dynamics_pointers(m, d, i, self._dyn_J[i], self._dyn_M)
+            for i in range(m.nsite)
+        ]
+        self._jacobian_and_mass = arm_kernel.jacobian_and_mass
+        # step(): the compiled step while nothing touches the arm (None: the bindings'), and
+        # the site whose J the loop read last (-1: none since the reset), filled by the step.
+        self._step_ptrs = self._dyn_ptrs if m.nsite and self._dyn_ptrs[0] is not None else None
+        self._advance_kernel = arm_kernel.advance
+        self._dyn_site = -1
         self._qfrc_bias = d.qfrc_bias
         self._state_id = 0  # counts published states (steps and resets)
         # The configuration (and velocities) the scratch data holds, as the bytes of their
@@ -291,6 +309,7 @@ class MujocoArm:
         self._limit_excess = 0.0  # worst excursion past a joint limit [rad]
         self._n_refused = 0
         self._hold_q = None
+        self._dyn_site = -1
         mujoco.mj_forward(m, d)  # everything, so sensors and contacts are valid at t = 0
         self._read_contacts()
         self._publish_state()
@@ -317,28 +336,45 @@ class MujocoArm:
         d = self.data
         lim = self.torque_limits
         if self._act_identity:
-            # The loop's case in one compiled call: a float64 array (n,) within the limits and
-            # finite (NaN fails the test too), then written to the motors; anything else is
-            # checked and handled below.
+            if self._step_ptrs is not None and not (
+                self._perturbations or self._xfrc_dirty or self._contacts or d.ncon
+            ):
+                # The loop's case, touching nothing, in one compiled call: the command checked
+                # and written as below, MuJoCo's mj_step2 and mj_step1 (and J and M for the
+                # site the loop reads: dynamics()) by address (arm_kernel.advance).
+                sid = self._dyn_site  # -1: J and M for no site (the last one's addresses)
+                try:
+                    done = self._advance_kernel(
+                        tau, lim, self._ctrl, self._step_ptrs[sid], sid >= 0
+                    )
+                except TypeError:  # not a C-contiguous float64 array, as the signature wants
+                    done = 0
+                if done:
+                    self._hold_q = None
+                    if done == 1:  # arm_kernel.STEP1_LEFT: ctrl zero, perhaps MuJoCo's reset
+                        if d.ncon:
+                            self._read_contacts()
+                        mujoco.mj_step1(self.model, d)
+                    if d.nl:
+                        self._measure_limit_excess()
+                    self._n_steps += 1
+                    tick = self._state_id = self._state_id + 1
+                    if done == 2 and sid >= 0:  # arm_kernel.STEPPED: J and M are the new state's
+                        self._dyn_tick[sid] = self._dyn_M_tick = tick
+                    self._q = np.frombuffer(self._qpos.tobytes())
+                    self._qd = np.frombuffer(self._qvel.tobytes())
+                    return
+            # In contact, under a load (or without MuJoCo's library by address): the command in
+            # one compiled call, a float64 array (n,) within the limits and finite (NaN fails
+            # the test too) written to the motors, then the bindings; anything else is checked
+            # and handled below.
             try:
                 written = self._command(tau, lim, self._ctrl)
             except TypeError:  # not a C-contiguous float64 array, as the signature wants
                 written = False
-            if written:  # the loop's path, inlined: _advance and _publish_state
+            if written:
                 self._hold_q = None
-                m = self.model
-                if self._perturbations or self._xfrc_dirty:
-                    self._apply_perturbations()
-                mujoco.mj_step2(m, d)
-                if d.ncon or self._contacts:
-                    self._read_contacts()
-                mujoco.mj_step1(m, d)
-                if d.nl:
-                    self._measure_limit_excess()
-                self._n_steps += 1
-                self._state_id += 1
-                self._q = np.frombuffer(self._qpos.tobytes())
-                self._qd = np.frombuffer(self._qvel.tobytes())
+                self._advance(d)
                 return
         if not (tau.__class__ is np.ndarray and tau.dtype is _F64):
             tau = np.asarray(tau, dtype=float)
@@ -663,7 +699,8 @@ class MujocoArm:
         Optional fast path beyond the RobotModel protocol (the compiled laws of
         :mod:`compliant.control` use it when present). At the current state (``arm.q``,
         ``arm.qd`` themselves) it reads MuJoCo's own results of the step: the site's pose,
-        ``mj_jacSite`` and ``mj_fullM`` into preallocated arrays (once per step and frame) and
+        ``mj_jacSite`` and ``mj_fullM`` into preallocated arrays (once per step and frame, in
+        one compiled call, or by the step itself for the frame read at the step before) and
         ``qfrc_bias``; elsewhere it computes them on the scratch data, as the single queries do.
 
         Parameters
@@ -695,16 +732,21 @@ class MujocoArm:
         except (KeyError, TypeError):
             sid = self._site(frame)  # raises, naming the frames
         if q is self._q and qd is self._qd:  # the loop's case: the simulation's own state
-            m, d, tick = self.model, self.data, self._state_id
-            J = self._dyn_J[sid]
-            if self._dyn_tick[sid] != tick:
-                mujoco.mj_jacSite(m, d, *self._dyn_rows[sid], sid)
-                self._dyn_tick[sid] = tick
-            if self._dyn_M_tick != tick:
-                mujoco.mj_fullM(m, d, self._dyn_M)
-                self._dyn_M_tick = tick
+            tick = self._state_id
+            self._dyn_site = sid  # the next step fills J and M for it
+            jac, mass = self._dyn_tick[sid] != tick, self._dyn_M_tick != tick
+            if jac or mass:
+                ptrs = self._dyn_ptrs[sid]
+                if ptrs is not None:  # MuJoCo's own functions, in one compiled call
+                    self._jacobian_and_mass(ptrs, jac, mass)
+                else:
+                    if jac:
+                        mujoco.mj_jacSite(self.model, self.data, *self._dyn_rows[sid], sid)
+                    if mass:
+                        mujoco.mj_fullM(self.model, self.data, self._dyn_M)
+                self._dyn_tick[sid] = self._dyn_M_tick = tick
             x, R = self._site_pose[sid]
-            return x, R, J, self._dyn_M, self._qfrc_bias
+            return x, R, self._dyn_J[sid], self._dyn_M, self._qfrc_bias
         m, d = self.model, self._data_at(q, qd, mass=True)
         J, x, R = self._dyn_J[sid], self._dyn_x[sid], self._dyn_R[sid]
         self._dyn_tick[sid] = self._dyn_M_tick = -1  # the buffers no longer hold the state's
