@@ -466,7 +466,8 @@ def demos_orientation_figure(demos) -> Figure:
 def pose_run_figures(data: dict) -> dict[str, Figure]:
     """Figures of a full-pose ``simulate`` run (:mod:`compliant.sim.pose_skill`): ``orientation``
     — the flange's rotation vector against the reference's (top), the orientation error with
-    the claim's bound (middle) and the eigenvalues of the K_R applied (bottom)."""
+    the claim's bound (middle; a pushed SEDS run's beside it, ``orientation_error_impulse``)
+    and the eigenvalues of the K_R applied (bottom)."""
     t = data["t"]
     fig, (top, mid, bottom) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     r, r_d = np.degrees(data["rotation_vector"]), np.degrees(data["rotation_vector_d"])
@@ -479,6 +480,10 @@ def pose_run_figures(data: dict) -> dict[str, Figure]:
     )
     top.legend(fontsize=7, ncol=3)
     mid.plot(t, np.degrees(data["orientation_error"]), color="C3", lw=1.2, label="error")
+    pushed = data.get("orientation_error_impulse")  # a SEDS run's pushed twin, if any
+    if pushed is not None:
+        mid.plot(t, np.degrees(pushed), color="C1", lw=1, label="error, pushed")
+        mid.axvspan(*data["impulse"], color="C1", alpha=0.3, label="push")
     mid.axhline(np.degrees(data["orientation_bound"]), color="k", ls="--", lw=1, label="bound")
     mid.set(ylabel="orientation error [deg]", title="Angle between flange and reference")
     mid.legend(fontsize=8)
@@ -495,7 +500,9 @@ def pose_run_figures(data: dict) -> dict[str, Figure]:
     caption = (
         "The flange's orientation as the rotation vector from the reference's first "
         "orientation (base-frame axes) against the reference's (dotted, top), "
-        "the angle between them with the claim's bound (dashed, middle), and the eigenvalues "
-        "of the rotational stiffness K_R the law applied along the run (bottom)."
+        "the angle between them with the claim's bound (dashed, middle"
+        + ("; the pushed run's in orange, the push shaded" if pushed is not None else "")
+        + "), and the eigenvalues of the rotational stiffness K_R the law applied along the run "
+        "(bottom)."
     )
     return {"orientation": captioned(fig, caption)}

@@ -11,9 +11,11 @@ With a learned orientation (``orientation``: a GMM on [x, q],
 :class:`~compliant.policies.seds_orientation.SedsOrientation`) the law also tracks q̄(x_d) with
 ω_d and K_R(x_d) precomputed along the reference (:func:`orientation_ticks`), and the free run's
 orientation error to q̄(x_d) is scored and claimed (:func:`orientation_scores`).
-A push (:class:`Impulse`) repeats the run beside the free one. The result carries the
-metrics, the claims (the flange reaches the target, free and pushed; void when a run failed)
-and the summary.
+A push (:class:`Impulse`) repeats the run beside the free one; with a learned orientation the
+pushed run's orientation error is scored too — its peak from the push on, its deviation from
+the free run, what it recovered to — and claimed (:func:`pushed_orientation_scores`). The
+result carries the metrics, the claims (the flange reaches the target, free and pushed, and
+follows the learned orientation, free and pushed; void when a run failed) and the summary.
 """
 
 from __future__ import annotations
@@ -157,6 +159,10 @@ def run_seds_skill(
         pushed = arm_run(arm, make, skill.policy, X_ref, impulse, q0, rot)
         windows = np.concatenate([windows, pushed["windows"]])
         claims = _pushed_scores(skill, impulse, free, pushed, metrics, data, claims)
+        if rot is not None:
+            claims = claims + pushed_orientation_scores(
+                rot, impulse, skill.t, free, pushed, metrics, data
+            )
     claims = void_claims(claims, free["failure"], "the free run")
     if tank:
         metrics["tank"] = tank_metrics(tanks, impulse is not None)
@@ -173,6 +179,15 @@ def run_seds_skill(
             f"the flange turned {m['reference_turn_deg']:.1f}° with it, "
             f"{m['orientation_error_max_deg']:.2f}° off at most."
         )
+        if impulse is not None:
+            p = metrics["impulse"]["orientation"]
+            summary += (
+                f" Pushed, the flange's orientation error peaked at "
+                f"{p['orientation_error_peak_deg']:.2f}° "
+                f"(t = {p['orientation_error_peak_time_s']:.3f} s; "
+                f"{p['orientation_peak_deviation_deg']:.2f}° from the free run) and ended "
+                f"{p['orientation_error_final_deg']:.3f}° off."
+            )
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
 
 
@@ -239,6 +254,47 @@ def orientation_scores(tool, rot, free, metrics, data) -> list:
             bool(err.max() <= ORIENTATION_BOUND),
         )
     ]
+
+
+def pushed_orientation_scores(rot, impulse: Impulse, t, free, pushed, metrics, data) -> list:
+    """The pushed run's orientation against the learned q̄(x_d) — the free run's reference: a
+    push does not turn it — into ``metrics["impulse"]["orientation"]`` and ``data``; its claim
+    (the pushed flange follows q̄(x_d) within
+    :data:`~compliant.sim.pose_tracking.ORIENTATION_BOUND` along the whole run), void when the
+    pushed run failed.
+
+    From the push's start on: the largest error and when (``orientation_error_peak_deg``,
+    ``orientation_error_peak_time_s``), the largest rotation between the pushed and the free
+    flange (``orientation_peak_deviation_deg``, the push's own effect) and the error the
+    pushed run recovered to at its end (``orientation_error_final_deg``), all [deg] and [s].
+    """
+    from compliant.manifolds import UnitQuaternion, quat_from_matrix
+    from compliant.sim.pose_tracking import ORIENTATION_BOUND
+
+    S3 = UnitQuaternion()
+    quat, quat_free = quat_from_matrix(pushed["R"]), quat_from_matrix(free["R"])
+    err = np.linalg.norm(S3.log(rot["quat"], quat), axis=1)
+    dev = np.linalg.norm(S3.log(quat_free, quat), axis=1)
+    i0 = min(round(impulse.time / (t[1] - t[0])), len(t) - 1)
+    m = metrics["impulse"]["orientation"] = {
+        "orientation_error_max_deg": float(np.degrees(err.max())),
+        "orientation_error_peak_deg": float(np.degrees(err[i0:].max())),
+        "orientation_error_peak_time_s": float(t[i0 + int(np.argmax(err[i0:]))]),
+        "orientation_peak_deviation_deg": float(np.degrees(dev[i0:].max())),
+        "orientation_peak_deviation_time_s": float(t[i0 + int(np.argmax(dev[i0:]))]),
+        "orientation_error_final_deg": float(np.degrees(err[-1])),
+    }
+    data["orientation_error_impulse"] = err
+    claim = Claim(
+        "after the push the flange still follows the learned orientation q̄(x_d) "
+        f"(error ≤ {np.degrees(ORIENTATION_BOUND):g}° along the pushed run)",
+        f"{m['orientation_error_max_deg']:.2f}° at most; from the push on "
+        f"{m['orientation_error_peak_deg']:.2f}° at t = {m['orientation_error_peak_time_s']:.3f} s "
+        f"({m['orientation_peak_deviation_deg']:.2f}° from the free run), "
+        f"{m['orientation_error_final_deg']:.3f}° at the end",
+        bool(err.max() <= ORIENTATION_BOUND),
+    )
+    return void_claims([claim], pushed["failure"], "the pushed run")
 
 
 def _checked(seds, smap, start, impulse, duration, tank):
