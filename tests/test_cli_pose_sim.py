@@ -157,16 +157,47 @@ def test_quaternion_dmp_tracks_its_rollout_with_the_flange_held_on_each_arm(mode
     )  # the constant 20 N·m/rad times the wrist's factor
 
 
-def test_a_users_mjcf_arm_runs_the_quaternion_dmp(models, tmp_path):
+@pytest.fixture(scope="module")
+def users_arm(tmp_path_factory):
+    """The LWR4+'s MJCF copied under another name: loaded as a user's file (--robot ARM.xml)."""
     from compliant.sim import arm as arm_module
 
-    xml = tmp_path / "my_arm.xml"
-    # The LWR4+'s MJCF copied under another name: loaded as a user's file (--robot ARM.xml).
+    xml = tmp_path_factory.mktemp("users_arm") / "my_arm.xml"
     source = Path(arm_module.__file__).parent / "assets" / "lwr4.xml"
     xml.write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
-    code, m, _ = simulate(models, tmp_path, "qdmp", "--robot", str(xml))
+    return xml
+
+
+def test_a_users_mjcf_arm_runs_the_quaternion_dmp(models, tmp_path, users_arm):
+    code, m, _ = simulate(models, tmp_path, "qdmp", "--robot", str(users_arm))
     assert code == 0, m["failure"]
-    assert m["settings"]["robot"] == str(xml)
+    assert m["settings"]["robot"] == str(users_arm)
+
+
+@pytest.mark.parametrize("name", ["gmm", "tp"])
+def test_a_users_mjcf_arm_runs_the_full_pose_gmm_and_tpgmm_as_the_lwr4_does(
+    models, tmp_path, users_arm, name
+):
+    code, m, folder = simulate(models, tmp_path, name, "--robot", str(users_arm))
+    assert code == 0 and not m["diverged"], m["failure"]
+    assert m["settings"]["robot"] == str(users_arm)
+    assert m["orientation_error_max_deg"] < BOUND_DEG
+    assert m["final_position_error_m"] < 0.005
+    assert "arm my_arm.xml" in (folder / "report.md").read_text()
+    # The same model file as the built-in LWR4+: the same run, to rounding.
+    model = load_model(models / f"{name}.npz")
+    lwr4 = run_pose_skill(model, quick=True).metrics
+    for key in ("orientation_error_max_deg", "orientation_error_rms_deg", "reference_turn_deg"):
+        assert m[key] == pytest.approx(lwr4[key], rel=1e-9), key
+    for key in ("final_position_error_m", "position_error_max_m"):
+        assert m[key] == pytest.approx(lwr4[key], rel=1e-9, abs=1e-12), key
+    # The control: its first orientation held on the user's arm misses the turn (40.7° and,
+    # to the first demonstration's object yawed −20°, 19.8°) by about all of it.
+    held = run_pose_skill(model, quick=True, robot=str(users_arm), track_orientation=False)
+    assert not held.metrics["diverged"], held.metrics["failure"]
+    err = held.metrics["orientation_error_max_deg"]
+    assert err > 0.9 * m["reference_turn_deg"] and err > 3 * BOUND_DEG
+    assert not held.claims[0].holds
 
 
 def test_the_light_wrist_of_the_wam_fails_the_run_at_the_lwr4s_rotational_gains(
