@@ -259,6 +259,7 @@ def test_full_pose_tpgmm_turns_the_flange_to_the_goal_frame_also_beyond_the_demo
         ("qdmp", ("--goal-pose", "0,0,0"), "--goal-pose: not an option of a full-pose"),
         ("qdmp", ("--robot", "ur5"), "--robot: expected one of"),
         ("hsmm", (), "MODEL: .* holds a TPHSMM, whose activation does not follow"),
+        ("hsmm", ("--robot", "wam"), "MODEL: .* TPHSMM.* fit tpgmm --fields t,x,quat instead"),
         ("tp", ("--goal-pose", "1,2"), "--goal-pose: expected 3 comma-separated numbers"),
         ("tp", ("--start-pose", "0,0,0"), "MODEL: the pose at t = .* s .* not reachable"),
     ],

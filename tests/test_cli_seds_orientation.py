@@ -1,12 +1,14 @@
 """``compliant simulate SEDS.npz --orientation GMM.npz`` (issue 22 §3–4) through the command
 line: on a user's MJCF arm (the LWR4+'s file under another name) as on the built-in LWR4+,
-with the held orientation failing; and pushed (``--impulse``), the pushed run's orientation
-error scored and claimed, with a push that turns the tool past the bound failing it."""
+with the held orientation failing; pushed (``--impulse``), the pushed run's orientation error
+scored and claimed, a push that turns the tool past the bound failing it; and the full-pose
+files that are not a GMM on [x, q], refused naming --orientation."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from compliant import skills
 from compliant.cli import main
-from compliant.data import Demonstration, DemoSet, write_csv
+from compliant.data import Demonstration, DemoSet, Frame, write_csv
 from compliant.policies.seds_orientation import SedsOrientation
 from compliant.sim.arm import REPORT_START, TOOL_DOWN
 from compliant.sim.pose_skill import ORIENTATION_BOUND
@@ -128,3 +130,52 @@ def test_a_pushed_run_reports_its_orientation_error_and_a_push_that_turns_the_to
     assert not hard.metrics["diverged"], hard.metrics["failure"]
     assert hard.metrics["impulse"]["orientation"]["orientation_error_max_deg"] > BOUND_DEG
     assert [c.holds for c in hard.claims] == [True, True, True, False]
+
+
+@pytest.fixture(scope="module")
+def pose_files(files):
+    """Full-pose models of the same reaches that are not a GMM on [x, q]: a TP-HSMM and a
+    TP-GMM (frames at the start and at the goal), a GMM on t → [x, q], one with ω beside q, a
+    QuaternionDMP."""
+    framed = DemoSet(
+        [
+            Demonstration(
+                d.t, d.x, quat=d.quat, frames=[Frame(np.eye(3), d.x[0]), Frame(np.eye(3), GOAL)]
+            )
+            for d in turning_reach()
+        ]
+    )
+    framed.save(files / "framed.npz")
+    data, framed = str(files / "reach.csv"), str(files / "framed.npz")
+    fits = {
+        "tphsmm": ["fit", "tphsmm", framed, "-k", "2", "--fields", "x,quat"],
+        "tpgmm": ["fit", "tpgmm", framed, "-k", "2", "--fields", "t,x,quat"],
+        "pose_gmm": ["fit", "gmm", data, "-k", "2", "--fields", "t,x,quat"],
+        "omega_gmm": ["fit", "gmm", data, "-k", "2", "--fields", "x,quat,omega"],
+        "qdmp": ["fit", "dmp", data, "--fields", "quat"],
+    }
+    for name, argv in fits.items():
+        assert main([*argv, "-o", str(files / f"{name}.npz")]) == 0, name
+    return files
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("tphsmm", "expected a fitted GMM on \\[x, quat\\] .* got TPHSMM"),
+        ("tpgmm", "expected a fitted GMM on \\[x, quat\\] .* got TPGMM"),
+        ("qdmp", "expected a fitted GMM on \\[x, quat\\] .* got QuaternionDMP"),
+        ("pose_gmm", "a SEDS skill.s orientation is a GMM on x → quat .* layout is \\['t', 'x_0'"),
+        ("omega_gmm", "a SEDS skill.s orientation is a GMM on x → quat .* layout is .*'omega_0'"),
+    ],
+)
+def test_simulate_refuses_an_orientation_that_is_not_a_gmm_on_x_and_quat(
+    pose_files, tmp_path, capsys, name, message
+):
+    out = tmp_path / "out"
+    argv = ["simulate", str(pose_files / "seds.npz"), "--orientation"]
+    code = main([*argv, str(pose_files / f"{name}.npz"), "--quick", "--out", str(out)])
+    assert code == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert re.search(f"--orientation: {message}", err[0]), err[0]

@@ -174,10 +174,16 @@ def _simulation(args: argparse.Namespace, model):
         return _pose_job(args, model)
     if isinstance(model, TPHSMM):
         # The HSMM's activation does not follow a partner in closed loop (TransportSkill).
+        instead = (
+            "fit tpgmm --fields t,x,quat instead: simulate runs it as a full-pose skill, its "
+            "orientation tracked"
+            if getattr(model, "manifold_", None) is not None and model.manifold_.quaternion_blocks
+            else "fit tpgmm instead: its simulate runs the time-driven MI and the skill that "
+            "follows its partner"
+        )
         raise ValueError(
             f"MODEL: {args.path!r} holds a TPHSMM, whose activation does not follow a partner "
-            "in closed loop, so it is not runnable on the simulator; fit tpgmm instead: its "
-            "simulate runs the time-driven MI and the skill that follows its partner"
+            f"in closed loop, so it is not runnable on the simulator; {instead}"
         )
     if isinstance(model, STABLE_DS):
         return _seds_job(args, model)
