@@ -272,3 +272,13 @@ def test_simulate_names_what_is_wrong_with_a_full_pose_run(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0]
     assert re.search(message, err[0]), err[0]
+
+
+@pytest.mark.parametrize("name, kind", [("hsmm", "TPHSMM"), ("plain", "GMM")])
+def test_run_pose_on_arm_refuses_a_tphsmm_and_a_gmm_without_orientation(models, name, kind):
+    from compliant.skills import run_pose_on_arm
+
+    with pytest.raises(
+        ValueError, match=f"^MODEL: expected a full-pose GMM or TP-GMM .* got a {kind}$"
+    ):
+        run_pose_on_arm(load_model(models / f"{name}.npz"), quick=True)
