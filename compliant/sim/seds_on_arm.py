@@ -172,23 +172,29 @@ def run_seds_skill(
     metrics["settings"] = _settings(skill, robot)
     summary = _summary(skill, impulse, metrics)
     if tool is not None:
-        m = metrics["orientation"]
-        summary += (
-            f" The tool's orientation is learned as a function of position: q̄(x_d) and K_R = "
-            f"{tool.rmap!r}(Σ_q(x_d)) by GMR of a GMM on [x, q] (K = {len(tool.gmm.priors_)}); "
-            f"the flange turned {m['reference_turn_deg']:.1f}° with it, "
-            f"{m['orientation_error_max_deg']:.2f}° off at most."
-        )
-        if impulse is not None:
-            p = metrics["impulse"]["orientation"]
-            summary += (
-                f" Pushed, the flange's orientation error peaked at "
-                f"{p['orientation_error_peak_deg']:.2f}° "
-                f"(t = {p['orientation_error_peak_time_s']:.3f} s; "
-                f"{p['orientation_peak_deviation_deg']:.2f}° from the free run) and ended "
-                f"{p['orientation_error_final_deg']:.3f}° off."
-            )
+        summary += _orientation_summary(tool, metrics)
     return ExperimentResult("simulate", metrics, claims=claims, data=data, summary=summary)
+
+
+def _orientation_summary(tool, metrics: dict) -> str:
+    """The summary's sentences on a learned orientation, free and, if pushed, pushed."""
+    m = metrics["orientation"]
+    text = (
+        f" The tool's orientation is learned as a function of position: q̄(x_d) and K_R = "
+        f"{tool.rmap!r}(Σ_q(x_d)) by GMR of a GMM on [x, q] (K = {len(tool.gmm.priors_)}); "
+        f"the flange turned {m['reference_turn_deg']:.1f}° with it, "
+        f"{m['orientation_error_max_deg']:.2f}° off at most."
+    )
+    p = metrics.get("impulse", {}).get("orientation")
+    if p is not None:
+        text += (
+            f" Pushed, the flange's orientation error peaked at "
+            f"{p['orientation_error_peak_deg']:.2f}° "
+            f"(t = {p['orientation_error_peak_time_s']:.3f} s; "
+            f"{p['orientation_peak_deviation_deg']:.2f}° from the free run) and ended "
+            f"{p['orientation_error_final_deg']:.3f}° off."
+        )
+    return text
 
 
 def _tool(orientation):
