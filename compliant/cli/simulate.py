@@ -97,7 +97,8 @@ def add_parser(sub) -> None:
 def _add_seds_options(sim: argparse.ArgumentParser) -> None:
     sim.add_argument(
         "--impulse",
-        help="seds: push the flange with FX,FY,FZ [N] at T [s], e.g. 20,0,0@0.5",
+        help="seds: push the flange with FX,FY,FZ [N] at T [s], e.g. 20,0,0@0.5 (a second run "
+        "beside the free one; with --orientation its orientation error is scored too)",
     )
     sim.add_argument(
         "--impulse-duration", type=float, help="seds: duration of the push [s] (default 0.005)"
