@@ -97,7 +97,8 @@ def add_parser(sub) -> None:
 def _add_seds_options(sim: argparse.ArgumentParser) -> None:
     sim.add_argument(
         "--impulse",
-        help="seds: push the flange with FX,FY,FZ [N] at T [s], e.g. 20,0,0@0.5",
+        help="seds: push the flange with FX,FY,FZ [N] at T [s], e.g. 20,0,0@0.5 (a second run "
+        "beside the free one; with --orientation its orientation error is scored too)",
     )
     sim.add_argument(
         "--impulse-duration", type=float, help="seds: duration of the push [s] (default 0.005)"
@@ -174,10 +175,16 @@ def _simulation(args: argparse.Namespace, model):
         return _pose_job(args, model)
     if isinstance(model, TPHSMM):
         # The HSMM's activation does not follow a partner in closed loop (TransportSkill).
+        instead = (
+            "fit tpgmm --fields t,x,quat instead: simulate runs it as a full-pose skill, its "
+            "orientation tracked"
+            if getattr(model, "manifold_", None) is not None and model.manifold_.quaternion_blocks
+            else "fit tpgmm instead: its simulate runs the time-driven MI and the skill that "
+            "follows its partner"
+        )
         raise ValueError(
             f"MODEL: {args.path!r} holds a TPHSMM, whose activation does not follow a partner "
-            "in closed loop, so it is not runnable on the simulator; fit tpgmm instead: its "
-            "simulate runs the time-driven MI and the skill that follows its partner"
+            f"in closed loop, so it is not runnable on the simulator; {instead}"
         )
     if isinstance(model, STABLE_DS):
         return _seds_job(args, model)
