@@ -11,8 +11,9 @@ import importlib.util
 import multiprocessing
 import os
 import re
+import threading
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from functools import partial
@@ -91,18 +92,45 @@ def parallel_map(
     if n_jobs == 1 or len(items) <= 1:
         return [fn(item) for item in items]
     threads = max(1, n_cpu // n_jobs)
-    with _thread_limit(threads):  # workers start on demand, while the items are submitted
-        pool = _pool(n_jobs, threads)
-        try:
-            futures = [pool.submit(fn, item) for item in items]
-        except BrokenProcessPool:
-            _POOLS.pop((n_jobs, threads), None)
-            raise
+    key = (n_jobs, threads)
     try:
-        return [f.result() for f in futures]
+        return _windowed_map(fn, items, key, WINDOW_PER_WORKER * n_jobs)
     except BrokenProcessPool:  # a worker died: the next call starts a new pool
-        _POOLS.pop((n_jobs, threads), None)
+        _POOLS.pop(key, None)
         raise
+
+
+#: Items a map keeps in a pool's queue per worker. A map hands its items out as earlier ones
+#: finish, not all at once: maps running at the same time (``compliant reproduce all`` runs
+#: its experiments concurrently) then share the workers item by item, where a map that
+#: queued all its items would hold them until its last item started.
+WINDOW_PER_WORKER = 2
+
+
+def _windowed_map(fn, items: list, key: tuple[int, int], window: int) -> list:
+    """``[fn(item) for item in items]`` on the pool of ``key`` (workers, BLAS threads), at
+    most ``window`` items queued or running at a time."""
+    results: list[Any] = [None] * len(items)
+    todo = iter(enumerate(items))
+    index: dict[Future, int] = {}
+
+    def submit(pool) -> None:
+        for i, item in todo:
+            index[pool.submit(fn, item)] = i
+            return
+
+    # The first window starts the workers (on demand, as items are submitted): under the
+    # BLAS thread caps, and one map at a time, since the caps are environment variables.
+    with _POOL_LOCK, _thread_limit(key[1]):
+        pool = _pool(*key)
+        for _ in range(window):
+            submit(pool)
+    while index:
+        done, _ = wait(index, return_when=FIRST_COMPLETED)
+        for future in done:
+            results[index.pop(future)] = future.result()
+            submit(pool)
+    return results
 
 
 #: The local pools, kept from call to call: an experiment maps one batch of rollouts after
@@ -110,6 +138,7 @@ def parallel_map(
 #: MuJoCo models its functions cache) costs about 2 s of CPU, as much as several rollouts.
 #: Keyed by (workers, BLAS threads); shut down at exit (concurrent.futures joins them).
 _POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
+_POOL_LOCK = threading.Lock()
 
 
 def _pool(n_jobs: int, threads: int) -> ProcessPoolExecutor:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -52,7 +53,7 @@ def progress(
     stream = sys.stderr if stream is None else stream
     if total is None and hasattr(items, "__len__"):
         total = len(items)  # type: ignore[arg-type]
-    live = hasattr(stream, "isatty") and stream.isatty()
+    live = hasattr(stream, "isatty") and stream.isatty() and not _LINES_ONLY[0]
     start = last = time.perf_counter()
     count = logged = 0
     for item in items:
@@ -70,6 +71,23 @@ def progress(
         stream.flush()
     elif logged != count:
         _log_line(stream, desc, count, total, time.perf_counter() - start)
+
+
+#: Set while several loops report at once (:func:`progress_lines`).
+_LINES_ONLY = [False]
+
+
+@contextmanager
+def progress_lines():
+    """Inside the block every progress reports as it does in a log, one line per finished
+    stage, also on a terminal: loops that report at the same time (experiments run in
+    threads) would otherwise redraw their bars over each other."""
+    before = _LINES_ONLY[0]
+    _LINES_ONLY[0] = True
+    try:
+        yield
+    finally:
+        _LINES_ONLY[0] = before
 
 
 def _log_line(stream, desc: str, count: int, total: int | None, elapsed: float) -> None:

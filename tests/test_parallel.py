@@ -51,3 +51,47 @@ def test_ray_backend_matches_sequential_results():
     finally:
         ray.shutdown()
     assert got == [seeded_draw(i) for i in items]
+
+
+class _CountingPool:
+    """A stand-in for the process pool that runs items in threads and records how many were
+    queued or running at once."""
+
+    def __init__(self):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.threads = ThreadPoolExecutor(2)
+        self.outstanding = self.most = 0
+
+    def submit(self, fn, item):
+        self.outstanding += 1
+        self.most = max(self.most, self.outstanding)
+        future = self.threads.submit(fn, item)
+        future.add_done_callback(lambda _: self._done())
+        return future
+
+    def _done(self):
+        self.outstanding -= 1
+
+
+def test_a_map_queues_at_most_its_window_and_keeps_input_order(monkeypatch):
+    import compliant.parallel as parallel
+
+    pool = _CountingPool()
+    monkeypatch.setattr(parallel, "_pool", lambda n_jobs, threads: pool)
+    items = list(range(30))
+    assert parallel.parallel_map(seeded_draw, items, n_jobs=2) == [seeded_draw(i) for i in items]
+    # The whole list at once would have queued 30: a concurrent map's items would wait
+    # behind all of them.
+    assert 2 <= pool.most <= parallel.WINDOW_PER_WORKER * 2
+
+
+def test_maps_from_two_threads_at_once_give_the_sequential_results():
+    from concurrent.futures import ThreadPoolExecutor
+
+    a, b = list(range(9)), list(range(100, 106))
+    with ThreadPoolExecutor(2) as threads:
+        fa = threads.submit(parallel_map, seeded_draw, a, n_jobs=2)
+        fb = threads.submit(parallel_map, seeded_draw, b, n_jobs=2)
+        assert fa.result() == [seeded_draw(i) for i in a]
+        assert fb.result() == [seeded_draw(i) for i in b]

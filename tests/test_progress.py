@@ -53,3 +53,15 @@ def test_progress_off_a_terminal_writes_quick_items_in_one_line_and_always_the_l
     stream = io.StringIO()
     assert len(list(progress(iter(range(7)), "tasks", stream=stream, interval=60.0))) == 7
     assert [line.split(" (")[0] for line in stream.getvalue().splitlines()] == ["tasks: 7"]
+
+
+def test_progress_lines_writes_log_lines_on_a_terminal_too():
+    from compliant.progress import progress_lines
+
+    stream = Terminal()
+    with progress_lines():
+        assert list(progress([5, 6], "work", stream=stream, interval=0.0)) == [5, 6]
+    assert "\r" not in stream.getvalue() and "work: 2/2" in stream.getvalue()
+    stream = Terminal()
+    list(progress([5, 6], "work", stream=stream))  # outside the block: the bar again
+    assert "\r" in stream.getvalue()

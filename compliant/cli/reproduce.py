@@ -6,9 +6,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from compliant.cli.arguments import check_seed, command_record, map_function
+from compliant.progress import progress_lines
 from compliant.report import (
     SUMMARY_FILES,
     result_lines,
@@ -142,22 +144,53 @@ def run(args: argparse.Namespace) -> int:
     record = command_record(args, args.seed)
     results, durations = [], {}
     with staged_output(args.out, (*owned, *SUMMARY_FILES)) as stage:
-        for name in names:
-            run_experiment, figures = experiments[name]
+        for name, result, seconds in _run_all(names, experiments, args, map_fn):
+            figures = experiments[name][1]
             start = time.perf_counter()
-            # Only a non-default model is passed: the experiments' interface stays
-            # (quick, seed, map_fn, tank) for the others.
-            extra = {"model": args.model} if name == "stiffness" and args.model != "seds" else {}
-            result = run_experiment(args.quick, args.seed, map_fn, args.tank == "on", **extra)
             folder = write_result(result, stage, figures(result), run=record)
             if args.video:
                 _videos(result, folder, Path(args.out) / name)
-            durations[name] = time.perf_counter() - start
+            durations[name] = seconds + time.perf_counter() - start
             results.append(result)
             print(f"{name}: {durations[name]:.1f} s")
             print("\n".join(result_lines(result)))
         write_summary(results, stage, durations, record, kept=kept, order=EXPERIMENTS)
     return _report(args.out, names, kept, results)
+
+
+def _run_all(names: list[str], experiments: dict, args, map_fn):
+    """Yield ``(name, result, seconds)`` for each experiment of ``names``, in that order.
+
+    The experiments are independent (each its own seeds, models and simulations), so they run
+    at the same time, each in a thread of this process that hands its rollouts to the same
+    ``map_fn`` (:func:`compliant.parallel.parallel_map` shares a pool's workers between maps
+    item by item): one experiment's serial work — fits, plans, a PoWER update — runs while
+    the others' rollouts keep the workers busy. Their results are the same as one after the
+    other. Figures and files are made here, in the caller's thread, one experiment at a time
+    (Matplotlib is not thread-safe); ``seconds`` is the experiment's own wall-clock time,
+    which overlaps the others'.
+    """
+
+    def one(name):
+        run_experiment = experiments[name][0]
+        start = time.perf_counter()
+        # Only a non-default model is passed: the experiments' interface stays
+        # (quick, seed, map_fn, tank) for the others.
+        extra = {"model": args.model} if name == "stiffness" and args.model != "seds" else {}
+        result = run_experiment(args.quick, args.seed, map_fn, args.tank == "on", **extra)
+        return result, time.perf_counter() - start
+
+    if len(names) == 1:
+        yield names[0], *one(names[0])
+        return
+    pool = ThreadPoolExecutor(len(names), thread_name_prefix="experiment")
+    try:
+        with progress_lines():  # bars redrawn in place would overwrite each other
+            running = {name: pool.submit(one, name) for name in names}
+            for name in names:
+                yield name, *running[name].result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _report(out: str, names: list[str], kept: list, results: list) -> int:
