@@ -452,8 +452,9 @@ def run_transport(
         scores, "timefree": scores}``: the time-driven MI and the plan indexed by the
         partner's phase, with that partner), ``passivity`` (the element's energy excess,
         tracking error and the tank's record with and without the tank:
-        :func:`arm_passivity`; ``arm.passivity_extra`` its numbers outside that shape: the
-        partner's hand's peak force, the tank's floor, how far K^P is from symmetric),
+        :func:`~compliant.experiments.transport_arm.arm_metrics`; ``arm.passivity_extra``
+        its numbers outside that shape: the partner's hand's peak force, the tank's floor,
+        how far K^P is from symmetric),
         ``arm.tank`` (whether ``arm`` and ``arm.partner`` ran with the tank).
     """
     if not isinstance(tank, bool):
