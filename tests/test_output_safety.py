@@ -222,7 +222,7 @@ def test_an_interrupted_run_leaves_the_previous_output_intact(experiments, tmp_p
     install(fail_in="stiffness")  # the second experiment
     assert main(["reproduce", "all", "--seed", "1", "--out", str(out)]) == 130
     assert "interrupted; no output written" in capsys.readouterr().err
-    assert calls == ["transport", "stiffness"]
+    assert "stiffness" in calls  # the experiments run at once: the others may have started
     assert tree(out) == before
     assert leftovers(out) == []
 
@@ -246,7 +246,8 @@ def test_a_terminated_run_is_cleaned_up_and_leaves_the_previous_output(
     monkeypatch.setattr(reproduce, "_experiments", lambda: fakes)
     handler = signal.getsignal(signal.SIGTERM)
     assert main(["reproduce", "all", "--seed", "2", "--out", str(out)]) == 130
-    assert calls[len(EXPERIMENTS) :] == ["transport"]  # stopped in the second experiment
+    # The experiments run at once (`reproduce._run_all`): the signal came from one of them.
+    assert "transport" in calls[len(EXPERIMENTS) :]
     assert tree(out) == before and leftovers(out) == []
     assert signal.getsignal(signal.SIGTERM) is handler
 
@@ -259,7 +260,7 @@ def test_a_run_that_raises_leaves_the_previous_output_intact(experiments, tmp_pa
     install(fail_in="stiffness", error=RuntimeError)
     with pytest.raises(RuntimeError, match="interrupted in stiffness"):
         main(["reproduce", "all", "--seed", "1", "--out", str(out)])
-    assert calls == ["transport", "stiffness"]
+    assert "stiffness" in calls  # the experiments run at once: the others may have started
     assert tree(out) == before
     assert leftovers(out) == []
 

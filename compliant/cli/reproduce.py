@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from compliant.cli.arguments import check_seed, command_record, map_function
@@ -183,14 +183,34 @@ def _run_all(names: list[str], experiments: dict, args, map_fn):
     if len(names) == 1:
         yield names[0], *one(names[0])
         return
-    pool = ThreadPoolExecutor(len(names), thread_name_prefix="experiment")
-    try:
-        with progress_lines():  # bars redrawn in place would overwrite each other
-            running = {name: pool.submit(one, name) for name in names}
-            for name in names:
-                yield name, *running[name].result()
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+    with progress_lines():  # bars redrawn in place would overwrite each other
+        threads = [_Thread(one, name) for name in names]
+        for thread in threads:
+            thread.start()
+        for name, thread in zip(names, threads, strict=True):
+            yield name, *thread.outcome()
+
+
+class _Thread(threading.Thread):
+    """An experiment's thread. A daemon: an interrupt or an error in the caller ends the
+    command without waiting for the other experiments to finish."""
+
+    def __init__(self, fn, *args):
+        super().__init__(daemon=True, name=f"experiment {args[0]}")
+        self.fn, self.args, self.result, self.error = fn, args, None, None
+
+    def run(self) -> None:
+        try:
+            self.result = self.fn(*self.args)
+        except BaseException as exc:  # handed to the caller, which raises it
+            self.error = exc
+
+    def outcome(self):
+        """The function's result once it has returned; its exception raised if it raised."""
+        self.join()
+        if self.error is not None:
+            raise self.error
+        return self.result
 
 
 def _report(out: str, names: list[str], kept: list, results: list) -> int:
