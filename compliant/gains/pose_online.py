@@ -204,7 +204,7 @@ class PoseOnlineReference:
             np.zeros(k, dtype=np.bool_),  # candidates
             np.zeros(2, dtype=np.int64),  # the products of a last tick are there; the cycle
             np.zeros((p, 7)),  # the frames' relative poses at the last full pass
-            np.zeros(4, dtype=np.int64),  # product ticks, iterations, unconverged, full passes
+            np.zeros(5, dtype=np.int64),  # product ticks, iterations, unconverged, full, Newton
             (
                 np.zeros((n_tan, n_tan)),
                 np.zeros((n_tan, n_tan)),
@@ -215,6 +215,8 @@ class PoseOnlineReference:
                 np.zeros(4),
                 np.zeros(4),
             ),
+            np.zeros((k, n_tan, 3)),  # each component's Newton columns
+            np.zeros(k, dtype=np.int64),  # … and whether they are known
         )
         t_out = TANGENT_DIM
         self._gmr_args = (
@@ -310,6 +312,7 @@ class PoseOnlineReference:
             "product_iterations": int(pc[1]),
             "product_unconverged": int(pc[2]),
             "full_passes": int(pc[3]),
+            "newton_estimates": int(pc[4]),
             "iterations": int(rc[rk.ITERATIONS]),
             "refreshes": int(rc[rk.REFRESHES]),
             "solves": int(rc[rk.SOLVES]),

@@ -46,13 +46,18 @@ N_TAN, N_AMB = 19, 20
 #: left out (as online_kernel.NEGLIGIBLE_LOG_WEIGHT: its share of ζ̄ and Σ̂ is below 1e-25).
 NEGLIGIBLE_LOG_WEIGHT = -57.5
 #: Slots of the product's counters: ticks, iterations, ticks on which a component's product
-#: stopped at the iteration limit, full passes (every component stepped).
-P_TICKS, P_ITERATIONS, P_UNCONVERGED, P_FULL = 0, 1, 2, 3
+#: stopped at the iteration limit, full passes (every component stepped), estimates of the
+#: Newton columns.
+P_TICKS, P_ITERATIONS, P_UNCONVERGED, P_FULL, P_NEWTON = 0, 1, 2, 3, 4
 #: A warm tick steps only the components whose last gate weight is within
 #: NEGLIGIBLE_LOG_WEIGHT − SKIP_MARGIN [nats] of the largest (and one more, in turn), unless a
 #: frame's pose relative to frame 0 moved by more than JUMP_ANGLE [rad] or JUMP_SHIFT [m] since
 #: the last full pass (pose_online's module docstring).
 SKIP_MARGIN, JUMP_ANGLE, JUMP_SHIFT = 20.0, 0.1, 0.05
+#: The Newton columns of a component's product (:func:`newton_columns`) are estimated again
+#: when a step shrinks by less than NEWTON_RATE from the step before (at most once a tick), by
+#: forward differences of NEWTON_EPS [rad].
+NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
 
 
 @njit(cache=True)
@@ -209,15 +214,101 @@ def _start(fmeans, traces, c, mu) -> None:
 
 
 @njit(cache=True)
-def product_step(fmeans, fprec, c, mu, L, w, work) -> float:
-    """One iteration of Eq. 1 on the manifold for component c at the estimate ``mu`` (20,):
-    each factor's mean as log_μ(m_j) and its precision transported from T_mj to T_μ (only the
-    rotation rows and columns move), the Euclidean product there (information form), and
-    μ ← exp_μ(δ). L (19, 19) ← the Cholesky factor of the summed precision at the old μ, w ←
-    L⁻¹η; ``work`` = (lam, Pt (19, 19), eta, e, delta (19,), T (3, 3), r, col (3,), q, ex (4,)),
-    buffers. Returns ‖δ‖ (−1 when the precision is not positive definite)."""
+def _cho_solve(L, x) -> None:
+    """x ← (LLᵀ)⁻¹x for the lower-triangular L (19, 19)."""
+    n = x.shape[0]
+    for a in range(n):
+        s = x[a]
+        for b in range(a):
+            s -= L[a, b] * x[b]
+        x[a] = s / L[a, a]
+    for a in range(n - 1, -1, -1):
+        s = x[a]
+        for b in range(a + 1, n):
+            s -= L[b, a] * x[b]
+        x[a] = s / L[a, a]
+
+
+@njit(cache=True)
+def _inverse3(m, out) -> bool:
+    """out ← m⁻¹ for a 3 × 3 m by its adjugate; False when m is singular."""
+    out[0, 0] = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+    out[0, 1] = m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]
+    out[0, 2] = m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]
+    out[1, 0] = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+    out[1, 1] = m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]
+    out[1, 2] = m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]
+    out[2, 0] = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+    out[2, 1] = m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]
+    out[2, 2] = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+    det = m[0, 0] * out[0, 0] + m[0, 1] * out[1, 0] + m[0, 2] * out[2, 0]
+    if not abs(det) > 1e-12 or not np.isfinite(det):
+        return False
+    for i in range(3):
+        for j in range(3):
+            out[i, j] /= det
+    return True
+
+
+@njit(cache=True)
+def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
+    """G (19, 3) ← Z (I₃ + EᵀZ)⁻¹ with Z = Λ⁻¹C at ``mu`` for component c, so that
+    (Λ + C Eᵀ)⁻¹η = δ − G Eᵀδ for δ = Λ⁻¹η (Woodbury; E picks the rotation coordinates 3–5).
+
+    C[:, k] = −∂η/∂ε_k − Λ[:, 3 + k] is the part of the derivative of η (:func:`_information`)
+    along a rotation ε_k of the estimate that the fixed-point iteration leaves out (the
+    transport and the log map's curvature), by forward differences of NEWTON_EPS [rad]. G's
+    accuracy sets only how fast :func:`product_step` converges, not where to. False (G then
+    not to be used) when Λ or I₃ + EᵀZ is singular."""
+    lam, eta = work[0], work[2]
+    n = eta.shape[0]
+    _information(fmeans, fprec, c, mu, work)
+    Lb = np.empty((n, n))
+    if not _cholesky(lam, Lb):
+        return False
+    eta0 = eta.copy()
+    C = np.empty((n, 3))
+    for k in range(3):
+        for a in range(n):
+            i, j = (a, 3 + k) if a >= 3 + k else (3 + k, a)
+            C[a, k] = lam[i, j]
+    moved = mu.copy()
+    v = np.zeros(3)
+    ex, q = np.empty(4), np.empty(4)
+    z = np.empty(n)
+    for k in range(3):
+        v[:] = 0.0
+        v[k] = NEWTON_EPS
+        _qexp(v, ex)
+        _qmul(ex, mu[4:8], q)
+        for i in range(4):
+            moved[4 + i] = q[i]
+        _information(fmeans, fprec, c, moved, work)
+        for a in range(n):
+            z[a] = -(eta[a] - eta0[a]) / NEWTON_EPS - C[a, k]
+        _cho_solve(Lb, z)
+        for a in range(n):
+            C[a, k] = z[a]  # column k of Z = Λ⁻¹C from here
+    m, minv = np.empty((3, 3)), np.empty((3, 3))
+    for a in range(3):
+        for k in range(3):
+            m[a, k] = C[3 + a, k] + (1.0 if a == k else 0.0)
+    if not _inverse3(m, minv):
+        return False
+    for a in range(n):
+        for k in range(3):
+            G[a, k] = C[a, 0] * minv[0, k] + C[a, 1] * minv[1, k] + C[a, 2] * minv[2, k]
+    return True
+
+
+@njit(cache=True)
+def _information(fmeans, fprec, c, mu, work) -> None:
+    """Eq. 1 in the tangent space at ``mu`` (20,) for component c: each factor's mean as
+    log_μ(m_j) and its precision transported from T_mj to T_μ (only the rotation rows and
+    columns move), summed in information form: ``work[0]`` (19, 19) ← Λ (the lower triangle),
+    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`."""
     p = fmeans.shape[0]
-    lam, Pt, eta, e, delta, T, r, col, q, ex = work
+    lam, Pt, eta, e, _, T, r, col, _, _ = work
     lam[:, :] = 0.0
     eta[:] = 0.0
     for j in range(p):
@@ -252,6 +343,23 @@ def product_step(fmeans, fprec, c, mu, L, w, work) -> float:
                 if b <= a:
                     lam[a, b] += Pt[a, b]
             eta[a] += s
+
+
+@njit(cache=True)
+def product_step(fmeans, fprec, c, mu, L, w, work, G, newton) -> float:
+    """One iteration of Eq. 1 on the manifold for component c at the estimate ``mu`` (20,):
+    Λ and η of :func:`_information` at μ, the step δ = H⁻¹η and μ ← exp_μ(δ). H = Λ, the
+    fixed-point iteration of :func:`compliant.models.riemannian.product`, or, with ``newton``,
+    H ≈ Λ + C Eᵀ, a Newton step: δ = Λ⁻¹η − G Eᵀ Λ⁻¹η with the gain G (19, 3) of
+    :func:`newton_columns` (estimated at an earlier estimate, so that the step is Newton's to
+    the accuracy with which Λ and C moved since). Both iterations have the fixed point η = 0;
+    the second converges in fewer steps when the factors' orientations are far apart (the
+    first contracts by ~0.04 a step at the benchmark's goal yaw beyond the demonstrations).
+    L (19, 19) ← the Cholesky factor of Λ at the old μ, w ← L⁻¹η; ``work`` = (lam, Pt
+    (19, 19), eta, e, delta (19,), T (3, 3), r, col (3,), q, ex (4,)), buffers. Returns ‖δ‖
+    (−1 when the precision is not positive definite)."""
+    lam, _, eta, _, delta, _, _, _, q, ex = work
+    _information(fmeans, fprec, c, mu, work)
     if not _cholesky(lam, L):
         return -1.0
     for a in range(N_TAN):  # w = L⁻¹η, δ = L⁻ᵀw
@@ -264,6 +372,10 @@ def product_step(fmeans, fprec, c, mu, L, w, work) -> float:
         for b in range(a + 1, N_TAN):
             s -= L[b, a] * delta[b]
         delta[a] = s / L[a, a]
+    if newton:
+        t0, t1, t2 = delta[3], delta[4], delta[5]
+        for a in range(N_TAN):
+            delta[a] -= G[a, 0] * t0 + G[a, 1] * t1 + G[a, 2] * t2
     # μ ← exp_μ(δ)
     for a in range(3):
         mu[1 + a] += delta[a]
@@ -335,12 +447,15 @@ def products(rel, model, product_state, phase, h, tol, limit):
     A full pass (the first tick, or a frame that jumped, :func:`_jumped`) takes one step for
     every component from the chordal start; a warm tick one step, from the last tick's
     product, for the candidates of :func:`_candidates`. Then those whose gate weight is not
-    negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). ``model`` = (means,
-    lam, traces, log_prior); ``product_state`` = (fmeans, fprec, mu (K, 20), Ls (K, 19, 19),
-    ws (K, 19), need (K,), cand (K,), warm (2,): [products there, the cycle], rel_full (P, 7),
-    counts (4,), work). Returns OK or PRODUCT_NOT_PD."""
+    negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). A component's steps are
+    Newton steps (:func:`product_step`) once its Newton columns are known: they are estimated
+    (:func:`newton_columns`) when a step shrinks by less than NEWTON_RATE, at most once a tick,
+    and dropped when a Newton step does not halve the step before it. ``model`` = (means, lam,
+    traces, log_prior); ``product_state`` = (fmeans, fprec, mu (K, 20), Ls (K, 19, 19), ws
+    (K, 19), need (K,), cand (K,), warm (2,): [products there, the cycle], rel_full (P, 7),
+    counts (5,), work, newton_C (K, 19, 3), newton_ok (K,)). Returns OK or PRODUCT_NOT_PD."""
     means, lam, traces, log_prior = model
-    fmeans, fprec, mu, Ls, ws, need, cand, warm, rel_full, cnt, work = product_state
+    fmeans, fprec, mu, Ls, ws, need, cand, warm, rel_full, cnt, work, nC, n_ok = product_state
     k = mu.shape[0]
     full = warm[0] == 0 or _jumped(rel, rel_full)
     if full:
@@ -357,7 +472,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             continue
         if full:
             _start(fmeans, traces, c, mu[c])
-        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work)
+        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], n_ok[c])
         if steps[c] < 0.0:
             warm[0] = 0
             return PRODUCT_NOT_PD
@@ -379,12 +494,21 @@ def products(rel, model, product_state, phase, h, tol, limit):
         if not need[c]:
             continue
         n = 1
+        estimated = False
         while steps[c] >= tol and n < limit:
-            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work)
+            last = steps[c]
+            newton = n_ok[c] != 0
+            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], newton)
             if steps[c] < 0.0:
                 warm[0] = 0
                 return PRODUCT_NOT_PD
             n += 1
+            if newton and steps[c] > 0.5 * last:
+                n_ok[c] = 0  # not a better iteration here: the fixed-point one again
+            elif steps[c] > NEWTON_RATE * last and steps[c] >= tol and not estimated:
+                n_ok[c] = newton_columns(fmeans, fprec, c, mu[c], nC[c], work)
+                estimated = True
+                cnt[P_NEWTON] += 1
         cnt[P_ITERATIONS] += n - 1
         if steps[c] >= tol:
             unconverged = True
