@@ -166,9 +166,9 @@ class PoseOnlineReference:
         _check_model(model)
         if not isinstance(mi, PoseMinimalIntervention):
             raise TypeError(f"mi: expected a PoseMinimalIntervention, got {type(mi).__name__}")
-        from compliant.gains import online_kernel, pose_online_kernel
+        from compliant.gains import online_kernel, pose_online_kernel, pose_tick_kernel
 
-        self._kernel, self._rk = pose_online_kernel, online_kernel
+        self._kernel, self._rk, self._arena = pose_online_kernel, online_kernel, pose_tick_kernel
         self.model, self.mi = model, mi
         self.h = check_positive("h", h)
         self.rtol = check_positive("rtol", rtol)
@@ -178,6 +178,7 @@ class PoseOnlineReference:
         self.refresh_rate = float(refresh_rate)
         self._precompute_model()
         self._precompute_blocks()
+        self._pack()
         self.last_reference = None
 
     # ------------------------------------------------------------------------ set up
@@ -200,8 +201,8 @@ class PoseOnlineReference:
             np.zeros((k, n_amb)),
             np.zeros((k, n_tan, n_tan)),
             np.zeros((k, n_tan)),
-            np.zeros(k, dtype=np.bool_),  # need
-            np.zeros(k, dtype=np.bool_),  # candidates
+            np.zeros(k, dtype=np.int64),  # need
+            np.zeros(k, dtype=np.int64),  # candidates
             np.zeros(2, dtype=np.int64),  # the products of a last tick are there; the cycle
             np.zeros((p, 7)),  # the frames' relative poses at the last full pass
             np.zeros(5, dtype=np.int64),  # product ticks, iterations, unconverged, full, Newton
@@ -300,6 +301,56 @@ class PoseOnlineReference:
         self._z, self._zb = np.zeros(TANGENT_DIM), np.zeros(TANGENT_DIM)
         self._buffers = (self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb)
 
+    def _pack(self) -> None:
+        """Every array of the kernels into two buffers (``pose_tick_kernel.ARENA``), and the
+        attributes made views of them, so that a tick passes two buffers, not ~70 arrays
+        (:mod:`compliant.gains.pose_tick_kernel`)."""
+        ps = self._product_state
+        flat = [
+            *self._model_args,
+            *ps[:10],
+            *ps[10],
+            *ps[11:],
+            *self._gmr_args,
+            *self._layout,
+            *self._buffers,
+            *self._blocks,
+            *self._riccati_state,
+            *self._index,
+            self._cold,
+        ]
+        arena = self._arena.ARENA
+        meta = np.zeros((len(arena), 5), dtype=np.int64)
+        size = {"f": 0, "i": 0}
+        for row, ((name, kind, ndim), a) in enumerate(zip(arena, flat, strict=True)):
+            if a.ndim != ndim or a.dtype != (np.float64 if kind == "f" else np.int64):
+                raise AssertionError(f"{name}: {a.dtype} {a.shape} does not fit ARENA")
+            meta[row, 0] = size[kind]
+            meta[row, 1 : 1 + ndim] = a.shape
+            size[kind] += a.size
+        self._f, self._n = np.zeros(size["f"]), np.zeros(size["i"], dtype=np.int64)
+        views = []
+        for row, ((_, kind, _), a) in enumerate(zip(arena, flat, strict=True)):
+            buf = self._f if kind == "f" else self._n
+            view = buf[meta[row, 0] : meta[row, 0] + a.size].reshape(a.shape)
+            view[...] = a
+            views.append(view)
+        self._meta = meta
+        it = iter(views)
+
+        def take(n):
+            return tuple(next(it) for _ in range(n))
+
+        self._model_args = take(4)
+        head, work, tail = take(10), take(10), take(2)
+        self._product_state = (*head, work, *tail)
+        self._gmr_args, self._layout = take(11), take(4)
+        self._buffers, self._blocks = take(6), take(7)
+        self._riccati_state, self._index = take(9), take(5)
+        (self._cold,) = take(1)
+        self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb = self._buffers
+        self._settings = np.array([UNIT_TOL, *self._ref_settings, *self._law_settings])
+
     # -------------------------------------------------------------------- queries
     @property
     def stats(self) -> dict:
@@ -375,24 +426,16 @@ class PoseOnlineReference:
         quaternions = _checked("quaternions", quaternions, (self._p, 4))
         rate = float(rate)
         u = np.empty(6)
-        status = self._kernel.tick(
+        status = self._arena.packed_tick(
             zeta,
             positions,
             quaternions,
             _check_phase(phase),
             rate,
-            UNIT_TOL,
-            self._model_args,
-            self._product_state,
-            self._gmr_args,
-            self._layout,
-            self._ref_settings,
-            self._buffers,
-            self._blocks,
-            self._riccati_state,
-            self._index,
-            self._law_settings,
-            self._cold,
+            self._f,
+            self._n,
+            self._meta,
+            self._settings,
             u,
         )
         if status == self._cold_status:

@@ -427,8 +427,8 @@ def _candidates(log_prior, mu, Ls, phase, h, cycle, cand) -> None:
     NEGLIGIBLE_LOG_WEIGHT − SKIP_MARGIN of the largest."""
     k = mu.shape[0]
     logw = np.empty(k)
-    cand[:] = False
-    cand[cycle] = True
+    cand[:] = 0
+    cand[cycle] = 1
     for i in range(3):
         t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
         top = -np.inf
@@ -437,7 +437,7 @@ def _candidates(log_prior, mu, Ls, phase, h, cycle, cand) -> None:
             top = max(top, logw[c])
         for c in range(k):
             if logw[c] - top > NEGLIGIBLE_LOG_WEIGHT - SKIP_MARGIN:
-                cand[c] = True
+                cand[c] = 1
 
 
 @njit(cache=True)
@@ -459,7 +459,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
     k = mu.shape[0]
     full = warm[0] == 0 or _jumped(rel, rel_full)
     if full:
-        cand[:] = True
+        cand[:] = 1
         rel_full[:, :] = rel
         cnt[P_FULL] += 1
     else:
@@ -478,7 +478,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             return PRODUCT_NOT_PD
         cnt[P_ITERATIONS] += 1
     logw = np.empty(k)
-    need[:] = False
+    need[:] = 0
     for i in range(3):
         t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
         top = -np.inf
@@ -488,7 +488,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
                 top = max(top, logw[c])
         for c in range(k):
             if cand[c] and logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
-                need[c] = True
+                need[c] = 1
     unconverged = False
     for c in range(k):
         if not need[c]:
