@@ -29,16 +29,27 @@ covariance, the transport being orthogonal); the Euclidean product in informatio
 step δ and μ ← exp_μ(δ), until ‖δ‖ < :data:`riemannian.PRODUCT_TOL` (1e-10 rad / data units).
 The reference starts from the factors' chordal mean; a tick starts from the last tick's product
 (the first tick from the chordal mean), so that it converges to the same fixed point in fewer
-steps. The answers of the two iterations differ by what each tolerance leaves (from a warm start the
-step shrinks by ~1e-6 per iteration: 1e-3 → 3e-9 → 1e-13 on the benchmark's noisy poses, so both
-stop within ~1e-13 of the fixed point).
+steps. That iteration contracts linearly, the more slowly the farther apart the factors'
+orientations are (it leaves out how the transport and the log map change with μ): by ~1e-3 a
+step for the benchmark's goal yaw inside the demonstrations (8e-3 → 6e-9 → 2e-13), by ~0.04 for
+the yaw beyond them (2e-2 → 1e-5 → 4e-7 → 1e-8 → 4e-10 → 1e-11). A component whose step shrank
+by less than 1e-2 therefore takes Newton steps from then on: the derivative of η along the three
+rotation coordinates that Λ leaves out, C (19 × 3), by forward differences of 1e-5 rad at the
+estimate, and the step (Λ + C Eᵀ)⁻¹η by the Woodbury identity as Λ⁻¹η − G Eᵀ Λ⁻¹η with
+G = Λ⁻¹C (I + EᵀΛ⁻¹C)⁻¹ kept from tick to tick (estimated again when a step shrinks by less than
+1e-2, dropped when one does not halve). Newton's iteration has the same fixed point (η = 0) and
+the same stopping rule; on the benchmark it takes 3–4 steps where the fixed-point one took 6.
+The answers of the two paths differ by what each tolerance leaves (both stop on a step below
+1e-10, within ~1e-12 of the fixed point).
 
 *Which components.* GMR at φ needs only the components whose gate weight at φ and φ ± h is not
-negligible (relative weight above e^−57.5, a share below 1e-25; as
-:data:`compliant.gains.online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to convergence. A *full
-pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a frame's pose relative
-to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass) takes one step for every
-component first and judges the gate on it. A warm tick steps only the candidates: the
+negligible (relative weight above e^−37: a component left out has a share of the gate below
+8.6e-17, under the unit roundoff 1.1e-16 of the normalised weights that the reference path
+sums; :data:`compliant.gains.pose_online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to
+convergence. A *full pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a
+frame's pose relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass)
+takes one step for every component first and judges the gate on it. A warm tick steps only the
+candidates: the
 components whose gate weight by their last product is within 20 nats of that bound, and one
 more in turn, so that no component's gate is more than K ticks old. This is a heuristic (the
 product's t-marginal moves with the frames, slowly: a component would have to gain 20 nats of

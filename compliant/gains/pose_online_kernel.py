@@ -43,8 +43,10 @@ NONFINITE_POSE, NOT_UNIT_POSE, NOT_UNIT_ZETA = 8, 9, 10
 #: Tangent coordinates (kernel order) and their ambient columns (the model's order).
 N_TAN, N_AMB = 19, 20
 #: A component whose gate weight, relative to the largest, is below e^this at φ and φ ± h is
-#: left out (as online_kernel.NEGLIGIBLE_LOG_WEIGHT: its share of ζ̄ and Σ̂ is below 1e-25).
-NEGLIGIBLE_LOG_WEIGHT = -57.5
+#: left out: its share of the gate is then below 8.6e-17, under the unit roundoff (1.1e-16)
+#: of the normalised weights the reference path sums (online_kernel.NEGLIGIBLE_LOG_WEIGHT
+#: keeps 1e-25; here each component kept costs its product's iterations on the manifold).
+NEGLIGIBLE_LOG_WEIGHT = -37.0
 #: Slots of the product's counters: ticks, iterations, ticks on which a component's product
 #: stopped at the iteration limit, full passes (every component stepped), estimates of the
 #: Newton columns.
