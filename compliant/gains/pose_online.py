@@ -50,10 +50,11 @@ convergence. A *full pass* (the first tick, after :meth:`PoseOnlineReference.res
 frame's pose relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass)
 takes one step for every component first and judges the gate on it. A warm tick steps only the
 candidates: the components whose gate weight by their last product is within 20 nats of that
-bound, and one more in turn, so that no component's gate is more than K ticks old. This is a heuristic (the
-product's t-marginal moves with the frames, slowly: a component would have to gain 20 nats of
-gate weight between two of its evaluations, with frames that moved less than the jump bounds);
-the tests and the benchmark compare the ticks' references against the full reference path.
+bound, and one more in turn, so that no component's gate is more than K ticks old. This is a
+heuristic (the product's t-marginal moves with the frames, slowly: a component would have to
+gain 20 nats of gate weight between two of its evaluations, with frames that moved less than
+the jump bounds); the tests and the benchmark compare the ticks' references against the full
+reference path.
 
 *GMR on t* at φ is :func:`compliant.models.gmr_kernel.predict` (the weighted Fréchet mean of the
 conditional means on S³, the conditional covariances transported to it) on the conditionals of
