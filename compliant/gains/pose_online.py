@@ -32,13 +32,16 @@ The reference starts from the factors' chordal mean; a tick starts from the last
 steps. That iteration contracts linearly, the more slowly the farther apart the factors'
 orientations are (it leaves out how the transport and the log map change with μ): by ~1e-3 a
 step for the benchmark's goal yaw inside the demonstrations (8e-3 → 6e-9 → 2e-13), by ~0.04 for
-the yaw beyond them (2e-2 → 1e-5 → 4e-7 → 1e-8 → 4e-10 → 1e-11). A component whose step shrank
-by less than 1e-2 therefore takes Newton steps from then on: the derivative of η along the three
-rotation coordinates that Λ leaves out, C (19 × 3), by forward differences of 1e-5 rad at the
-estimate, and the step (Λ + C Eᵀ)⁻¹η by the Woodbury identity as Λ⁻¹η − G Eᵀ Λ⁻¹η with
+the yaw beyond them (2e-2 → 1e-5 → 4e-7 → 1e-8 → 4e-10 → 1e-11). A component that needs a third
+step therefore takes Newton steps from then on: the derivative of η along the three rotation
+coordinates that Λ leaves out, C (19 × 3), by forward differences of 1e-5 rad at the estimate,
+and the step (Λ + C Eᵀ)⁻¹η by the Woodbury identity as Λ⁻¹η − G Eᵀ Λ⁻¹η with
 G = Λ⁻¹C (I + EᵀΛ⁻¹C)⁻¹ kept from tick to tick (estimated again when a step shrinks by less than
-1e-2, dropped when one does not halve). Newton's iteration has the same fixed point (η = 0) and
-the same stopping rule; on the benchmark it takes 3–4 steps where the fixed-point one took 6.
+1e-2, dropped when one does not halve: Newton's quadratic term is ~10 / rad this far from the
+data, so that from 0.05 rad away the fixed-point iteration does better). Newton's iteration has
+the same fixed point (η = 0) and the same stopping rule; on the benchmark's warm ticks it takes
+3–4 steps where the fixed-point one took 6 (2e-2 → 7e-7 → 8e-10 → 1e-12 with a gain estimated
+ticks before).
 The answers of the two paths differ by what each tolerance leaves (both stop on a step below
 1e-10, within ~1e-12 of the fixed point).
 

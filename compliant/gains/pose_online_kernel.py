@@ -56,9 +56,9 @@ P_TICKS, P_ITERATIONS, P_UNCONVERGED, P_FULL, P_NEWTON = 0, 1, 2, 3, 4
 #: frame's pose relative to frame 0 moved by more than JUMP_ANGLE [rad] or JUMP_SHIFT [m] since
 #: the last full pass (pose_online's module docstring).
 SKIP_MARGIN, JUMP_ANGLE, JUMP_SHIFT = 20.0, 0.1, 0.05
-#: The Newton columns of a component's product (:func:`newton_columns`) are estimated again
-#: when a step shrinks by less than NEWTON_RATE from the step before (at most once a tick), by
-#: forward differences of NEWTON_EPS [rad].
+#: The Newton gain of a component's product (:func:`newton_columns`) is estimated when it needs
+#: a third step and has none, or a step shrinks by less than NEWTON_RATE from the step before
+#: (at most once a tick), by forward differences of NEWTON_EPS [rad].
 NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
 
 
@@ -450,9 +450,10 @@ def products(rel, model, product_state, phase, h, tol, limit):
     every component from the chordal start; a warm tick one step, from the last tick's
     product, for the candidates of :func:`_candidates`. Then those whose gate weight is not
     negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). A component's steps are
-    Newton steps (:func:`product_step`) once its Newton columns are known: they are estimated
-    (:func:`newton_columns`) when a step shrinks by less than NEWTON_RATE, at most once a tick,
-    and dropped when a Newton step does not halve the step before it. ``model`` = (means, lam,
+    Newton steps (:func:`product_step`) once its Newton gain is known: it is estimated
+    (:func:`newton_columns`) when the component needs a third step and has none or a step shrinks
+    by less than NEWTON_RATE, at most once a tick, and dropped when a Newton step does not halve
+    the step before it. ``model`` = (means, lam,
     traces, log_prior); ``product_state`` = (fmeans, fprec, mu (K, 20), Ls (K, 19, 19), ws
     (K, 19), need (K,), cand (K,), warm (2,): [products there, the cycle], rel_full (P, 7),
     counts (5,), work, newton_C (K, 19, 3), newton_ok (K,)). Returns OK or PRODUCT_NOT_PD."""
@@ -507,7 +508,11 @@ def products(rel, model, product_state, phase, h, tol, limit):
             n += 1
             if newton and steps[c] > 0.5 * last:
                 n_ok[c] = 0  # not a better iteration here: the fixed-point one again
-            elif steps[c] > NEWTON_RATE * last and steps[c] >= tol and not estimated:
+            elif (
+                steps[c] >= tol
+                and not estimated
+                and (steps[c] > NEWTON_RATE * last or n_ok[c] == 0)
+            ):
                 n_ok[c] = newton_columns(fmeans, fprec, c, mu[c], nC[c], work)
                 estimated = True
                 cnt[P_NEWTON] += 1
