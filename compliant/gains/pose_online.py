@@ -157,9 +157,9 @@ class PoseOnlineReference:
     stats : dict
         ``ticks``; the product's ``product_iterations`` (over all components) and
         ``product_unconverged`` (ticks on which a needed component's product stopped at the
-        iteration limit), ``full_passes`` (ticks that stepped every component); the
-        Riccati's ``iterations``, ``refreshes`` and cold ``solves``
-        summed over the blocks.
+        iteration limit), ``full_passes`` (ticks that stepped every component),
+        ``newton_estimates`` (estimates of a component's Newton gain, module notes); the
+        Riccati's ``iterations``, ``refreshes`` and cold ``solves`` summed over the blocks.
 
     Notes
     -----
