@@ -211,6 +211,7 @@ def run(tp, mi, position, which, noise):
     print(
         f"{'':60s}per tick {st['product_iterations'] / n:.1f} product iterations (K = "
         f"{tp.n_components}), {st['full_passes']} full passes, "
+        f"{st['newton_estimates']} Newton gain estimates, "
         f"{st['product_unconverged']} ticks unconverged; "
         f"{st['iterations'] / n:.2f} Riccati iterations and {st['refreshes'] / n:.3f} LU "
         f"refactorisations (two 9-state blocks), {st['solves']} cold"
