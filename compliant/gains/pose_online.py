@@ -29,21 +29,35 @@ covariance, the transport being orthogonal); the Euclidean product in informatio
 step δ and μ ← exp_μ(δ), until ‖δ‖ < :data:`riemannian.PRODUCT_TOL` (1e-10 rad / data units).
 The reference starts from the factors' chordal mean; a tick starts from the last tick's product
 (the first tick from the chordal mean), so that it converges to the same fixed point in fewer
-steps. The answers of the two iterations differ by what each tolerance leaves (from a warm start the
-step shrinks by ~1e-6 per iteration: 1e-3 → 3e-9 → 1e-13 on the benchmark's noisy poses, so both
-stop within ~1e-13 of the fixed point).
+steps. That iteration contracts linearly, the more slowly the farther apart the factors'
+orientations are (it leaves out how the transport and the log map change with μ): by ~1e-3 a
+step for the benchmark's goal yaw inside the demonstrations (8e-3 → 6e-9 → 2e-13), by ~0.04 for
+the yaw beyond them (2e-2 → 1e-5 → 4e-7 → 1e-8 → 4e-10 → 1e-11). A component that needs a third
+step therefore takes Newton steps from then on: the derivative of η along the three rotation
+coordinates that Λ leaves out, C (19 × 3), by forward differences of 1e-5 rad at the estimate,
+and the step (Λ + C Eᵀ)⁻¹η by the Woodbury identity as Λ⁻¹η − G Eᵀ Λ⁻¹η with
+G = Λ⁻¹C (I + EᵀΛ⁻¹C)⁻¹ kept from tick to tick (estimated again when a step shrinks by less than
+1e-2, dropped when one does not halve: Newton's quadratic term is ~10 / rad this far from the
+data, so that from 0.05 rad away the fixed-point iteration does better). Newton's iteration has
+the same fixed point (η = 0) and the same stopping rule; on the benchmark's warm ticks it takes
+3–4 steps where the fixed-point one took 6 (2e-2 → 7e-7 → 8e-10 → 1e-12 with a gain estimated
+ticks before).
+The answers of the two paths differ by what each tolerance leaves (both stop on a step below
+1e-10, within ~1e-12 of the fixed point).
 
 *Which components.* GMR at φ needs only the components whose gate weight at φ and φ ± h is not
-negligible (relative weight above e^−57.5, a share below 1e-25; as
-:data:`compliant.gains.online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to convergence. A *full
-pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a frame's pose relative
-to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass) takes one step for every
-component first and judges the gate on it. A warm tick steps only the candidates: the
-components whose gate weight by their last product is within 20 nats of that bound, and one
-more in turn, so that no component's gate is more than K ticks old. This is a heuristic (the
-product's t-marginal moves with the frames, slowly: a component would have to gain 20 nats of
-gate weight between two of its evaluations, with frames that moved less than the jump bounds);
-the tests and the benchmark compare the ticks' references against the full reference path.
+negligible (relative weight above e^−37: a component left out has a share of the gate below
+8.6e-17, under the unit roundoff 1.1e-16 of the normalised weights that the reference path
+sums; :data:`compliant.gains.pose_online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to
+convergence. A *full pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a
+frame's pose relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass)
+takes one step for every component first and judges the gate on it. A warm tick steps only the
+candidates: the components whose gate weight by their last product is within 20 nats of that
+bound, and one more in turn, so that no component's gate is more than K ticks old. This is a
+heuristic (the product's t-marginal moves with the frames, slowly: a component would have to
+gain 20 nats of gate weight between two of its evaluations, with frames that moved less than
+the jump bounds); the tests and the benchmark compare the ticks' references against the full
+reference path.
 
 *GMR on t* at φ is :func:`compliant.models.gmr_kernel.predict` (the weighted Fréchet mean of the
 conditional means on S³, the conditional covariances transported to it) on the conditionals of
@@ -143,9 +157,9 @@ class PoseOnlineReference:
     stats : dict
         ``ticks``; the product's ``product_iterations`` (over all components) and
         ``product_unconverged`` (ticks on which a needed component's product stopped at the
-        iteration limit), ``full_passes`` (ticks that stepped every component); the
-        Riccati's ``iterations``, ``refreshes`` and cold ``solves``
-        summed over the blocks.
+        iteration limit), ``full_passes`` (ticks that stepped every component),
+        ``newton_estimates`` (estimates of a component's Newton gain, module notes); the
+        Riccati's ``iterations``, ``refreshes`` and cold ``solves`` summed over the blocks.
 
     Notes
     -----
@@ -166,9 +180,9 @@ class PoseOnlineReference:
         _check_model(model)
         if not isinstance(mi, PoseMinimalIntervention):
             raise TypeError(f"mi: expected a PoseMinimalIntervention, got {type(mi).__name__}")
-        from compliant.gains import online_kernel, pose_online_kernel
+        from compliant.gains import online_kernel, pose_online_kernel, pose_tick_kernel
 
-        self._kernel, self._rk = pose_online_kernel, online_kernel
+        self._kernel, self._rk, self._arena = pose_online_kernel, online_kernel, pose_tick_kernel
         self.model, self.mi = model, mi
         self.h = check_positive("h", h)
         self.rtol = check_positive("rtol", rtol)
@@ -178,6 +192,7 @@ class PoseOnlineReference:
         self.refresh_rate = float(refresh_rate)
         self._precompute_model()
         self._precompute_blocks()
+        self._pack()
         self.last_reference = None
 
     # ------------------------------------------------------------------------ set up
@@ -200,11 +215,11 @@ class PoseOnlineReference:
             np.zeros((k, n_amb)),
             np.zeros((k, n_tan, n_tan)),
             np.zeros((k, n_tan)),
-            np.zeros(k, dtype=np.bool_),  # need
-            np.zeros(k, dtype=np.bool_),  # candidates
+            np.zeros(k, dtype=np.int64),  # need
+            np.zeros(k, dtype=np.int64),  # candidates
             np.zeros(2, dtype=np.int64),  # the products of a last tick are there; the cycle
             np.zeros((p, 7)),  # the frames' relative poses at the last full pass
-            np.zeros(4, dtype=np.int64),  # product ticks, iterations, unconverged, full passes
+            np.zeros(5, dtype=np.int64),  # product ticks, iterations, unconverged, full, Newton
             (
                 np.zeros((n_tan, n_tan)),
                 np.zeros((n_tan, n_tan)),
@@ -215,6 +230,8 @@ class PoseOnlineReference:
                 np.zeros(4),
                 np.zeros(4),
             ),
+            np.zeros((k, n_tan, 3)),  # each component's Newton columns
+            np.zeros(k, dtype=np.int64),  # … and whether they are known
         )
         t_out = TANGENT_DIM
         self._gmr_args = (
@@ -298,6 +315,56 @@ class PoseOnlineReference:
         self._z, self._zb = np.zeros(TANGENT_DIM), np.zeros(TANGENT_DIM)
         self._buffers = (self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb)
 
+    def _pack(self) -> None:
+        """Every array of the kernels into two buffers (``pose_tick_kernel.ARENA``), and the
+        attributes made views of them, so that a tick passes two buffers, not ~70 arrays
+        (:mod:`compliant.gains.pose_tick_kernel`)."""
+        ps = self._product_state
+        flat = [
+            *self._model_args,
+            *ps[:10],
+            *ps[10],
+            *ps[11:],
+            *self._gmr_args,
+            *self._layout,
+            *self._buffers,
+            *self._blocks,
+            *self._riccati_state,
+            *self._index,
+            self._cold,
+        ]
+        arena = self._arena.ARENA
+        meta = np.zeros((len(arena), 5), dtype=np.int64)
+        size = {"f": 0, "i": 0}
+        for row, ((name, kind, ndim), a) in enumerate(zip(arena, flat, strict=True)):
+            if a.ndim != ndim or a.dtype != (np.float64 if kind == "f" else np.int64):
+                raise AssertionError(f"{name}: {a.dtype} {a.shape} does not fit ARENA")
+            meta[row, 0] = size[kind]
+            meta[row, 1 : 1 + ndim] = a.shape
+            size[kind] += a.size
+        self._f, self._n = np.zeros(size["f"]), np.zeros(size["i"], dtype=np.int64)
+        views = []
+        for row, ((_, kind, _), a) in enumerate(zip(arena, flat, strict=True)):
+            buf = self._f if kind == "f" else self._n
+            view = buf[meta[row, 0] : meta[row, 0] + a.size].reshape(a.shape)
+            view[...] = a
+            views.append(view)
+        self._meta = meta
+        it = iter(views)
+
+        def take(n):
+            return tuple(next(it) for _ in range(n))
+
+        self._model_args = take(4)
+        head, work, tail = take(10), take(10), take(2)
+        self._product_state = (*head, work, *tail)
+        self._gmr_args, self._layout = take(11), take(4)
+        self._buffers, self._blocks = take(6), take(7)
+        self._riccati_state, self._index = take(9), take(5)
+        (self._cold,) = take(1)
+        self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb = self._buffers
+        self._settings = np.array([UNIT_TOL, *self._ref_settings, *self._law_settings])
+
     # -------------------------------------------------------------------- queries
     @property
     def stats(self) -> dict:
@@ -310,6 +377,7 @@ class PoseOnlineReference:
             "product_iterations": int(pc[1]),
             "product_unconverged": int(pc[2]),
             "full_passes": int(pc[3]),
+            "newton_estimates": int(pc[4]),
             "iterations": int(rc[rk.ITERATIONS]),
             "refreshes": int(rc[rk.REFRESHES]),
             "solves": int(rc[rk.SOLVES]),
@@ -372,24 +440,16 @@ class PoseOnlineReference:
         quaternions = _checked("quaternions", quaternions, (self._p, 4))
         rate = float(rate)
         u = np.empty(6)
-        status = self._kernel.tick(
+        status = self._arena.packed_tick(
             zeta,
             positions,
             quaternions,
             _check_phase(phase),
             rate,
-            UNIT_TOL,
-            self._model_args,
-            self._product_state,
-            self._gmr_args,
-            self._layout,
-            self._ref_settings,
-            self._buffers,
-            self._blocks,
-            self._riccati_state,
-            self._index,
-            self._law_settings,
-            self._cold,
+            self._f,
+            self._n,
+            self._meta,
+            self._settings,
             u,
         )
         if status == self._cold_status:
