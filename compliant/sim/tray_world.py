@@ -52,6 +52,7 @@ from compliant.manifolds import (
     quat_multiply,
     quat_to_matrix,
 )
+from compliant.sim import tray_kernel as K
 
 #: The demonstrated force pattern [N] (times sin(π s)) and the torque's lever along the hand's
 #: x [m] (:func:`compliant.data.synthetic.level_tray_transport`).
@@ -63,15 +64,10 @@ DEMO_LEVER = np.array([0.05, 0.0, 0.0])
 Controller = Callable[[int, np.ndarray], np.ndarray]
 
 
-# Scalar quaternion helpers for the per-step loop: numpy's vectorised versions cost ~10 µs a
-# call on (4,) arrays, which made a 1000-step run take 1.5 s. Same conventions as
-# compliant.manifolds (w first, base-frame rotation vectors, log the shorter way).
-def _cross(a, b) -> np.ndarray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
+# Scalar quaternion helpers for the per-step pose error (the world's own step is compiled,
+# :mod:`compliant.sim.tray_kernel`): numpy's vectorised versions cost ~10 µs a call on (4,)
+# arrays. Same conventions as compliant.manifolds (w first, base-frame rotation vectors, log
+# the shorter way).
 def _qmul(p, q) -> np.ndarray:
     pw, px, py, pz = p
     qw, qx, qy, qz = q
@@ -95,23 +91,6 @@ def _qlog(q) -> np.ndarray:
     s = math.sqrt(x * x + y * y + z * z)
     k = 2.0 / w * (1.0 + s * s / (3.0 * w * w)) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
     return np.array([k * x, k * y, k * z])
-
-
-def _qexp(v) -> np.ndarray:
-    h = 0.5 * math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    k = 0.5 * (1.0 - h * h / 6.0) if h < 1e-8 else 0.5 * math.sin(h) / h
-    return np.array([math.cos(h), k * v[0], k * v[1], k * v[2]])
-
-
-def _qmat(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def step_pose_error(zeta, zeta_bar) -> np.ndarray:
@@ -372,57 +351,54 @@ def simulate(
     t = scene.times
     dt = scene.dt
     grip_p, grip_v, q_p, omega_p, lift = partner_plan(scene, start, goal, var)
-    s = scene.progress
     log = TrayLog.zeros(t)
+    st = np.zeros(K.N_STATE)
     x, q = hand_target(scene, start)
-    x, q = x.astype(float), q.astype(float)
-    v, w = np.zeros(3), np.zeros(3)
-    J_body = scene.inertia
-    lever = scene.lever
-    g_conj = quat_conjugate(scene.grasp_quaternion())
-    kp, dp = scene.partner_stiffness, scene.partner_damping
-    kr, dr = scene.partner_rot_stiffness, scene.partner_rot_damping
+    st[K.S_X : K.S_X + 3], st[K.S_Q : K.S_Q + 4] = x, q
+    c = np.zeros(K.N_CONST)
+    c[K.C_J : K.C_J + 9] = scene.inertia.ravel()
+    c[K.C_LEVER : K.C_LEVER + 3] = scene.lever
+    c[K.C_GCONJ : K.C_GCONJ + 4] = quat_conjugate(scene.grasp_quaternion())
+    c[K.C_KP], c[K.C_DP] = scene.partner_stiffness, scene.partner_damping
+    c[K.C_KR], c[K.C_DR] = scene.partner_rot_stiffness, scene.partner_rot_damping
+    c[K.C_FDEM : K.C_FDEM + 3], c[K.C_LDEM : K.C_LDEM + 3] = DEMO_FORCE, DEMO_LEVER
+    c[K.C_DT], c[K.C_TILT] = dt, scene.max_tilt
+    plan = np.empty((len(t), K.N_PLAN))
+    plan[:, K.P_GRIP : K.P_GRIP + 3], plan[:, K.P_GRIP_V : K.P_GRIP_V + 3] = grip_p, grip_v
+    plan[:, K.P_Q : K.P_Q + 4], plan[:, K.P_OMEGA : K.P_OMEGA + 3] = q_p, omega_p
+    plan[:, K.P_LIFT], plan[:, K.P_S] = lift, scene.progress
+    rows = np.zeros((len(t), K.N_ROW))
     zeta = np.empty(19)
     for i in range(len(t)):
-        R = _qmat(q)
-        q_tray = _qmul(q, g_conj)
-        R_tray = _qmat(q_tray)
-        r = R_tray @ lever  # hand → partner's grip
-        h, hv = x + r, v + _cross(w, r)
-        F_p = kp * (grip_p[i] - h) + dp * (grip_v[i] - hv)
-        F_p[2] += lift[i]
-        tau_p = kr * _qlog(_qmul(q_p[i], _qconj(q_tray))) + dr * (omega_p[i] - w)
-        f_dem = DEMO_FORCE * math.sin(math.pi * s[i])
-        f = f_dem + F_p
-        tau = _cross(R @ DEMO_LEVER, f_dem) + tau_p + _cross(r, F_p)
-        tilt_i = math.acos(min(1.0, max(-1.0, R_tray[2, 2])))
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(q)) and np.abs(x).max() < 10.0):
+        if not K.sense(i, st, c, plan, zeta, rows):
             log.failure.append(
                 f"stopped at t = {t[i]:.3f} s: the state left a 10 m box or became non-finite"
             )
             break
-        zeta[:3], zeta[3:7], zeta[7:10], zeta[10:13], zeta[13:16], zeta[16:] = x, q, v, w, f, tau
-        u = np.asarray(controller(i, zeta), dtype=float)
-        log.x[i], log.dx[i], log.q[i], log.omega[i] = x, v, q, w
-        log.f[i], log.torque[i], log.u[i] = f, tau, u
-        log.partner_force[i], log.partner_torque[i] = F_p, tau_p
-        log.tilt[i] = tilt_i
-        log.yaw[i] = math.atan2(R_tray[1, 0], R_tray[0, 0])
+        u = np.ascontiguousarray(controller(i, zeta), dtype=float)
+        if u.shape != (6,):  # the compiled step reads six numbers
+            u = np.ascontiguousarray(np.broadcast_to(u, (6,)))
         log.steps = i + 1
-        if tilt_i > scene.max_tilt:
+        if not K.advance(i, u, st, c, zeta, rows):
             log.failure.append(
-                f"the tray tilted by {np.rad2deg(tilt_i):.0f}° at t = {t[i]:.3f} s (limit "
-                f"{np.rad2deg(scene.max_tilt):.0f}°): the load slid off"
+                f"the tray tilted by {np.rad2deg(rows[i, K.L_TILT]):.0f}° at t = {t[i]:.3f} s "
+                f"(limit {np.rad2deg(scene.max_tilt):.0f}°): the load slid off"
             )
             break
-        # Semi-implicit Euler: velocities first, then the pose with the new velocities.
-        J = R @ J_body @ R.T
-        v = v + dt * (u[:3] + f)
-        w = w + dt * np.linalg.solve(J, u[3:] + tau - _cross(w, J @ w))
-        x = x + dt * v
-        q = _qmul(_qexp(w * dt), q)
-        q /= math.sqrt(q @ q)
+    _unpack(rows[: log.steps], log)
     return log
+
+
+def _unpack(rows: np.ndarray, log: TrayLog) -> None:
+    """The compiled step's log rows (steps, 33) into ``log``'s first rows."""
+    n = len(rows)
+    for name, col, width in (
+        ("x", K.L_X, 3), ("dx", K.L_V, 3), ("q", K.L_Q, 4), ("omega", K.L_W, 3),
+        ("f", K.L_F, 3), ("torque", K.L_TAU, 3), ("u", K.L_U, 6),
+        ("partner_force", K.L_FP, 3), ("partner_torque", K.L_TAUP, 3),
+    ):  # fmt: skip
+        getattr(log, name)[:n] = rows[:, col : col + width]
+    log.tilt[:n], log.yaw[:n] = rows[:, K.L_TILT], rows[:, K.L_YAW]
 
 
 def score_tray(log: TrayLog, scene: TrayScene, goal: TrayPose) -> dict:
