@@ -138,3 +138,40 @@ def test_bad_inputs_are_refused(arm):
     with pytest.warns(RuntimeWarning, match="refused"):
         tau = ctrl.torque(arm.q, arm.qd, x0, [np.nan, 1.0, 1.0])
     assert np.all(np.isfinite(tau)) and ctrl.n_refused == 1
+
+
+class _ProtocolOnly:
+    """The arm seen through the RobotModel protocol alone (no ``point_velocities``)."""
+
+    def __init__(self, arm):
+        self._arm = arm
+        self.n_joints, self.dt = arm.n_joints, arm.dt
+
+    def __getattr__(self, name):
+        if name in ("point_velocities", "dynamics"):
+            raise AttributeError(name)
+        return getattr(self._arm, name)
+
+
+def test_prepared_posture_targets_are_the_per_tick_ones_bit_for_bit(arm, rng):
+    """`prepare_posture` computes p(q_d), J_p(q_d) q̇_d of a known reference in one pass: the
+    ticks read exactly what they would have computed, through the fast path or without it."""
+    q_d = arm.home + rng.normal(0.0, 0.2, (40, arm.n_joints))
+    qd_d = rng.normal(0.0, 0.5, (40, arm.n_joints))
+    expected = []
+    for robot in (arm, _ProtocolOnly(arm)):
+        ctrl = NullSpaceImpedance(robot)
+        ctrl.prepare_posture(q_d, qd_d)
+        assert len(ctrl._pd_table) == (40 if robot is arm else 0)
+        rows = list(zip(q_d, qd_d, strict=True))
+        got = [tuple(np.copy(a) for a in ctrl._body_target(q, v)) for q, v in rows]
+        fresh = NullSpaceImpedance(robot)  # nothing prepared: computed tick by tick
+        want = [tuple(np.copy(a) for a in fresh._body_target(q, v)) for q, v in rows]
+        for (p, pv), (p0, pv0) in zip(got, want, strict=True):
+            assert np.array_equal(p, p0) and np.array_equal(pv, pv0)
+        expected.append(want)
+    for (p, pv), (p0, pv0) in zip(*expected, strict=True):  # the protocol's own numbers
+        assert np.array_equal(p, p0) and np.array_equal(pv, pv0)
+    ctrl = NullSpaceImpedance(arm)
+    with pytest.raises(ValueError, match="qd_d"):
+        ctrl.prepare_posture(q_d, qd_d[:5])

@@ -155,6 +155,7 @@ class NullSpaceImpedance(LatchedTargets):
         self._shape = (self.n,)
         self._e_rot = np.zeros(3)
         self._pd_cache: tuple | None = None
+        self._pd_table: dict = {}  # prepare_posture's targets, by their rows' bytes
         # The compiled law (Numba, imported here) and its constant gains, read once.
         from compliant.control import law_kernel as kern
 
@@ -392,15 +393,38 @@ class NullSpaceImpedance(LatchedTargets):
         buf[: arr.shape[0]] = arr
         return buf
 
+    def prepare_posture(self, q_d, qd_d) -> None:
+        """Compute the body targets p(q_d) and J_p(q_d) q̇_d of a posture reference known in
+        advance, q_d and q̇_d (T, n) each, in one pass; the ticks that pass one of its rows
+        (the same bytes) read them instead of computing them. Through the robot's optional
+        ``point_velocities`` (:meth:`compliant.sim.MujocoArm.point_velocities`: the same
+        MuJoCo calls and numbers without a Python round trip per query); a robot without it
+        keeps computing them tick by tick. A later call replaces the table."""
+        q_d = np.ascontiguousarray(as_float_array("q_d", q_d, shape=(None, self.n)))
+        qd_d = np.ascontiguousarray(as_float_array("qd_d", qd_d, shape=(len(q_d), self.n)))
+        batch = getattr(self.robot, "point_velocities", None)
+        if not callable(batch):
+            self._pd_table = {}
+            return
+        P, V = batch(q_d, qd_d, self.body_point)
+        self._pd_table = {
+            (q.tobytes(), v.tobytes()): (p, pv) for q, v, p, pv in zip(q_d, qd_d, P, V, strict=True)
+        }
+
     def _body_target(self, q_d: np.ndarray, qd_d: np.ndarray):
-        """p(q_d) and J_p(q_d) q̇_d, cached while q_d and q̇_d do not change."""
+        """p(q_d) and J_p(q_d) q̇_d, cached while q_d and q̇_d do not change (and read from
+        :meth:`prepare_posture`'s table for its rows)."""
         key = (q_d.tobytes(), qd_d.tobytes())  # bit for bit: one comparison of bytes
         c = self._pd_cache
         if c is not None and c[0] == key:
             return c[1], c[2]
-        robot = self.robot
-        p_d = np.ascontiguousarray(robot.forward_kinematics(q_d, self.body_point)[0])
-        pd_d = robot.jacobian(q_d, self.body_point)[:3] @ qd_d
+        found = self._pd_table.get(key)
+        if found is not None:
+            p_d, pd_d = found
+        else:
+            robot = self.robot
+            p_d = np.ascontiguousarray(robot.forward_kinematics(q_d, self.body_point)[0])
+            pd_d = robot.jacobian(q_d, self.body_point)[:3] @ qd_d
         self._pd_cache = (key, p_d, pd_d)
         return p_d, pd_d
 

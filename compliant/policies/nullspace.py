@@ -121,6 +121,9 @@ class NullspacePolicy:
         spline = CubicSpline(knots, q_knots, bc_type="clamped")
         self.q_d, self.qd_d, self.qdd_d = spline(self.t), spline(self.t, 1), spline(self.t, 2)
         _, self.K = stiffness.rollout(k0, dt=dt, duration=horizon, weights=theta_sti)
+        # The elbow's target along q_d is known before the run: computed once, not per tick.
+        body = controller.controller if isinstance(controller, TankedNullSpace) else controller
+        body.prepare_posture(self.q_d, self.qd_d)
         if len(self.x_d) != len(self.t):  # the task reference must cover every tick, no more
             raise ValueError(
                 f"horizon: expected the task DMP's duration ({task.duration_:g} s), got "

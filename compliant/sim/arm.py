@@ -785,6 +785,22 @@ class MujocoArm:
         mujoco.mj_jacSite(self.model, self._data_at(q), *self._jac_rows, sid)
         return self._jac.copy()
 
+    def point_velocities(self, Q, Qd, frame: str = "flange") -> tuple[np.ndarray, np.ndarray]:
+        """Position (T, 3) [m] and J(q) q̇ (T, 3) [m/s] of ``frame`` at the rows of Q, Qd (T, n):
+        :meth:`forward_kinematics` and :meth:`jacobian` row by row, the same MuJoCo calls
+        and numbers without their per-query checks (an optional fast path)."""
+        sid, m, d, jac = self._site(frame), self.model, self._scratch, self._jac
+        self._s_key = None  # the scratch data no longer hold the state they held
+        P, V = np.empty((len(Q), 3)), np.empty((len(Q), 3))
+        for i in range(len(Q)):
+            d.qpos[:] = Q[i]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            P[i] = d.site_xpos[sid]
+            mujoco.mj_jacSite(m, d, *self._jac_rows, sid)
+            V[i] = jac[:3] @ Qd[i]
+        return P, V
+
     def jacobian_dot_qdot(self, q, qd, frame: str = "flange") -> np.ndarray:
         """``J̇ q̇``, (6,): linear [m/s²] then angular [rad/s²] acceleration of ``frame`` at q̈ = 0."""
         sid = self._site(frame)
