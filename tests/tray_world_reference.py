@@ -17,6 +17,9 @@ from compliant.sim.tray_world import (
     TrayLog,
     TrayPose,
     TrayScene,
+    _qconj,
+    _qlog,
+    _qmul,
     hand_target,
     partner_plan,
 )
@@ -26,31 +29,6 @@ def _cross(a, b) -> np.ndarray:
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
-
-
-def _qmul(p, q) -> np.ndarray:
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return np.array(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ]
-    )
-
-
-def _qconj(q) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def _qlog(q) -> np.ndarray:
-    """Rotation vector of a unit quaternion, the shorter way [rad]."""
-    w, x, y, z = q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 / w * (1.0 + s * s / (3.0 * w * w)) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
 
 
 def _qexp(v) -> np.ndarray:
