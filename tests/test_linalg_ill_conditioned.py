@@ -76,6 +76,26 @@ def is_the_stabilizing_solution(A, B, Q, R, S, S_ref, tol=1e-8) -> bool:
     )
 
 
+def assert_solved_or_refused_at_the_floor(A, B, Q, R, S_ref) -> None:
+    """``solve_care`` with and without its check gives the stabilizing solution (symmetric),
+    except where double precision cannot: where the reference itself, rounded to double, leaves
+    a residual within a factor 10 of the tolerance (1e-8), no answer can be held to it, so there
+    solve_care may refuse (check=True: "too ill-conditioned for double precision") and what it
+    returns must be the stabilizing solution to within that floor. Found by hypothesis's
+    ``target`` at ‖S‖/‖Q‖ = 4.5e8 (the rounded reference's residual 6.0e-9, solve_care's
+    1.18e-8)."""
+    floor = care_residual(A, B, Q, R, S_ref)
+    tol = max(1e-8, 10.0 * floor)
+    for check in (True, False):
+        try:
+            S = solve_care(A, B, Q, R, check=check)
+        except np.linalg.LinAlgError as exc:
+            assert check and floor > 1e-9 and "too ill-conditioned" in str(exc)
+            continue
+        assert is_the_stabilizing_solution(A, B, Q, R, S, S_ref, tol=tol)
+        np.testing.assert_array_equal(S, S.T)
+
+
 def scipy_solution(A, B, Q, R):
     """SciPy's S, or None where SciPy itself is not accurate (residual > 1e-10) or fails."""
     try:
@@ -123,10 +143,7 @@ def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
     A, B, Q, R = ill_conditioned_system(np.random.default_rng(seed), n, m, log_cond, 10.0**log_r)
     S_ref = oracle(A, B, Q, R)
     target(float(np.log10(np.linalg.norm(S_ref) / np.linalg.norm(Q))), label="log10 ‖S‖/‖Q‖")
-    for check in (True, False):
-        S = solve_care(A, B, Q, R, check=check)
-        assert is_the_stabilizing_solution(A, B, Q, R, S, S_ref)
-        np.testing.assert_array_equal(S, S.T)
+    assert_solved_or_refused_at_the_floor(A, B, Q, R, S_ref)
 
 
 @settings(max_examples=60, deadline=None)
@@ -139,20 +156,7 @@ def test_solve_care_is_the_stabilizing_solution_for_nine_states_and_one_input(lo
     A, B, Q, R = ill_conditioned_system(np.random.default_rng(seed), 9, 1, log_cond)
     S_ref = oracle(A, B, Q, R)
     target(float(np.log10(np.linalg.norm(S_ref) / np.linalg.norm(Q))), label="log10 ‖S‖/‖Q‖")
-    # Where the reference itself, rounded to double, leaves a residual within a factor 10 of the
-    # tolerance (1e-8), no double-precision answer can be held to it: there solve_care may refuse
-    # (check=True: "too ill-conditioned for double precision"), and what it returns unchecked
-    # must be the stabilizing solution to within that floor. Found by hypothesis's target at
-    # ‖S‖/‖Q‖ = 4.5e8 (the rounded reference's residual 6.0e-9, solve_care's 1.18e-8).
-    floor = care_residual(A, B, Q, R, S_ref)
-    tol = max(1e-8, 10.0 * floor)
-    for check in (True, False):
-        try:
-            S = solve_care(A, B, Q, R, check=check)
-        except np.linalg.LinAlgError as exc:
-            assert check and floor > 1e-9 and "too ill-conditioned" in str(exc)
-            continue
-        assert is_the_stabilizing_solution(A, B, Q, R, S, S_ref, tol=tol)
+    assert_solved_or_refused_at_the_floor(A, B, Q, R, S_ref)
 
 
 @pytest.mark.parametrize("seed", FALSE_CONVERGENCE_SEEDS)
