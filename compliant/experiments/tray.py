@@ -56,6 +56,8 @@ from compliant.data.frame import Frame
 from compliant.data.synthetic import TRAY_GOAL, TRAY_START, level_tray_transport
 from compliant.experiments.transport import tradeoff
 from compliant.gains.pose_intervention import (
+    ROTATION,
+    TRANSLATION,
     PoseMinimalIntervention,
     PoseMIPlan,
     pose_floors,
@@ -160,7 +162,9 @@ def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, f
         Frame.from_pose(poses[j].position, rot_z(poses[j].yaw)).expand(POSE_FIELDS) for j in frames
     ]
     A, b = np.stack([f.A for f in fr]), np.stack([f.b for f in fr])
-    return model.regress_in_frames(A, b, [0], list(range(1, 20)), scene.times[:, None])
+    return model.regress_in_frames(
+        A, b, [0], list(range(1, 20)), scene.times[:, None], independent=(TRANSLATION, ROTATION)
+    )
 
 
 def plan_controller(plan: PoseMIPlan):

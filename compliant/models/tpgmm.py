@@ -342,7 +342,9 @@ class TPGMM:
         gmm._set_params(priors, means, covs, M)
         return gmm
 
-    def regress_in_frames(self, A, b, in_dims, out_dims, X) -> tuple[np.ndarray, np.ndarray]:
+    def regress_in_frames(
+        self, A, b, in_dims, out_dims, X, independent=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """GMR in each frame, then the product of the frames' predictions (time-based TP-GMR).
 
         For each frame j the local mixture {π_k, μ_k^(j), Σ_k^(j)} is regressed on the inputs,
@@ -356,6 +358,17 @@ class TPGMM:
         tens of ms. Here each frame keeps the input partition it learned, so the prediction is
         as smooth in the input as each frame's.
 
+        ``independent`` groups the outputs' tangent coordinates and drops each frame's
+        predicted cross-covariances between groups before the product. Why: where the frames
+        disagree by several standard deviations (a pose beyond the demonstrations) the product
+        resolves the disagreement through every cross-covariance, so a coupling between two
+        groups moves one group's mean in proportion to the other's disagreement. Estimated
+        from N demonstrations, such a coupling is of order 1/√N even when the task has none
+        (e.g. the position–orientation cross-gains of
+        :class:`~compliant.gains.PoseMinimalIntervention`, which drops them by default for
+        that reason); a retrieval that keeps what the gains drop gives them a reference moved
+        by it. Within a group every coupling is kept.
+
         Parameters
         ----------
         A, b : array_like, shape (P, D, D), (P, D)
@@ -364,19 +377,25 @@ class TPGMM:
         in_dims, out_dims : sequence of int
             Ambient columns; together every column once (a quaternion block whole).
         X : array_like, shape (N, len(in_dims))
+        independent : sequence of sequence of int, optional
+            A partition of the outputs' tangent coordinates (0 … t_out − 1, in the order of
+            ``out_dims``) into groups independent in the product; a quaternion's three
+            tangent coordinates in one group (the product's transports mix them). None (the
+            default) keeps every cross-covariance.
 
         Returns
         -------
         mean : ndarray, shape (N, len(out_dims))
             On the output manifold (quaternions with w ≥ 0).
         cov : ndarray, shape (N, t_out, t_out)
-            In the tangent space at ``mean``.
+            In the tangent space at ``mean`` (block-diagonal over ``independent``'s groups).
 
         Raises
         ------
         ValueError
             Naming the argument: frames of the wrong shape or acting on the inputs, dims that
-            do not split the columns.
+            do not split the columns, groups that do not partition the tangent coordinates or
+            split a quaternion's.
         """
         self._check_fitted()
         D = self.n_features_in_
@@ -403,6 +422,7 @@ class TPGMM:
         if self._riemannian:
             riemannian.check_frames(M, A_arr[None], b_arr[None])
         M_out, _ = M.select(out_dims, "out_dims")
+        keep = None if independent is None else _group_mask(M_out, independent)
         A_out = A_arr[:, out_dims[:, None], out_dims[None, :]]
         b_out = b_arr[:, out_dims]
         mus, covs = [], []
@@ -415,6 +435,8 @@ class TPGMM:
                 mu, cov = riemannian.transform(M_out, mu, cov, A_out[j], b_out[j], At)
             else:
                 mu, cov = gaussian.transform(mu, cov, A_out[j], b_out[j])
+            if keep is not None:
+                cov = np.where(keep, cov, 0.0)
             mus.append(mu)
             covs.append(cov)
         if self._riemannian:
@@ -467,6 +489,34 @@ def to_local(X: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
     diff = X[:, None, :] - b  # (N, P, D)
     local = np.linalg.solve(A, diff[..., None])[..., 0]
     return np.swapaxes(local, 0, 1)
+
+
+def _group_mask(M_out: Product, independent) -> np.ndarray:
+    """(t, t) bool: True within each group of ``independent`` (a partition of the tangent
+    coordinates of ``M_out`` keeping each quaternion's whole)."""
+    t = M_out.tangent_dim
+    try:
+        groups = [np.asarray(g, dtype=int).ravel() for g in independent]
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"independent: expected a sequence of sequences of int, got {independent!r}"
+        ) from exc
+    flat = np.concatenate(groups) if groups else np.zeros(0, int)
+    if sorted(flat.tolist()) != list(range(t)):
+        raise ValueError(
+            f"independent: expected a partition of the outputs' {t} tangent coordinates "
+            f"(each of 0 … {t - 1} once), got {[g.tolist() for g in groups]}"
+        )
+    label = np.empty(t, dtype=int)
+    for i, g in enumerate(groups):
+        label[g] = i
+    for _, tq in M_out.quaternion_blocks:
+        if len(set(label[tq].tolist())) > 1:
+            raise ValueError(
+                f"independent: a quaternion's tangent coordinates {list(range(t)[tq])} must "
+                "be in one group (the product's transports mix them)"
+            )
+    return label[:, None] == label[None, :]
 
 
 def _check_frames(A, b, d: int, n: int, p: int | None = None, check_condition: bool = True):
