@@ -244,9 +244,17 @@ def test_the_extrapolated_reference_turns_as_smoothly_as_the_demonstrations():
     7.5 cm, dq̄/dt reached 17.1 rad/s against GMR's own ω̄ of 0.6 rad/s, and MI tilted the tray
     1.81° (the level claim's bound 1.55°). GMR in each frame then the product keeps each
     frame's time partition: dq̄/dt stays within twice the demonstrations' peak |ω| (the
-    extrapolation turns 1.35 rad where they turn at most 0.9; measured 1.55 against 1.20 rad/s)
-    and agrees with ω̄ to 0.90 rad/s, and dx̄/dt with x̄̇ to 0.54 m/s (were 16.5, 4.4)."""
+    extrapolation turns 1.35 rad where they turn at most 0.9; measured 2.18 against 1.20 rad/s)
+    and departs from ω̄ by at most the demonstrations' peak times that ratio of turns (1.61
+    against 1.81 rad/s), and dx̄/dt from x̄̇ by 0.50 m/s (were 16.5, 4.4). The departure is
+    GMR's ω̄ missing the product's hand-over in yaw from the start frame's orientation to the
+    goal frame's; with the translation and rotation independent in the product (as in MI's
+    gains) that hand-over is sharper than with their sample couplings kept (dq̄/dt 1.55, ω̄
+    0.90 rad/s off), while the roll and pitch parts of the departure fell from 0.11 to 0.04
+    rad/s (README, "A tray carried level")."""
     from compliant.experiments.tray import (
+        GOAL_YAWS,
+        START_YAW,
         TraySettings,
         demonstrations,
         extrapolation_poses,
@@ -262,6 +270,47 @@ def test_the_extrapolated_reference_turns_as_smoothly_as_the_demonstrations():
     rate = angular_velocity(scene.times, zeta_bar[:, 3:7])
     peak = max(np.linalg.norm(d.omega, axis=1).max() for d in demos)
     assert np.linalg.norm(rate, axis=1).max() < 2.0 * peak
-    assert np.linalg.norm(zeta_bar[:, 10:13] - rate, axis=1).max() < peak
+    start, goal = extrapolation_poses()
+    turns = (goal.yaw - start.yaw) / (GOAL_YAWS[1] + START_YAW)  # 1.35 against 0.9 rad
+    assert np.linalg.norm(zeta_bar[:, 10:13] - rate, axis=1).max() < turns * peak
     velocity = np.gradient(zeta_bar[:, :3], scene.dt, axis=0, edge_order=2)
     assert np.linalg.norm(zeta_bar[:, 7:10] - velocity, axis=1).max() < 1.0
+
+
+def test_beyond_the_demonstrations_the_reference_stays_as_level_as_its_frames_say():
+    """Seed 2, full scale, its fourth reproduction: start yaw 0.38 and goal yaw −0.29 rad,
+    both beyond that seed's demonstrations (start −0.36…0.25, goal −0.18…0.24), so the frames'
+    predictions disagree by up to 0.85 rad in yaw mid-carry. With the product resolving that
+    through each frame's sample position–orientation cross-covariances, q̄ moved with the
+    frames' positions (0.94° for the goal 10 cm off), tilted 0.88° where each frame's
+    prediction tilts at most 0.29°, and MI tilted the tray 1.50° against the level claim's
+    1.41°. The translation and the rotation independent in the product, as in MI's gains
+    (measured: q̄ 0.46°, MI 0.77°)."""
+    from compliant.experiments.tray import (
+        TraySettings,
+        demonstrations,
+        fit_model,
+        mi_law,
+        plan_controller,
+        reference,
+        reproductions,
+    )
+
+    cfg, scene = TraySettings(), TrayScene()
+    rng = np.random.default_rng(2)
+    demos, _, _ = demonstrations(cfg, scene, rng)
+    model = fit_model(demos, cfg.n_components, cfg.gmm_reg, 2)
+    poses, partners = reproductions(cfg, rng)
+    (start, goal), partner = poses[3], partners[3]
+    assert start.yaw > 0.3 and goal.yaw < -0.25  # the pose the claim failed on
+    zeta_bar, cov = reference(model, scene, start, goal)
+    moved = TrayPose(goal.position + np.array([0.1, 0.0, 0.0]), goal.yaw)
+    zeta_moved, _ = reference(model, scene, start, moved)
+    from compliant.manifolds import quat_conjugate, quat_log
+
+    turn = quat_log(quat_multiply(zeta_moved[:, 3:7], quat_conjugate(zeta_bar[:, 3:7])))
+    assert np.linalg.norm(turn, axis=1).max() < 1e-9
+    plan = mi_law(cfg, demos).plan(zeta_bar, cov, scene.dt)
+    score = score_tray(simulate(scene, start, goal, plan_controller(plan), partner), scene, goal)
+    bound = demonstration_bounds(demos, scene)["tilt_rad"]
+    assert score["carry_peak_tilt_rad"] <= bound, np.rad2deg([score["carry_peak_tilt_rad"], bound])

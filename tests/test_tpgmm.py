@@ -126,6 +126,29 @@ def test_gmr_in_each_frame_is_the_product_of_each_frames_gmr_seen_through_it(rng
     np.testing.assert_allclose(mean, np.einsum("nij,nj->ni", cov_ref, info), atol=1e-12)
 
 
+def test_gmr_in_each_frame_with_independent_groups_is_the_product_of_each_groups_marginals(rng):
+    """``independent``: each output taken alone in the product, i.e. the 1-D products of the
+    frames' marginal predictions, by brute force."""
+    X, A, b, _, _ = known_two_frame_model(rng, n_per=200)
+    tp = TPGMM(n_components=3, random_state=0).fit(X, A, b)
+    A_new = np.stack([blkdiag_pose(rotation_z(0.3)[:2, :2], 1), np.diag([1.0, 2.0, 0.5])])
+    b_new = np.array([[0.0, 1.0, -1.0], [0.0, 0.3, 0.7]])
+    t = np.linspace(0.0, 1.0, 7)[:, None]
+    mean, cov = tp.regress_in_frames(A_new, b_new, [0], [1, 2], t, independent=([0], [1]))
+    precision, info = 0.0, 0.0
+    for j in range(2):
+        local = GMM(3)
+        local._set_params(tp.priors_, tp.means_[j], tp.covariances_[j])
+        mu, sigma = local.regress([0], [1, 2]).predict(t)
+        R, c = A_new[j, 1:, 1:], b_new[j, 1:]
+        var = np.diagonal(R @ sigma @ R.T, axis1=1, axis2=2)
+        precision = precision + 1.0 / var
+        info = info + (mu @ R.T + c) / var
+    np.testing.assert_allclose(np.diagonal(cov, axis1=1, axis2=2), 1.0 / precision, rtol=1e-9)
+    np.testing.assert_array_equal(cov[:, 0, 1], 0.0)
+    np.testing.assert_allclose(mean, info / precision, atol=1e-12)
+
+
 def test_product_params_batches_over_time_steps(rng):
     X, A, b, _, _ = known_two_frame_model(rng, n_per=200)
     tp = TPGMM(n_components=3, random_state=0).fit(X, A, b)

@@ -248,6 +248,43 @@ def test_gmr_in_each_frame_generalises_to_a_frame_rotated_beyond_every_demonstra
     assert cov.shape == (2, 6, 6) and np.all(np.linalg.eigvalsh(cov) > 0)
 
 
+def test_gmr_in_each_frame_with_independent_groups_keeps_the_orientation_off_the_positions(
+    pose_tpgmm,
+):
+    """With the position and the orientation independent in the product, where the frames'
+    positions disagree the orientation retrieved does not move (the frames' orientations
+    alone decide it); with every cross-covariance kept, the sample position–orientation
+    coupling moves it. The groups' cross-covariances are zero in the result."""
+    t = np.linspace(0.0, 1.0, 9)[:, None]
+    groups = ([0, 1, 2], [3, 4, 5])  # [x], [e_R] in the outputs' tangent coordinates
+    A, b = frames(np.deg2rad(40), np.array([0.5, 0.1, 0.0]))
+    far = b.copy()
+    far[1, 1:4] += [0.3, -0.2, 0.1]  # the goal frame's position 0.37 m off: they disagree
+    kept = [pose_tpgmm.regress_in_frames(A, bb, [0], range(1, 8), t)[0] for bb in (b, far)]
+    split = [
+        pose_tpgmm.regress_in_frames(A, bb, [0], range(1, 8), t, independent=groups)
+        for bb in (b, far)
+    ]
+    assert angle(split[1][0][:, 3:], split[0][0][:, 3:]).max() < 1e-9
+    assert angle(kept[1][:, 3:], kept[0][:, 3:]).max() > 1e-4  # the coupling the groups drop
+    np.testing.assert_array_equal(split[0][1][:, :3, 3:], 0.0)
+    default = pose_tpgmm.regress_in_frames(A, b, [0], range(1, 8), t, independent=None)[0]
+    np.testing.assert_array_equal(default, kept[0])
+
+
+def test_gmr_in_each_frame_refuses_groups_that_do_not_partition_or_split_a_quaternion(
+    pose_tpgmm,
+):
+    A, b = frames(0.3, np.array([0.5, 0.1, 0.0]))
+    t = np.array([[0.5]])
+    with pytest.raises(ValueError, match="independent: expected a partition of the outputs' 6"):
+        pose_tpgmm.regress_in_frames(A, b, [0], range(1, 8), t, independent=([0, 1], [3, 4, 5]))
+    with pytest.raises(ValueError, match="independent: a quaternion's tangent coordinates"):
+        pose_tpgmm.regress_in_frames(A, b, [0], range(1, 8), t, independent=([0, 1, 2, 3], [4, 5]))
+    with pytest.raises(TypeError, match="independent: expected a sequence of sequences of int"):
+        pose_tpgmm.regress_in_frames(A, b, [0], range(1, 8), t, independent=[["x"], [1]])
+
+
 def test_gmr_in_each_frame_refuses_frames_that_act_on_the_inputs(pose_tpgmm):
     A, b = frames(0.3, np.array([0.5, 0.1, 0.0]))
     t = np.array([[0.5]])

@@ -385,6 +385,42 @@ def extrapolation_poses() -> tuple[TrayPose, TrayPose]:
     )
 
 
+def mi_law(cfg: TraySettings, demos) -> PoseMinimalIntervention:
+    """Full-pose MI of the run: decoupled, Rᵘ = r I, Rᵛ by Bryson's rule."""
+    _, r_v, _ = pose_input_weights(
+        cfg.r,
+        [d.t for d in demos],
+        [d.dx for d in demos],
+        [d.omega for d in demos],
+        [d.f for d in demos],
+        [d.torque for d in demos],
+    )
+    # Rᵘ = r on the angular acceleration too: Bryson's rule prices it by the demonstrations'
+    # peak (6.7 rad/s² against 1.06 m/s²), r (a/α)² = r/40, which makes every rotational
+    # stiffness √40 ≈ 6× stiffer (measured: 1.3–3.4e3 1/s², beyond an arm's wrist). Rᵛ, the
+    # force and torque rates' prices, stays Bryson's (K^F_R ≈ 0.3–0.45).
+    return PoseMinimalIntervention(
+        r=cfg.r, r_u=np.full(6, cfg.r), r_v=r_v, reg=pose_floors(MI_FLOORS), couple_force=False
+    )
+
+
+def reproductions(cfg: TraySettings, rng) -> tuple[list, list]:
+    """The run's new (start, goal) poses — ``n_reproductions − 1`` drawn from ``rng`` (positions
+    5 cm about the nominal ones, yaws in the demonstrated ranges), then
+    :func:`extrapolation_poses` — and one :func:`random_partner` for each."""
+    poses = [
+        (
+            TrayPose(
+                TRAY_START + 0.05 * rng.standard_normal(3), rng.uniform(-START_YAW, START_YAW)
+            ),
+            TrayPose(TRAY_GOAL + 0.05 * rng.standard_normal(3), rng.uniform(*GOAL_YAWS)),
+        )
+        for _ in range(cfg.n_reproductions - 1)
+    ]
+    poses.append(extrapolation_poses())
+    return poses, [random_partner(rng) for _ in poses]
+
+
 def _simulate_task(task):
     """(scene, start, goal, plan, partner) → score (module level, for a process pool)."""
     return _simulate_logged(task)[0]
@@ -427,34 +463,8 @@ def run_tray(quick: bool = False, random_state: int = 0, map_fn=map) -> Experime
     model = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state)
     fit_s = time.perf_counter() - tic
     start_only = fit_model(demos, cfg.n_components, cfg.gmm_reg, random_state, frames=(0,))
-    r_u, r_v, _ = pose_input_weights(
-        cfg.r,
-        [d.t for d in demos],
-        [d.dx for d in demos],
-        [d.omega for d in demos],
-        [d.f for d in demos],
-        [d.torque for d in demos],
-    )
-    # Rᵘ = r on the angular acceleration too: Bryson's rule prices it by the demonstrations'
-    # peak (6.7 rad/s² against 1.06 m/s²), r (a/α)² = r/40, which makes every rotational
-    # stiffness √40 ≈ 6× stiffer (measured: 1.3–3.4e3 1/s², beyond an arm's wrist). Rᵛ, the
-    # force and torque rates' prices, stays Bryson's (K^F_R ≈ 0.3–0.45).
-    r_u = np.full(6, cfg.r)
-    mi = PoseMinimalIntervention(
-        r=cfg.r, r_u=r_u, r_v=r_v, reg=pose_floors(MI_FLOORS), couple_force=False
-    )
-
-    poses = [
-        (
-            TrayPose(
-                TRAY_START + 0.05 * rng.standard_normal(3), rng.uniform(-START_YAW, START_YAW)
-            ),
-            TrayPose(TRAY_GOAL + 0.05 * rng.standard_normal(3), rng.uniform(*GOAL_YAWS)),
-        )
-        for _ in range(cfg.n_reproductions - 1)
-    ]
-    poses.append(extrapolation_poses())
-    partners = [random_partner(rng) for _ in poses]
+    mi = mi_law(cfg, demos)
+    poses, partners = reproductions(cfg, rng)
     runs = []
     for (start, goal), partner in zip(poses, partners, strict=True):
         zeta_bar, cov = reference(model, scene, start, goal)
