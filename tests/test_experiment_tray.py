@@ -177,7 +177,7 @@ def test_no_rotational_feedback_fails_the_level_claim(result):
 def test_a_constant_impedance_in_mis_place_fails_the_tradeoff_claim(result):
     """A sweep point re-run as the candidate (the sweep's own middle stiffness) fails; one
     between two sweep points can lie nearer the utopia point than both (the front is convex:
-    at quick scale, seed 0, k = 273 1/s² is at 0.68 like its neighbour), so it is judged the
+    at quick scale, seed 0, k = 255 1/s² is at 0.67 like its neighbour), so it is judged the
     other way: added to the sweep, MI still holds the claim against it."""
     sweep = result.metrics["sweep"]
     dt = result.data["scene"].dt

@@ -36,13 +36,14 @@ The claims' failing controls (``tests/test_experiment_tray.py``): a TP-GMM of th
 alone fails (a); MI's translational law with no rotational feedback fails (b); a constant
 impedance between two sweep points fails (c); MI's K^P_R permuted in time fails (c) and (d).
 The level claim (b) is weak: every constant impedance of the sweep passes it too (their worst
-peak tilt at quick scale, seed 0, 0.89° against the 1.35° bound: the sweep spans the
+peak tilt at quick scale, seed 0, 0.76° against the 1.35° bound: the sweep spans the
 stiffnesses MI uses); (c) is what separates MI from them.
 
-At seeds 0–5 every claim holds at ``--quick``; at full scale seeds 2 and 4 fail (c) (and seed
-2 (b), 1.50° against 1.41°) on reproductions whose random poses lie beyond that seed's
-demonstrations too (README). With the product of the joint components then GMR (the report's
-order) seed 1 failed (b) on the extrapolation at ``--quick`` (:func:`reference` says why).
+At seeds 0–5 every claim holds at ``--quick``; at full scale every claim but seed 4's (c)
+(README: MI lies on the sweep's front but at its stiff end). With the product of the joint
+components then GMR (the report's order) seed 1 failed (b) on the extrapolation at
+``--quick``; with the frames' position–orientation cross-covariances kept in the product,
+seed 2 failed (b) and (c) and seed 4 (c) at full scale (:func:`reference` says why).
 """
 
 from __future__ import annotations
@@ -149,13 +150,31 @@ def reference(model: TPGMM, scene: TrayScene, start: TrayPose, goal: TrayPose, f
     reached 10–23 rad/s at seeds 0–5 against the demonstrations' peak of 1.0–1.4 rad/s, while
     GMR's ω̄ stayed near 0.6 rad/s — and MI, pulled by q̄ and held back by ω̄, tilted the tray
     there (seed 1: 1.81° against the level claim's 1.55°).
-    In each frame the time partition is the demonstrations': dq̄/dt peaks at 1.5–2.1 rad/s
+    In each frame the time partition is the demonstrations': dq̄/dt peaks at 1.9–2.3 rad/s
     on the same poses (the extrapolation turns 1.35 rad, the demonstrations at most 0.9).
-    Deriving ω̄ from q̄ instead (ω̄ := dq̄/dt, the reference's angular velocity made consistent
-    with its orientation) keeps the hand-over and makes the hand follow it: seed 1, quick, the
-    partner's peak torque went from 9.4 to 32 N·m (mean) and the trade-off claim failed. Both
-    velocity references stay GMR's outputs, x̄̇ and ω̄, as in the translational transport
-    (:meth:`~compliant.gains.PoseMinimalIntervention.reference_derivative`).
+
+    Why the translation and the rotation are independent in the product (``independent``): where
+    the frames disagree by several standard deviations, the product resolves the disagreement
+    through each frame's cross-covariances, and eight demonstrations give position–orientation
+    couplings of order 1/√8 the task does not have — the couplings MI's gains drop for that
+    reason (``couple_rotation=False``). Kept, they moved q̄ with the frames' positions (seed 2,
+    full, its fourth pose: 0.94° for the goal 10 cm off) and off level (0.88° where each frame's
+    prediction tilts at most 0.29°), ω̄'s roll and pitch off q̄'s by 0.10 rad/s, and MI tilted
+    the tray 1.50° against the level claim's 1.41°. Dropped, that reference tilts 0.46° (ω̄ 0.05
+    rad/s off) and MI 0.77°; at the 30 poses of seeds 0–5 (full) the references' carry peak
+    tilts are 0.11–0.70° against 0.12–0.88°, lower at 25, higher at 2 (seed 4's third and its
+    extrapolation). What it costs: the product hands over in yaw from the start frame's
+    orientation to the goal frame's faster at the extrapolation (dq̄/dt 1.9–2.3 rad/s against
+    1.5–2.1; GMR's ω̄ off it by 1.4–1.7 rad/s against 0.9–1.5, in yaw).
+
+    Both velocity references stay GMR's outputs, x̄̇ and ω̄, as in the translational transport
+    (:meth:`~compliant.gains.PoseMinimalIntervention.reference_derivative`). Deriving them from
+    the product's mean instead (the exact derivative, the frames' changing precisions included,
+    by central differences of this retrieval along t) makes the hand follow that hand-over: at
+    full scale seeds 2 and 4 then hold (b) (peak tilts ≤ 0.88°) but fail (c), the partner's mean
+    peak torque rising from 8.8 to 10.3 N·m (seed 2) and from 8.1 to 8.8 (seed 4); with the
+    independence above from 8.1 to 10.3–10.4 and from 8.6 to 9.0. With the product of the joint
+    components (seed 1, quick) it had risen from 9.4 to 32 N·m.
     """
     poses = [start, goal]
     fr = [
@@ -206,7 +225,7 @@ def isotropic_rotation_plan(plan: PoseMIPlan) -> PoseMIPlan:
     """MI's rotational stiffness made isotropic at its smallest eigenvalue at each step
     (compliant about every axis where the demonstrations varied about one: yaw), MI's other
     gains unchanged: what the anisotropy buys (``metrics["isotropic"]``). It passes the level
-    claim (quick, seed 0: peak tilts 0.37°, 0.57°, 0.41° within 1.35°) and the anisotropy
+    claim (quick, seed 0: peak tilts 0.43°, 0.42°, 0.30° within 1.35°) and the anisotropy
     claim (:func:`anisotropy_claim`); it is not one of the claims' failing controls."""
     KP = plan.KP.copy()
     sym = 0.5 * (KP[:, 3:, 3:] + np.swapaxes(KP[:, 3:, 3:], 1, 2))
@@ -338,8 +357,8 @@ def anisotropy_claim(mi: dict, own_sweep: list[dict], who: str = "MI") -> Claim:
 
     What it does not isolate: the anisotropy. MI's stiffness made isotropic at its smallest
     eigenvalue at each step (:func:`isotropic_rotation_plan`: its schedule in time kept, its
-    axes lost) passes it too (quick, seed 0: distance 0.52 against MI's 0.25 and the nearest
-    k's 0.61); the anisotropy is what lowers the tilt from that control's at the same
+    axes lost) passes it too (quick, seed 0: distance 0.55 against MI's 0.19 and the nearest
+    k's 0.56); the anisotropy is what lowers the tilt from that control's at the same
     partner torque (``metrics["isotropic"]``)."""
     failed = mi["diverged"] or any(p["diverged"] for p in own_sweep)
     at = tradeoff([mi[a] for a in AXES], [[p[a] for a in AXES] for p in own_sweep])
