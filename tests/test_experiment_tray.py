@@ -272,7 +272,11 @@ def test_the_extrapolated_reference_turns_as_smoothly_as_the_demonstrations():
     assert np.linalg.norm(rate, axis=1).max() < 2.0 * peak
     start, goal = extrapolation_poses()
     turns = (goal.yaw - start.yaw) / (GOAL_YAWS[1] + START_YAW)  # 1.35 against 0.9 rad
-    assert np.linalg.norm(zeta_bar[:, 10:13] - rate, axis=1).max() < turns * peak
+    departure = zeta_bar[:, 10:13] - rate
+    assert np.linalg.norm(departure, axis=1).max() < turns * peak
+    # the part that tilts the tray, about the horizontal axes, within a tenth of the
+    # demonstrations' peak (measured 0.060 rad/s; 0.113 with the sample couplings kept)
+    assert np.linalg.norm(departure[:, :2], axis=1).max() < 0.1 * peak
     velocity = np.gradient(zeta_bar[:, :3], scene.dt, axis=0, edge_order=2)
     assert np.linalg.norm(zeta_bar[:, 7:10] - velocity, axis=1).max() < 1.0
 
