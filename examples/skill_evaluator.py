@@ -15,7 +15,8 @@ Each class reads one kind of document and evaluates it as compliant does:
 
 * :class:`SedsSkill` — the reference velocity ẋ_d = f(x) of SEDS (Eq. 13–14) and the
   state-dependent stiffness K(x) and damping D(x) (Eq. 16–20, §2.3); with an ``orientation``
-  block its learned tool orientation q̄(x), Σ_q(x), K_R(x), D_R(x) (:class:`ManifoldGmr` on x);
+  block its learned tool orientation q̄(x), Σ_q(x), K_R(x), D_R(x) (:class:`ManifoldGmr` on x)
+  and, along a reference x_d(t), the commanded q_d and ω_d (``orientation_reference``);
 * :class:`LpvdsSkill` — the same for an LPV-DS (Figueroa & Billard 2018), with its Lyapunov
   function V(x) = (x − x*)ᵀP(x − x*);
 * :class:`EnergyTank` — the tank ``simulate --tank on`` puts in front of that stiffness
@@ -131,6 +132,23 @@ class SedsSkill:
         K_R = rotational_factor * rotational(cov)
         inertia = doc_inertia if inertia is None else inertia
         return q, cov, K_R, 2.0 * sqrt_psd(K_R * inertia)
+
+    def orientation_reference(self, X_ref, dt: float):
+        """The orientation commands along a reference x_d (N, 3) [m] sampled every ``dt`` [s],
+        as ``simulate --orientation`` feeds the impedance each tick: q_d = q̄(x_d) (N, 4) with
+        its sign made continuous along the rows (the first row's kept), and ω_d (N, 3)
+        [rad/s] in the base frame.
+
+        ω_d is what compliant commands: not the exact derivative of q̄ along ẋ_d but the
+        second-order time differences of q̄(x_d(t)) (:func:`angular_velocity`), N ≥ 3. K_R and
+        D_R along the same points are :meth:`orientation`'s."""
+        X_ref = np.asarray(X_ref, dtype=float)
+        if X_ref.ndim != 2 or X_ref.shape[1] != 3 or len(X_ref) < 3:
+            raise ValueError(f"X_ref: expected (N ≥ 3, 3) positions [m], got {X_ref.shape}")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt: expected a time step > 0 [s], got {dt!r}")
+        q = continuous_signs(self.orientation(X_ref)[0])
+        return q, angular_velocity(dt * np.arange(len(q)), q)
 
     def responsibilities(self, X) -> np.ndarray:
         """h_k(x) of Eq. 14, (N, K): π_k N(x; μ_k, Σ_k) normalised, in the log domain."""
@@ -450,7 +468,7 @@ def zoh(alpha, beta, tau: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
-# ------------------------------------------------------------------ orientation DMPs
+# ------------------------------------------------------ quaternions, orientation DMPs
 def qmul(p, q) -> np.ndarray:
     """Hamilton product p ⊗ q of quaternions (4,), w first."""
     pw, px, py, pz = p
@@ -483,6 +501,34 @@ def qlog(q) -> np.ndarray:
     w = q[0]
     k = 2.0 / w * (1.0 + s * s / (3.0 * w * w)) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
     return k * q[1:]
+
+
+def continuous_signs(Q) -> np.ndarray:
+    """Quaternions (N, 4) each negated where needed so that q_t · q_{t−1} ≥ 0 (the first kept)."""
+    Q = np.array(Q, dtype=float)
+    flips = np.concatenate([[0], np.cumsum(np.sum(Q[1:] * Q[:-1], axis=1) < 0.0)])
+    return Q * np.where(flips % 2 == 1, -1.0, 1.0)[:, None]
+
+
+def angular_velocity(t, Q) -> np.ndarray:
+    """ω (N, 3) [rad/s] of quaternions Q (N, 4) at times t (N ≥ 3) [s]: at each sample the
+    neighbours read as r = log(q_j ⊗ q_i*) (the chart at q_i, where dr/dt = ω) and
+    differentiated by the three-point formulas for non-uniform steps, one-sided at the ends."""
+    n = len(Q)
+
+    def r(i, j):
+        return qlog(qmul(Q[j], qconj(Q[i])))
+
+    h = np.diff(np.asarray(t, dtype=float))
+    out = np.empty((n, 3))
+    for i in range(1, n - 1):
+        a, b = h[i - 1], h[i]
+        out[i] = -b / (a * (a + b)) * r(i, i - 1) + a / (b * (a + b)) * r(i, i + 1)
+    a, b = h[0], h[1]
+    out[0] = (a + b) / (a * b) * r(0, 1) - a / (b * (a + b)) * r(0, 2)
+    a, b = h[-2], h[-1]
+    out[-1] = b / (a * (a + b)) * r(n - 1, n - 3) - (a + b) / (a * b) * r(n - 1, n - 2)
+    return out
 
 
 def jacobian_terms(e, v, acc):

@@ -876,3 +876,36 @@ def test_cli_exports_a_seds_skill_with_its_orientation(seds_tool, tmp_path, caps
     assert doc["orientation"]["means"] == gmm.means_.tolist()
     q, _, _, _ = ev.skill(doc).orientation(X[:2, :3])
     assert q.shape == (2, 4)
+
+
+def test_seds_export_with_orientation_reproduces_the_commanded_angular_velocity(
+    seds_tool, tmp_path
+):
+    """q_d and ω_d along the DS reference x_d(t) — what simulate --orientation commands each
+    tick (the second-order time differences of q̄(x_d(t))) — to 1e-12, on the reference
+    simulate integrates at the arm's dt and on one 10⁴ m from the data."""
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.policies.stiffness_skill import seds_reference
+    from compliant.sim.arm import REPORT_START
+    from compliant.sim.seds_on_arm import orientation_ticks
+
+    seds, gmm, _ = seds_tool
+    tool = SedsOrientation(gmm)
+    sk = ev.skill(_round_trip(export_skill(seds, start=REPORT_START, orientation=tool), tmp_path))
+    smap = StiffnessMap(*DEFAULT_STIFFNESS)
+    X_ref, _ = seds_reference(seds, smap, np.asarray(REPORT_START), DT, quick=True)
+    X_ref = X_ref[:300]  # its first 0.3 s, where the tool turns fastest (the evaluator loops)
+    for path in (X_ref, X_ref + 1e4):
+        lib = orientation_ticks(tool, path, DT, None)
+        q_d, omega_d = sk.orientation_reference(path, DT)
+        # One rotation path either way: its sign is the first row's, which w ≈ 0 leaves to
+        # rounding; along the path the signs are continuous in both.
+        sign = 1.0 if q_d[0] @ lib["quat_d"][0] >= 0.0 else -1.0
+        assert _close(sign * q_d, lib["quat_d"]) and _close(omega_d, lib["omega_d"])
+    # The reference turns the tool: ω_d is not trivially zero.
+    assert np.abs(lib["omega_d"]).max() > 0.0
+    assert np.linalg.norm(orientation_ticks(tool, X_ref, DT, None)["omega_d"], axis=1).max() > 0.1
+    with pytest.raises(ValueError, match="X_ref: expected"):
+        sk.orientation_reference(X_ref[:2], DT)
+    with pytest.raises(ValueError, match="dt: expected"):
+        sk.orientation_reference(X_ref, 0.0)
