@@ -55,7 +55,7 @@ def test_show_says_how_many_quaternion_signs_it_changed_and_how_far_it_turns(tmp
 
     # Two demonstrations turning by 60° and 40° about z, their streams flipping 94 and 140
     # times (as the issue's LWR4+ wiping set does).
-    demos = []
+    demos, raws = [], []
     for n_flips, degrees, seed in ((94, 60.0, 0), (140, 40.0, 1)):
         t = np.linspace(0.0, 2.0, 1000)
         Q = quat_exp(np.outer(np.radians(degrees) * t / 2.0, [0.0, 0.0, 1.0]))
@@ -64,6 +64,7 @@ def test_show_says_how_many_quaternion_signs_it_changed_and_how_far_it_turns(tmp
         jumps[at] = 1
         raw = Q * np.where(np.cumsum(jumps) % 2 == 1, -1.0, 1.0)[:, None]
         demos.append(Demonstration(t, np.zeros((1000, 3)), quat=raw))
+        raws.append((demos[-1], raw))
     path = DemoSet(demos).save(tmp_path / "pose.npz")
     changed = sum(d.quat_sign_changes for d in demos)
     assert main(["show", str(path)]) == 0
@@ -72,6 +73,13 @@ def test_show_says_how_many_quaternion_signs_it_changed_and_how_far_it_turns(tmp
     assert "the other sign 234 time(s) (per demonstration 94, 140)" in text
     assert f"{changed} of 2000 samples' signs changed" in text
     assert "largest angle from the first sample 60.0° (per demonstration 40.0°–60.0°)" in text
+    # A CSV of the same recorded streams (what a user brings) is summarised the same way.
+    raw_csv = tmp_path / "pose.csv"
+    rows = [np.column_stack([np.full(1000, i), d.t, d.x, q]) for i, (d, q) in enumerate(raws)]
+    header = "demo,t,x_0,x_1,x_2,quat_w,quat_x,quat_y,quat_z"
+    np.savetxt(raw_csv, np.vstack(rows), delimiter=",", header=header, comments="", fmt="%.17g")
+    assert main(["show", str(raw_csv)]) == 0
+    assert capsys.readouterr().out == text.replace(str(path), str(raw_csv))
     # The fit records the quaternion's columns by name.
     out = tmp_path / "g.npz"
     assert main(["fit", "gmm", str(path), "-k", "2", "-o", str(out), "--fields", "t,quat"]) == 0

@@ -17,15 +17,19 @@ if TYPE_CHECKING:
 
 def add_parser(sub) -> None:
     show = sub.add_parser("show", help="summarise a saved model or demonstration file")
-    show.add_argument("path", metavar="FILE", help="a .npz written by compliant")
+    show.add_argument(
+        "path", metavar="FILE", help="a .npz written by compliant, or a demonstration .csv"
+    )
     show.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from compliant.models import DMP, GMM, LPVDS, SEDS, TPGMM, TPHSMM, QuaternionDMP
-    from compliant.skills import load_model
+    from compliant.skills import load_demos, load_model
 
-    model = loaded("FILE", load_model, args.path)
+    # A CSV is demonstrations (the columns of compliant.data.tables); a .npz says its kind.
+    csv = args.path.lower().endswith(".csv")
+    model = loaded("FILE", load_demos if csv else load_model, args.path)
     describe = {
         SEDS: describe_seds,
         LPVDS: describe_lpvds,
