@@ -239,6 +239,14 @@ def test_plot_writes_the_orientation_figure(fitted, tmp_path):
     assert out.stat().st_size > 10_000
 
 
+def test_plot_draws_a_demonstration_csv_as_its_npz(fitted, tmp_path):
+    """The user's CSV is drawn as DemoSet.save's file of it: the same orientation panels."""
+    d, _ = fitted
+    out = tmp_path / "demos.png"
+    assert main(["plot", str(d / "pose.csv"), "-o", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+
+
 def test_the_rotation_vector_band_is_the_spread_of_sampled_rotation_vectors():
     # A mean turned by 120° (where J_l⁻¹ and J_r⁻¹ differ by much), an anisotropic Σ.
     rng = np.random.default_rng(0)

@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     add_model_argument(
         plot,
         "a .npz written by compliant (GMM, TPGMM, TPHSMM, SEDS, LPVDS, DMP, QuaternionDMP, "
-        "DemoSet)",
+        "DemoSet) or a demonstration .csv",
     )
     add_output_file(plot, "figure to write (.png, .pdf, .svg)")
     plot.add_argument(
@@ -38,11 +38,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from compliant.skills import load_model
+    from compliant.skills import load_demos, load_model
 
     suffix = check_suffix(args.out, FIGURE_SUFFIXES, f"a {', '.join(FIGURE_SUFFIXES)} file")
     check_output_file(args.out, {"MODEL": args.path}, args.force)
-    model = loaded("MODEL", load_model, args.path)
+    csv = args.path.lower().endswith(".csv")  # demonstrations; a .npz says its kind
+    model = loaded("MODEL", load_demos if csv else load_model, args.path)
     # Imported here: matplotlib is only needed by the commands that draw.
     import matplotlib.pyplot as plt
 
