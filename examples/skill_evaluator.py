@@ -28,8 +28,9 @@ Each class reads one kind of document and evaluates it as compliant does:
 * :class:`QuaternionDmpSkill` — an orientation DMP (Ude et al. 2014 or Koutras & Doulgeri
   2019), run tick by tick with goal switches (:class:`QuaternionDmpRunner`).
 * :class:`PoseGmmSkill` — a full-pose GMM on time (a TP-GMM's product at given frames too):
-  the manifold GMR's x̄(t), q̄(t) and tangent covariance Σ̂(t) (Zeestraten et al. 2017), and
-  the stiffness K(t), K_R(t) and damping of its two maps.
+  the manifold GMR's x̄(t), q̄(t) and tangent covariance Σ̂(t) (Zeestraten et al. 2017), the
+  stiffness K(t), K_R(t) and damping of its two maps, and the commanded ẋ_d, ω_d
+  (``reference``).
 
 Formulas from the SAPHARI report "Learning of force patterns and impedance behaviors" (WP5),
 Khansari-Zadeh & Billard (2011) for SEDS, Calinon et al. (2014) for minimal intervention and
@@ -893,6 +894,7 @@ class PoseGmmSkill:
         self.rotational = _rotational_map(doc["rotational_stiffness"])
         self.inertia = float(doc["damping"]["rotational_inertia"])
         self.time_span = tuple(doc["time_span"])
+        self.dt, self.steps = float(doc["dt"]), int(doc["steps"])
 
     def responsibilities(self, t) -> np.ndarray:
         """h_k(t), (N, K): π_k N(t | μ_k,t, σ²_k,t) normalised in the log domain."""
@@ -901,6 +903,28 @@ class PoseGmmSkill:
     def predict(self, t):
         """x̄ (N, 3) [m], q̄ (N, 4) (w ≥ 0) and Σ̂ (N, 6, 6) in the tangent space at [x̄, q̄]."""
         return self.gmr.predict(np.atleast_1d(np.asarray(t, dtype=float)))
+
+    def grid(self) -> np.ndarray:
+        """The model times simulate plays, t0 + dt · i, i = 0 … steps (``dt``, ``steps``)."""
+        return self.time_span[0] + self.dt * np.arange(self.steps + 1)
+
+    def reference(self, t=None):
+        """The commands along times t (N ≥ 3,) [s], strictly increasing (default
+        :meth:`grid`), as simulate feeds the impedance each tick: x_d = x̄(t) (N, 3) [m], ẋ_d
+        (N, 3) [m/s], q_d = q̄(t) (N, 4) with its sign made continuous along the rows (the
+        first kept) and ω_d (N, 3) [rad/s] in the base frame.
+
+        Like compliant, ẋ_d and ω_d are not the exact rates of x̄ and q̄ but second-order
+        differences along t: ``np.gradient(x̄, t − t0, edge_order=2)`` and
+        :func:`angular_velocity`; on a window of the grid they match simulate's at the
+        window's interior rows (its two end rows are one-sided)."""
+        t = self.grid() if t is None else np.asarray(t, dtype=float)
+        if t.ndim != 1 or t.size < 3 or not np.all(np.diff(t) > 0.0):
+            raise ValueError("t: expected at least 3 strictly increasing times [s]")
+        x, q, _ = self.predict(t)
+        tau = t - self.time_span[0]  # the arm's clock, 0 at t0 (the rounding simulate has)
+        q = continuous_signs(q)
+        return x, np.gradient(x, tau, axis=0, edge_order=2), q, angular_velocity(tau, q)
 
     def gains(self, cov, rotational_factor: float = 1.0, inertia=None):
         """K [N/m], K_R [N·m/rad] and the damping D = 2√K, D_R = 2√(K_R I_R), each (N, 3, 3),

@@ -638,6 +638,34 @@ def test_full_pose_gmm_export_reproduces_reference_covariance_and_both_stiffness
     assert np.isclose(kr.min(), rt["s_min"], rtol=1e-9)
 
 
+def test_full_pose_gmm_export_reproduces_the_commanded_velocities_on_simulates_grid(
+    pose_models, tmp_path
+):
+    """q_d and ω_d as simulate feeds them (its reference's second-order differences on the
+    grid) to 1e-12, and ẋ_d to what the difference quotient makes of x̄'s last-digit
+    differences (its coefficients sum to at most 2.5/dt): on the whole grid and, at its
+    interior rows, on a window of it."""
+    from compliant.sim.pose_skill import gmm_reference
+
+    gmm = pose_models["gmm"]
+    sk = ev.skill(_round_trip(export_skill(gmm), tmp_path))
+    ref, _ = gmm_reference(gmm, DT)
+    x, dx, q, omega = sk.reference()
+    assert _close(x, ref.x) and _close(omega, ref.omega)
+    rounding = 2.5 / DT * np.abs(x - ref.x).max()  # ~1e-13 m/s: x̄ differs in its last bit
+    assert np.abs(dx - ref.dx).max() <= RTOL * np.abs(ref.dx).max() + rounding
+    sign = 1.0 if q[0] @ ref.quat[0] >= 0.0 else -1.0  # one rotation path either way
+    assert _close(sign * q, ref.quat)
+    assert np.linalg.norm(ref.omega, axis=1).max() > 0.1  # the skill turns
+    window = slice(400, 460)
+    _, dx, _, omega = sk.reference(sk.grid()[window])
+    inner = slice(window.start + 1, window.stop - 1)
+    assert np.abs(dx[1:-1] - ref.dx[inner]).max() <= RTOL * np.abs(ref.dx).max() + rounding
+    assert _close(omega[1:-1], ref.omega[inner])
+    with pytest.raises(ValueError, match="t: expected at least 3 strictly increasing"):
+        sk.reference(sk.grid()[:2])
+
+
 def test_full_pose_tpgmm_export_is_the_product_at_the_given_poses(pose_models, tmp_path):
     """A full-pose TP-GMM exported at a goal yawed beyond every demonstration is the GMM of its
     product there (what simulate runs), reproduced to 1e-12; another goal is another skill."""
