@@ -157,6 +157,18 @@ def test_quaternion_dmp_tracks_its_rollout_with_the_flange_held_on_each_arm(mode
     )  # the constant 20 N·m/rad times the wrist's factor
 
 
+@pytest.mark.parametrize("name", ["gmm", "tp"])
+def test_the_wam_runs_the_full_pose_gmm_and_tpgmm_at_its_wrists_stiffness(models, name):
+    """The full-pose GMM and TP-GMM on the WAM (README: 0.30° on the turning carry): within the
+    bound, with K_R's ceiling the map's 20 N·m/rad times the wrist's factor, 15.6 N·m/rad."""
+    wam = run_pose_skill(load_model(models / f"{name}.npz"), quick=True, robot="wam")
+    assert wam.all_claims_hold and not wam.metrics["diverged"], wam.metrics["failure"]
+    assert wam.metrics["orientation_error_max_deg"] < BOUND_DEG
+    assert wam.metrics["final_position_error_m"] < 0.005
+    k_max = wam.metrics["rotational_stiffness_eigenvalue_range_Nm_per_rad"][1]
+    assert k_max == pytest.approx(WAM_WRIST_STIFFNESS_MAX)
+
+
 @pytest.fixture(scope="module")
 def users_arm(tmp_path_factory):
     """The LWR4+'s MJCF copied under another name: loaded as a user's file (--robot ARM.xml)."""
