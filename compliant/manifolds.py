@@ -315,7 +315,8 @@ def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
     Raises
     ------
     ValueError
-        ``t``: fewer than 3 samples, or not one per row of ``Q``.
+        ``t``: fewer than 3 samples, not one per row of ``Q``, or not finite and strictly
+        increasing.
     """
     t = np.asarray(t, dtype=float)
     Q = np.asarray(Q, dtype=float)
@@ -324,6 +325,8 @@ def angular_velocity(t: np.ndarray, Q: np.ndarray) -> np.ndarray:
             f"t: expected at least 3 time steps, one per quaternion of Q (N, 4); got t "
             f"{t.shape} and Q {Q.shape}"
         )
+    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0)):
+        raise ValueError("t: expected finite, strictly increasing times [s]")
     S3 = UnitQuaternion()
     h1, h2 = np.diff(t)[:-1, None], np.diff(t)[1:, None]  # around each interior sample
     before, after = S3.log(Q[1:-1], Q[:-2]), S3.log(Q[1:-1], Q[2:])
@@ -343,6 +346,23 @@ def _with_width(name: str, values, width: int, what: str) -> np.ndarray:
     if values.ndim == 0 or values.shape[-1] != width:
         raise ValueError(f"{name}: expected shape (..., {width}) ({what}), got {values.shape}")
     return values
+
+
+def _unit(name: str, Q: np.ndarray) -> np.ndarray:
+    """``Q`` (..., 4) as it is when every row is a finite unit quaternion, else the ValueError
+    of :func:`check_unit_quaternions` naming ``name`` and the row (one cheap test first: the
+    maps are called in the models' inner loops)."""
+    sq = np.einsum("...i,...i->...", Q, Q)
+    if not np.all(np.abs(sq - 1.0) <= 2.0 * UNIT_TOL):  # NaN and inf fail it too
+        check_unit_quaternions(name, Q)
+    return Q
+
+
+def _finite(name: str, V: np.ndarray) -> np.ndarray:
+    """``V`` as it is when finite, else the ValueError of ``as_float_array`` naming ``name``."""
+    if not np.all(np.isfinite(V)):
+        as_float_array(name, V)
+    return V
 
 
 class Euclidean:
@@ -409,15 +429,16 @@ class UnitQuaternion:
         return isinstance(other, UnitQuaternion)
 
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """Rotation vectors (..., 3) [rad] of X ⊗ base*, in the base frame."""
-        X = _with_width("X", X, 4, "quaternions [w, x, y, z]")
-        base = _with_width("base", base, 4, "quaternions [w, x, y, z]")
+        """Rotation vectors (..., 3) [rad] of X ⊗ base*, in the base frame (``base`` and
+        ``X`` finite unit quaternions, within :data:`UNIT_TOL`, else a ValueError naming it)."""
+        X = _unit("X", _with_width("X", X, 4, "quaternions [w, x, y, z]"))
+        base = _unit("base", _with_width("base", base, 4, "quaternions [w, x, y, z]"))
         return quat_log(quat_multiply(X, quat_conjugate(base)))
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
         """Exp(V) ⊗ base (..., 4), with the sign of ``base``'s side (continuous in V)."""
-        V = _with_width("V", V, 3, "rotation vectors [rad]")
-        base = _with_width("base", base, 4, "quaternions [w, x, y, z]")
+        V = _finite("V", _with_width("V", V, 3, "rotation vectors [rad]"))
+        base = _unit("base", _with_width("base", base, 4, "quaternions [w, x, y, z]"))
         return quat_multiply(quat_exp(V), base)
 
     def transport_matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -430,8 +451,8 @@ class UnitQuaternion:
         of r, from ``P(u) = u − ⟨h, u⟩/(1 + ⟨g, h⟩)(g + h)`` with u = ½ (0, e) ⊗ g (class notes;
         a test checks it against that embedded formula).
         """
-        src = _with_width("src", src, 4, "quaternions [w, x, y, z]")
-        dst = _with_width("dst", dst, 4, "quaternions [w, x, y, z]")
+        src = _unit("src", _with_width("src", src, 4, "quaternions [w, x, y, z]"))
+        dst = _unit("dst", _with_width("dst", dst, 4, "quaternions [w, x, y, z]"))
         r = quat_multiply(dst, quat_conjugate(src))
         r = np.where(r[..., :1] < 0.0, -r, r)  # the shorter way
         w, x, y, z = np.moveaxis(r, -1, 0)
@@ -445,7 +466,7 @@ class UnitQuaternion:
 
     def transport(self, src: np.ndarray, dst: np.ndarray, V: np.ndarray) -> np.ndarray:
         """Tangent vectors V (..., 3) at ``src`` moved to ``dst``."""
-        V = _with_width("V", V, 3, "rotation vectors [rad]")
+        V = _finite("V", _with_width("V", V, 3, "rotation vectors [rad]"))
         return (self.transport_matrix(src, dst) @ V[..., None])[..., 0]
 
     def project(self, X: np.ndarray) -> np.ndarray:
@@ -495,9 +516,16 @@ class Product:
     def is_euclidean(self) -> bool:
         return all(isinstance(m, Euclidean) for m in self.manifolds)
 
+    def _points(self, name: str, X) -> np.ndarray:
+        """``X`` (..., dim) checked: its width, and each quaternion block finite and unit
+        (refused naming ``name`` and the block's columns)."""
+        X = _with_width(name, X, self.dim, f"points of {self!r}")
+        for a, _ in self.quaternion_blocks:
+            _unit(f"{name} (columns {a.start}–{a.stop - 1})", X[..., a])
+        return X
+
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
-        what = f"points of {self!r}"
-        base, X = _with_width("base", base, self.dim, what), _with_width("X", X, self.dim, what)
+        base, X = self._points("base", base), self._points("X", X)
         parts = [
             m.log(base[..., a], X[..., a])
             for m, a in zip(self.manifolds, self.ambient_slices, strict=True)
@@ -505,7 +533,7 @@ class Product:
         return _side_by_side(parts)
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
-        base = _with_width("base", base, self.dim, f"points of {self!r}")
+        base = self._points("base", base)
         V = _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}")
         parts = [
             m.exp(base[..., a], V[..., t])
@@ -517,8 +545,7 @@ class Product:
 
     def transport_matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Block-diagonal (..., t, t) of the factors' transport matrices."""
-        what = f"points of {self!r}"
-        src, dst = _with_width("src", src, self.dim, what), _with_width("dst", dst, self.dim, what)
+        src, dst = self._points("src", src), self._points("dst", dst)
         shape = np.broadcast_shapes(src.shape[:-1], dst.shape[:-1])
         out = np.zeros((*shape, self.tangent_dim, self.tangent_dim))
         for m, a, t in zip(self.manifolds, self.ambient_slices, self.tangent_slices, strict=True):

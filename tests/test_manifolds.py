@@ -286,6 +286,15 @@ def test_angular_velocity_refuses_fewer_than_three_samples_or_mismatched_shapes(
         angular_velocity(np.arange(4.0), random_quats(5, 0))
 
 
+@pytest.mark.parametrize(
+    "t", [[0.0, 0.1, 0.1, 0.2], [0.0, -0.1, -0.2, -0.3], [0.0, 0.1, np.nan, 0.3], [0, 1, 2, np.inf]]
+)
+def test_angular_velocity_refuses_times_that_do_not_increase_or_are_not_finite(t):
+    """A repeated time gave NaN with a warning, decreasing times ω of the wrong sign."""
+    with pytest.raises(ValueError, match=r"^t: expected .*strictly increasing"):
+        angular_velocity(t, random_quats(4, 0))
+
+
 # ------------------------------------------------- the right Jacobian and the signed log
 def random_rotvecs(n, seed, max_angle=np.pi):
     rng = np.random.default_rng(seed)

@@ -49,3 +49,32 @@ def test_the_maps_still_broadcast_points_against_bases():
     V = M.log(bases, np.repeat(P, 4, axis=0)[None])
     assert V.shape == (3, 4, 4)
     np.testing.assert_allclose(M.exp(bases, V), np.broadcast_to(P, (3, 4, 5)), atol=1e-15)
+
+
+NOT_UNIT = {
+    "S3 log, X not unit": (lambda: S3.log(Q[0], 2.0 * Q), r"^X: row 0 has norm 2"),
+    "S3 log, base not unit": (lambda: S3.log(0.5 * Q[0], Q), r"^base: row \(\) has norm 0\.5"),
+    "S3 log, X NaN": (lambda: S3.log(Q[0], np.array([np.nan, 0, 0, 1.0])), r"^X: holds NaN"),
+    "S3 exp, base not unit": (lambda: S3.exp(3.0 * Q[1], np.zeros(3)), r"^base: row \(\)"),
+    "S3 transport, src zero": (lambda: S3.transport_matrix(0.0 * Q[0], Q[1]), r"^src: row"),
+    "S3 transport, dst inf": (
+        lambda: S3.transport(Q[0], np.array([np.inf, 0, 0, 0]), np.zeros(3)),
+        r"^dst:",
+    ),
+    "product log, quaternion not unit": (
+        lambda: M.log(P[0], np.array([0.5, 1.1, 0.0, 0.0, 0.0])),
+        r"^X \(columns 1–4\): row \(\) has norm 1\.1",
+    ),
+}
+
+
+@pytest.mark.parametrize("call, match", NOT_UNIT.values(), ids=NOT_UNIT.keys())
+def test_a_quaternion_that_is_not_unit_or_not_finite_is_refused_naming_it(call, match):
+    """log(g, 2q) was silently the log of q (the norm dropped) and NaN went through as NaN."""
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_a_quaternion_off_unit_by_rounding_is_taken_as_it_is():
+    q = np.array([1.0 + 1e-9, 0.0, 0.0, 0.0])
+    assert np.array_equal(S3.exp(q, np.zeros(3)), q)  # checked, not normalised

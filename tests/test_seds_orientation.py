@@ -145,6 +145,21 @@ def test_with_the_tank_the_learned_orientation_is_paid_for_and_still_followed(sk
     assert r.all_claims_hold
 
 
+@pytest.mark.parametrize("dt", [0.0, -0.001, float("nan"), "0.001"])
+def test_the_reference_names_a_time_step_that_is_not_positive(dt):
+    """dt = 0 gave NaN with a warning and a negative dt ω_d of the wrong sign."""
+    t = np.linspace(0.0, 1.0, 40)
+    X = np.c_[
+        np.outer(t, [0.1, 0.0, 0.0]),
+        Rotation.from_rotvec(np.outer(t, [0, 0, 1])).as_quat(scalar_first=True),
+    ]
+    tool = SedsOrientation(
+        GMM(2, random_state=0, manifold=Product(Euclidean(3), UnitQuaternion())).fit(X)
+    )
+    with pytest.raises(ValueError, match=r"^dt: expected"):
+        tool.reference(X[:5, :3], dt)
+
+
 def test_an_orientation_gmm_without_x_and_quat_is_refused():
     X = np.random.default_rng(0).normal(size=(50, 3))
     with pytest.raises(ValueError, match="orientation: a SEDS skill's orientation"):

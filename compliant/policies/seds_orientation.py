@@ -22,6 +22,8 @@ not turn the desired orientation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from compliant.gains.stiffness import RotationalStiffnessMap
@@ -89,6 +91,10 @@ class SedsOrientation:
         ``omega_d`` (N, 3) [rad/s], ``K_R`` (N, 3, 3) [N·m/rad] — the controls applied — and
         the learned ``quat`` (N, 4) the run is scored against."""
         X_ref = np.asarray(X_ref, dtype=float)
+        if isinstance(dt, bool) or not (
+            isinstance(dt, int | float) and math.isfinite(dt) and dt > 0
+        ):
+            raise ValueError(f"dt: expected a finite time step > 0 [s], got {dt!r}")
         quat, K_R = self.learned(X_ref)
         t = dt * np.arange(len(X_ref))
         if self.hold:
