@@ -93,12 +93,13 @@ def test_show_says_how_many_quaternion_signs_it_changed_and_how_far_it_turns(tmp
         (["fit", "gmm", "demos.txt", "-k", "2", "-o", "m.npz"], "DATA: expected a .csv or .npz"),
         (["fit", "gmm", "{csv}", "-k", "0", "-o", "m.npz"], "--components: expected an integer"),
         (["fit", "gmm", "{csv}", "-k", "2", "-o", "m.npz", "--fields", "x,q"], "--fields"),
-        (["show", "{csv}"], "not a readable .npz"),
+        (["show", "{txt}"], "not a readable .npz"),  # a .csv is demonstrations: shown
     ],
 )
 def test_bad_input_exits_2_with_a_message(argv, message, demo_csv, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    argv = [a.replace("{csv}", str(demo_csv)) for a in argv]
+    (tmp_path / "notes.txt").write_text("t,x_0\n0,0\n")
+    argv = [a.replace("{csv}", str(demo_csv)).replace("{txt}", "notes.txt") for a in argv]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
 
