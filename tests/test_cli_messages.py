@@ -213,7 +213,7 @@ CASES = [
     ("fit seds {two.csv} -k 50 -o {out}", "--components", "too few for SEDS with K = 50"),
     # show
     ("show missing.npz", "FILE"),
-    ("show {demos.csv}", "FILE"),
+    ("show missing.csv", "FILE"),
     ("show {not_npz.npz}", "FILE"),
     ("show", "FILE"),
     ("show {dir.csv}", "FILE", "'{dir.csv}' is a folder, not a file"),
