@@ -396,6 +396,9 @@ class Euclidean:
         shape = np.broadcast_shapes(np.shape(src)[:-1], np.shape(dst)[:-1])
         return np.broadcast_to(np.eye(self.dim), (*shape, self.dim, self.dim)).copy()
 
+    # A Product's factors, its points checked (the same maps: R^d has nothing more to check).
+    _log, _exp, _transport_matrix = log, exp, transport_matrix
+
     def project(self, X: np.ndarray) -> np.ndarray:
         return np.asarray(X, dtype=float)
 
@@ -433,12 +436,22 @@ class UnitQuaternion:
         ``X`` finite unit quaternions, within :data:`UNIT_TOL`, else a ValueError naming it)."""
         X = _unit("X", _with_width("X", X, 4, "quaternions [w, x, y, z]"))
         base = _unit("base", _with_width("base", base, 4, "quaternions [w, x, y, z]"))
+        return self._log(base, X)
+
+    @staticmethod
+    def _log(base: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """:meth:`log` of points already checked (a :class:`Product`'s)."""
         return quat_log(quat_multiply(X, quat_conjugate(base)))
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
         """Exp(V) ⊗ base (..., 4), with the sign of ``base``'s side (continuous in V)."""
         V = _finite("V", _with_width("V", V, 3, "rotation vectors [rad]"))
         base = _unit("base", _with_width("base", base, 4, "quaternions [w, x, y, z]"))
+        return self._exp(base, V)
+
+    @staticmethod
+    def _exp(base: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """:meth:`exp` of a point already checked."""
         return quat_multiply(quat_exp(V), base)
 
     def transport_matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -453,6 +466,11 @@ class UnitQuaternion:
         """
         src = _unit("src", _with_width("src", src, 4, "quaternions [w, x, y, z]"))
         dst = _unit("dst", _with_width("dst", dst, 4, "quaternions [w, x, y, z]"))
+        return self._transport_matrix(src, dst)
+
+    @staticmethod
+    def _transport_matrix(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """:meth:`transport_matrix` of points already checked."""
         r = quat_multiply(dst, quat_conjugate(src))
         r = np.where(r[..., :1] < 0.0, -r, r)  # the shorter way
         w, x, y, z = np.moveaxis(r, -1, 0)
@@ -527,16 +545,16 @@ class Product:
     def log(self, base: np.ndarray, X: np.ndarray) -> np.ndarray:
         base, X = self._points("base", base), self._points("X", X)
         parts = [
-            m.log(base[..., a], X[..., a])
+            m._log(base[..., a], X[..., a])
             for m, a in zip(self.manifolds, self.ambient_slices, strict=True)
         ]
         return _side_by_side(parts)
 
     def exp(self, base: np.ndarray, V: np.ndarray) -> np.ndarray:
         base = self._points("base", base)
-        V = _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}")
+        V = _finite("V", _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}"))
         parts = [
-            m.exp(base[..., a], V[..., t])
+            m._exp(base[..., a], V[..., t])
             for m, a, t in zip(
                 self.manifolds, self.ambient_slices, self.tangent_slices, strict=True
             )
@@ -549,11 +567,11 @@ class Product:
         shape = np.broadcast_shapes(src.shape[:-1], dst.shape[:-1])
         out = np.zeros((*shape, self.tangent_dim, self.tangent_dim))
         for m, a, t in zip(self.manifolds, self.ambient_slices, self.tangent_slices, strict=True):
-            out[..., t, t] = m.transport_matrix(src[..., a], dst[..., a])
+            out[..., t, t] = m._transport_matrix(src[..., a], dst[..., a])
         return out
 
     def transport(self, src: np.ndarray, dst: np.ndarray, V: np.ndarray) -> np.ndarray:
-        V = _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}")
+        V = _finite("V", _with_width("V", V, self.tangent_dim, f"tangent vectors of {self!r}"))
         return (self.transport_matrix(src, dst) @ V[..., None])[..., 0]
 
     def project(self, X: np.ndarray) -> np.ndarray:
