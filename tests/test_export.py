@@ -638,6 +638,34 @@ def test_full_pose_gmm_export_reproduces_reference_covariance_and_both_stiffness
     assert np.isclose(kr.min(), rt["s_min"], rtol=1e-9)
 
 
+def test_full_pose_gmm_export_reproduces_the_commanded_velocities_on_simulates_grid(
+    pose_models, tmp_path
+):
+    """q_d and ω_d as simulate feeds them (its reference's second-order differences on the
+    grid) to 1e-12, and ẋ_d to what the difference quotient makes of x̄'s last-digit
+    differences (its coefficients sum to at most 2.5/dt): on the whole grid and, at its
+    interior rows, on a window of it."""
+    from compliant.sim.pose_skill import gmm_reference
+
+    gmm = pose_models["gmm"]
+    sk = ev.skill(_round_trip(export_skill(gmm), tmp_path))
+    ref, _ = gmm_reference(gmm, DT)
+    x, dx, q, omega = sk.reference()
+    assert _close(x, ref.x) and _close(omega, ref.omega)
+    rounding = 2.5 / DT * np.abs(x - ref.x).max()  # ~1e-13 m/s: x̄ differs in its last bit
+    assert np.abs(dx - ref.dx).max() <= RTOL * np.abs(ref.dx).max() + rounding
+    sign = 1.0 if q[0] @ ref.quat[0] >= 0.0 else -1.0  # one rotation path either way
+    assert _close(sign * q, ref.quat)
+    assert np.linalg.norm(ref.omega, axis=1).max() > 0.1  # the skill turns
+    window = slice(400, 460)
+    _, dx, _, omega = sk.reference(sk.grid()[window])
+    inner = slice(window.start + 1, window.stop - 1)
+    assert np.abs(dx[1:-1] - ref.dx[inner]).max() <= RTOL * np.abs(ref.dx).max() + rounding
+    assert _close(omega[1:-1], ref.omega[inner])
+    with pytest.raises(ValueError, match="t: expected at least 3 strictly increasing"):
+        sk.reference(sk.grid()[:2])
+
+
 def test_full_pose_tpgmm_export_is_the_product_at_the_given_poses(pose_models, tmp_path):
     """A full-pose TP-GMM exported at a goal yawed beyond every demonstration is the GMM of its
     product there (what simulate runs), reproduced to 1e-12; another goal is another skill."""
@@ -876,3 +904,36 @@ def test_cli_exports_a_seds_skill_with_its_orientation(seds_tool, tmp_path, caps
     assert doc["orientation"]["means"] == gmm.means_.tolist()
     q, _, _, _ = ev.skill(doc).orientation(X[:2, :3])
     assert q.shape == (2, 4)
+
+
+def test_seds_export_with_orientation_reproduces_the_commanded_angular_velocity(
+    seds_tool, tmp_path
+):
+    """q_d and ω_d along the DS reference x_d(t) — what simulate --orientation commands each
+    tick (the second-order time differences of q̄(x_d(t))) — to 1e-12, on the reference
+    simulate integrates at the arm's dt and on one 10⁴ m from the data."""
+    from compliant.policies.seds_orientation import SedsOrientation
+    from compliant.policies.stiffness_skill import seds_reference
+    from compliant.sim.arm import REPORT_START
+    from compliant.sim.seds_on_arm import orientation_ticks
+
+    seds, gmm, _ = seds_tool
+    tool = SedsOrientation(gmm)
+    sk = ev.skill(_round_trip(export_skill(seds, start=REPORT_START, orientation=tool), tmp_path))
+    smap = StiffnessMap(*DEFAULT_STIFFNESS)
+    X_ref, _ = seds_reference(seds, smap, np.asarray(REPORT_START), DT, quick=True)
+    X_ref = X_ref[:300]  # its first 0.3 s, where the tool turns fastest (the evaluator loops)
+    for path in (X_ref, X_ref + 1e4):
+        lib = orientation_ticks(tool, path, DT, None)
+        q_d, omega_d = sk.orientation_reference(path, DT)
+        # One rotation path either way: its sign is the first row's, which w ≈ 0 leaves to
+        # rounding; along the path the signs are continuous in both.
+        sign = 1.0 if q_d[0] @ lib["quat_d"][0] >= 0.0 else -1.0
+        assert _close(sign * q_d, lib["quat_d"]) and _close(omega_d, lib["omega_d"])
+    # The reference turns the tool: ω_d is not trivially zero.
+    assert np.abs(lib["omega_d"]).max() > 0.0
+    assert np.linalg.norm(orientation_ticks(tool, X_ref, DT, None)["omega_d"], axis=1).max() > 0.1
+    with pytest.raises(ValueError, match="X_ref: expected"):
+        sk.orientation_reference(X_ref[:2], DT)
+    with pytest.raises(ValueError, match="dt: expected"):
+        sk.orientation_reference(X_ref, 0.0)
