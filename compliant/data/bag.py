@@ -37,6 +37,11 @@ robot's base frame:
   ``frame_id`` is empty (some drivers leave it unset); one that contradicts a recorded
   ``frame_id`` is refused, and a wrench without either is refused.
   The messages of one topic must name one frame.
+- or, with ``pose`` instead of ``joints``, the flange's recorded pose (``PoseStamped``,
+  ``PoseWithCovarianceStamped`` or ``TransformStamped``, in the base frame) → x and quat with
+  no forward kinematics (:mod:`compliant.data.bag_pose`: frames, quaternion order and norm,
+  slerp); a wrench in the flange frame is turned by that pose, one at a sensor site needs the
+  robot (its MJCF site's fixed offset from the flange).
 - ``geometry_msgs/msg/PoseStamped`` → task-parameter :class:`Frame` (report §1.1), the pose in
   the base frame (``header.frame_id`` not interpreted): at every sample the latest pose at or
   before it (held, not interpolated); a frame constant over a demonstration is a constant
@@ -87,9 +92,10 @@ from typing import Protocol
 import numpy as np
 
 from compliant.checks import check_positive
+from compliant.data import bag_pose
 from compliant.data.demonstration import Demonstration, DemoSet
 from compliant.data.frame import Frame
-from compliant.manifolds import quat_from_matrix
+from compliant.manifolds import quat_from_matrix, quat_to_matrix
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH = "geometry_msgs/msg/WrenchStamped"
@@ -164,7 +170,8 @@ class BagDemos:
         (base frame), frames (with frame topics) and, with a wrench topic, f (T, 3) force [N]
         in base-frame axes and torque (T, 3) [N m] about the flange origin in base-frame axes.
     q : tuple of ndarray, shape (T, n)
-        Joint positions [rad] on the same grid, in the order of ``kinematics.joint_names``.
+        Joint positions [rad] on the same grid, in the order of ``kinematics.joint_names``;
+        empty with ``pose`` (no joints recorded).
     rotations : tuple of ndarray, shape (T, 3, 3)
         Flange rotations in the base frame.
     start_s : ndarray, shape (n_demos,)
@@ -179,6 +186,9 @@ class BagDemos:
     wrench_frame_id : str or None
         The messages' ``header.frame_id`` as recorded (``""`` when the driver left it empty
         and ``wrench_frame`` said the frame); ``None`` without a wrench topic.
+    pose_frame_id : str or None
+        With ``pose``: its messages' ``header.frame_id`` as recorded (``""``: taken as the
+        base); ``None`` with ``joints``.
     """
 
     demos: DemoSet
@@ -189,6 +199,7 @@ class BagDemos:
     repairs: tuple[str, ...]
     wrench_frame: str | None = None
     wrench_frame_id: str | None = None
+    pose_frame_id: str | None = None
 
 
 @dataclass
@@ -228,14 +239,15 @@ def parse_split(text: str) -> tuple[str, float | str]:
 
 def read_bag(
     path: str | os.PathLike,
-    kinematics: Kinematics,
-    joints: str,
+    kinematics: Kinematics | None = None,
+    joints: str | None = None,
     wrench: str | None = None,
     frames: Sequence[str] = (),
     rate: float | None = None,
     split: tuple[str, float | str] | str | None = None,
     wrench_frame: str | None = None,
     ignore_joints: Sequence[str] = (),
+    pose: str | None = None,
 ) -> BagDemos:
     """Demonstrations from a ROS bag (module docstring: frames, clock, repairs).
 
@@ -244,19 +256,25 @@ def read_bag(
     path : path-like
         A ROS 2 bag folder (SQLite3 or MCAP storage), its one ``.db3`` or ``.mcap`` file, or a
         ROS 1 ``.bag`` file.
-    kinematics : Kinematics
+    kinematics : Kinematics, optional
         The robot: joint names and flange forward kinematics, e.g. the ``MujocoArm`` of
-        ``compliant.sim.user_arm.load_arm("lwr4")``.
+        ``compliant.sim.user_arm.load_arm("lwr4")``. Required with ``joints``; with ``pose``
+        only for a wrench at a sensor site (and its base bodies name the base frame).
     joints : str
         Topic of ``sensor_msgs/msg/JointState``; every joint of the robot must be named in
-        every message, its position within the robot's limits.
+        every message, its position within the robot's limits. Exactly one of ``joints`` and
+        ``pose`` is given.
+    pose : str
+        Topic of the flange's pose (``geometry_msgs/msg/PoseStamped``,
+        ``PoseWithCovarianceStamped`` or ``TransformStamped``) in the base frame, instead of
+        ``joints`` (:mod:`compliant.data.bag_pose`).
     wrench : str, optional
         Topic of ``geometry_msgs/msg/WrenchStamped``, in the frame its ``header.frame_id``
         names (module docstring: the base, a frame of the robot, nothing else).
     frames : sequence of str
         Topics of ``geometry_msgs/msg/PoseStamped``, one task-parameter frame each.
     rate : float, optional
-        The common sample rate [Hz]; default the joint stream's median rate; at most
+        The common sample rate [Hz]; default the joint (or pose) stream's median rate; at most
         :data:`MAX_RATE_FACTOR` × the fastest stream's median rate.
     split : ("gap", seconds) or ("topic", name) or str, optional
         How the recording is cut into demonstrations (``"gap=0.5"``, ``"topic=/start"``; on a
@@ -278,8 +296,10 @@ def read_bag(
     Raises
     ------
     ValueError
-        Naming the argument (``path``, ``joints``, ``wrench``, ``frames``, ``rate``, ``split``,
-        ``wrench_frame``, ``ignore_joints``): a missing or unreadable bag, a missing topic or
+        Naming the argument (``path``, ``kinematics``, ``joints``, ``pose``, ``wrench``,
+        ``frames``, ``rate``, ``split``, ``wrench_frame``, ``ignore_joints``): both or neither
+        of joints and pose, a pose not in the base frame or not a unit quaternion (beyond
+        :data:`~compliant.data.bag_pose.POSE_QUATERNION_TOL`), a missing or unreadable bag, a missing topic or
         one of another message type, a topic in two roles, joint names missing from or unknown
         to the robot, a wrench in an unknown frame (or in a frame ``wrench_frame``
         contradicts, or in none), a rate above what the recording holds, a stream that
@@ -289,13 +309,15 @@ def read_bag(
     """
     rate = None if rate is None else check_positive("rate", rate)
     split = _check_split(split)
-    frames = _check_topics(joints, wrench, frames, split)
+    lead = _check_lead(kinematics, joints, pose, ignore_joints)
+    frames = _check_topics(lead, wrench, frames, split)
     if wrench_frame is not None:
         _check_wrench_frame(wrench_frame, kinematics, wrench)
-    names = tuple(kinematics.joint_names)
-    ignore = _check_ignore(ignore_joints, names)
+    if joints is not None:
+        names = tuple(kinematics.joint_names)
+        ignore = _check_ignore(ignore_joints, names)
     repairs: list[str] = []
-    wanted = {joints: ("joints", (JOINT_STATE,))}
+    wanted = {lead[1]: (lead[0], (JOINT_STATE,) if joints else bag_pose.POSE_TYPES)}
     if wrench is not None:
         wanted[wrench] = ("wrench", (WRENCH,))
     for topic in frames:
@@ -303,16 +325,20 @@ def read_bag(
     if split is not None and split[0] == "topic":
         wanted.setdefault(split[1], ("split", None))
     raw = _read_messages(path, wanted)
-    joint_stream = _joint_stream(joints, raw[joints], names, ignore, repairs)
-    _check_limits(joint_stream, names, getattr(kinematics, "joint_limits", None))
-    streams = [joint_stream]
+    if joints is not None:
+        lead_stream = _joint_stream(joints, raw[joints], names, ignore, repairs)
+        _check_limits(lead_stream, names, getattr(kinematics, "joint_limits", None))
+        frame_id = None
+    else:
+        lead_stream, frame_id = _pose_stream(pose, raw[pose], kinematics, repairs)
+    streams = [lead_stream]
     sensor = None
     if wrench is not None:
         streams.append(_stream(wrench, "wrench", raw[wrench], _wrench, repairs))
         sensor = _sensor_frame(wrench, raw[wrench], wrench_frame, kinematics)
     poses = [_stream(topic, "frames", raw[topic], _pose, repairs, 1) for topic in frames]
     rate = _check_rate(rate, [*streams, *poses])
-    segments = _segments(joint_stream, split, raw, repairs)
+    segments = _segments(lead_stream, split, raw, repairs)
     result = _resample(segments, streams, poses, kinematics, rate, sensor, repairs)
     for text in repairs:
         warnings.warn(text, BagRepairWarning, stacklevel=2)
@@ -321,7 +347,18 @@ def read_bag(
         repairs=tuple(repairs),
         wrench_frame=None if sensor is None else sensor[0],
         wrench_frame_id=None if sensor is None else sensor[1],
+        pose_frame_id=frame_id,
     )
+
+
+def _pose_stream(topic, messages, kinematics, repairs) -> tuple[_Stream, str]:
+    """The flange's recorded poses (N, 7) [x, w, qx, qy, qz] and their frame_id (bag_pose)."""
+    frame_id, repair = bag_pose.pose_frame(topic, messages, _base_names(kinematics))
+    repairs.extend([repair] if repair else [])
+    stamps = _timed(topic, "pose", messages, repairs)
+    values, repair = bag_pose.pose_values(topic, messages)
+    repairs.extend([repair] if repair else [])
+    return _ordered(topic, "pose", stamps, values, repairs, minimum=3), frame_id
 
 
 # ---------------------------------------------------------------------------- arguments
@@ -421,6 +458,13 @@ def _sensor_frame(topic, messages, wrench_frame, kinematics) -> tuple[str, str]:
             )
         return override, frame_id
     resolved = _resolve_frame(frame_id, kinematics)
+    if resolved is None and kinematics is None:
+        raise ValueError(
+            f"wrench: topic {topic!r} is in frame {frame_id!r} (header.frame_id), which is "
+            f"neither the base {list(_base_names(None))} nor 'flange' (the recorded pose's "
+            "frame); a sensor's frame needs the robot's MJCF with a site of that name rigidly "
+            "attached to the flange: pass kinematics"
+        )
     if resolved is None:
         raise ValueError(
             f"wrench: topic {topic!r} is in frame {frame_id!r} (header.frame_id), which is "
@@ -453,14 +497,37 @@ def _check_split(split):
     raise ValueError(f"split: expected ('gap', seconds) or ('topic', name), got {split!r}")
 
 
-def _check_topics(joints, wrench, frames, split) -> tuple[str, ...]:
-    for argument, topic in (("joints", joints), ("wrench", wrench)):
+def _check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
+    """("joints" or "pose", its topic): the stream that places the flange, exactly one."""
+    for argument, topic in (("joints", joints), ("pose", pose)):
         if topic is not None and (not isinstance(topic, str) or not topic):
             raise ValueError(f"{argument}: expected a topic name, got {topic!r}")
+    if (joints is None) == (pose is None):
+        raise ValueError(
+            f"pose: expected exactly one of joints (a sensor_msgs/msg/JointState topic, through "
+            f"the robot's forward kinematics) and pose (a geometry_msgs/msg/PoseStamped topic "
+            f"of the flange), got {'both' if joints else 'neither'}"
+        )
+    if joints is not None and kinematics is None:
+        raise ValueError(
+            "kinematics: joints need the robot's forward kinematics (e.g. load_arm('lwr4')); "
+            "without a robot, read the flange's pose with pose"
+        )
+    if pose is not None and ignore_joints:
+        raise ValueError(
+            f"ignore_joints: {list(ignore_joints)!r} given with pose; it names joints of "
+            "joint-state messages, which pose does not read"
+        )
+    return ("joints", joints) if joints else ("pose", pose)
+
+
+def _check_topics(lead, wrench, frames, split) -> tuple[str, ...]:
+    if wrench is not None and (not isinstance(wrench, str) or not wrench):
+        raise ValueError(f"wrench: expected a topic name, got {wrench!r}")
     if isinstance(frames, str) or not all(isinstance(f, str) and f for f in frames):
         raise ValueError(f"frames: expected a list of topic names, got {frames!r}")
     frames = tuple(frames)
-    roles = [("joints", joints)] + ([("wrench", wrench)] if wrench else [])
+    roles = [lead] + ([("wrench", wrench)] if wrench else [])
     roles += [("frames", topic) for topic in frames]
     if split is not None and split[0] == "topic":
         roles.append(("split", split[1]))
@@ -721,7 +788,7 @@ def _marked_segments(joints: _Stream, topic, messages, repairs) -> list[tuple[in
     outside = n - sum(b - a + 1 for a, b in segments)
     if outside:
         repairs.append(
-            f"split: {outside} of {n} joint states lie outside every demonstration marked on "
+            f"split: {outside} of {n} {_NOUN[joints.argument]}s lie outside every demonstration marked on "
             f"{topic!r} (before the first start or after a 'stop'); dropped"
         )
     return segments
@@ -734,29 +801,25 @@ def _is_stop(msg) -> bool:
 
 # ---------------------------------------------------------------------------- resampling
 def _resample(segments, streams, poses, kinematics, rate, sensor, repairs) -> BagDemos:
-    joints = streams[0]
-    origin = int(joints.stamps[0])
+    lead = streams[0]
+    origin, noun = int(lead.stamps[0]), _NOUN[lead.argument]
     demos, qs, rotations, starts = [], [], [], []
     for i, (a, b) in enumerate(segments):
-        lo, hi = _span(i, joints.stamps[a], joints.stamps[b], streams[1:], origin, repairs)
-        grid = _grid(i, lo, hi, rate, origin, repairs)
+        lo, hi = _span(i, lead.stamps[a], lead.stamps[b], streams[1:], origin, noun, repairs)
+        grid = _grid(i, lo, hi, rate, origin, noun, repairs)
         if grid is None:
             continue
         for stream in streams:
-            _check_dropout(stream, i, lo, hi, origin)
-        q = _interpolate(joints, grid)
-        fk = [kinematics.forward_kinematics(row) for row in q]
-        x = np.array([p for p, _ in fk], dtype=float)
-        R = np.array([r for _, r in fk], dtype=float)
+            _check_dropout(stream, i, lo, hi, origin, noun)
+        x, R, quat, q = _flange(lead, grid, kinematics)
         f = torque = None
         if sensor is not None:
             wrench = _interpolate(streams[1], grid)
-            f, torque = _wrench_at_flange(wrench, sensor[0], x, R, q, kinematics)
-        frame_list = [_frame(p, grid, i, origin) for p in poses] or None
+            f, torque = _wrench_at_flange(wrench, sensor[0], x, R, q, kinematics, streams[1])
+        frame_list = [_frame(p, grid, i, origin, noun) for p in poses] or None
         t = (grid - grid[0]) * 1e-9
-        quat = quat_from_matrix(R)
         demos.append(Demonstration(t, x, f=f, frames=frame_list, quat=quat, torque=torque))
-        qs.append(q)
+        qs.extend([] if q is None else [q])
         rotations.append(R)
         starts.append(grid[0] * 1e-9)
     if not demos:
@@ -766,17 +829,40 @@ def _resample(segments, streams, poses, kinematics, rate, sensor, repairs) -> Ba
     return BagDemos(DemoSet(demos), tuple(qs), tuple(rotations), np.array(starts), rate, ())
 
 
-def _wrench_at_flange(wrench, frame, x, R, q, kinematics) -> tuple[np.ndarray, np.ndarray]:
+#: What one message of the stream that places the flange is called in messages.
+_NOUN = {"joints": "joint state", "pose": "pose"}
+
+
+def _flange(lead: _Stream, grid, kinematics):
+    """Flange positions x (T, 3), rotations R (T, 3, 3), quaternions (T, 4) and joint
+    positions (T, n) (None with a pose stream) on the grid: forward kinematics of the
+    interpolated joints, or the recorded pose (positions interpolated, orientations slerped)."""
+    if lead.argument == "pose":
+        x = _interpolate(replace(lead, values=lead.values[:, :3]), grid)
+        quat = bag_pose.slerp(lead.stamps, lead.values[:, 3:], grid)
+        return x, quat_to_matrix(quat), quat, None
+    q = _interpolate(lead, grid)
+    fk = [kinematics.forward_kinematics(row) for row in q]
+    x = np.array([p for p, _ in fk], dtype=float)
+    R = np.array([r for _, r in fk], dtype=float)
+    return x, R, quat_from_matrix(R), q
+
+
+def _wrench_at_flange(wrench, frame, x, R, q, kinematics, stream) -> tuple[np.ndarray, ...]:
     """Force (T, 3) and torque about the flange origin (T, 3), both in base-frame axes, of a
     wrench (T, 6) [f, τ] measured about the origin of ``frame`` in its axes.
 
     With the frame's pose (p_s, R_s): f = R_s f_s, τ = R_s τ_s + (p_s − x) × f (the moment
     about the flange origin x of a force through p_s; the base frame has p_s = 0, R_s = I).
+    Without joints (q None) a site's pose is its fixed offset from the recorded flange pose.
     """
     if frame == "base":
         p, S = np.zeros_like(x), None
     elif frame == "flange":
         p, S = x, R
+    elif q is None:
+        d, Rd = bag_pose.site_offset(kinematics, frame, stream.topic)
+        p, S = x + R @ d, R @ Rd
     else:
         pose = [kinematics.forward_kinematics(row, frame=frame) for row in q]
         p = np.array([v for v, _ in pose], dtype=float)
@@ -791,7 +877,7 @@ def _seconds(stamp, origin) -> float:
     return (int(stamp) - origin) * 1e-9
 
 
-def _span(i, lo, hi, others, origin, repairs) -> tuple[int, int]:
+def _span(i, lo, hi, others, origin, noun, repairs) -> tuple[int, int]:
     """The part of [lo, hi] every stream covers; trimming more than one period is stated.
 
     A stream covers an instant between two of its messages at most :data:`DROPOUT_PERIODS`
@@ -805,13 +891,13 @@ def _span(i, lo, hi, others, origin, repairs) -> tuple[int, int]:
             raise ValueError(
                 f"{stream.argument}: topic {stream.topic!r} has no message during demonstration "
                 f"{i} ({_seconds(lo, origin):.3f}–{_seconds(hi, origin):.3f} s after the first "
-                "joint state); the sensor was not recording"
+                f"{noun}); the sensor was not recording"
             )
         period = stream.period_ns()
         if first - lo > period or hi - last > period:
             repairs.append(
                 f"{stream.argument}: topic {stream.topic!r} starts {(first - lo) * 1e-9:.3f} s "
-                f"later and ends {(hi - last) * 1e-9:.3f} s earlier than the joint states of "
+                f"later and ends {(hi - last) * 1e-9:.3f} s earlier than the {noun}s of "
                 f"demonstration {i}; the demonstration is trimmed to the span both cover"
             )
         lo, hi = first, last
@@ -831,7 +917,7 @@ def _covered(stream: _Stream, lo: int, hi: int) -> tuple[int | None, int | None]
     return first, last
 
 
-def _grid(i, lo, hi, rate, origin, repairs) -> np.ndarray | None:
+def _grid(i, lo, hi, rate, origin, noun, repairs) -> np.ndarray | None:
     step = _NS / rate
     n = int(np.floor((hi - lo) / step + 1e-9)) + 1
     if n > MAX_SAMPLES:
@@ -841,14 +927,14 @@ def _grid(i, lo, hi, rate, origin, repairs) -> np.ndarray | None:
     if n < 3:
         repairs.append(
             f"split: demonstration {i} ({_seconds(lo, origin):.3f}–{_seconds(hi, origin):.3f} s "
-            f"after the first joint state) has {n} sample(s) at {rate:g} Hz, fewer than 3; "
+            f"after the first {noun}) has {n} sample(s) at {rate:g} Hz, fewer than 3; "
             "dropped"
         )
         return None
     return lo + np.round(np.arange(n) * step).astype(np.int64)
 
 
-def _check_dropout(stream: _Stream, i, lo, hi, origin) -> None:
+def _check_dropout(stream: _Stream, i, lo, hi, origin, noun) -> None:
     """Refuse a stream silent for more than DROPOUT_PERIODS periods inside [lo, hi]."""
     a = max(int(np.searchsorted(stream.stamps, lo, side="right")) - 1, 0)
     b = int(np.searchsorted(stream.stamps, hi, side="left"))
@@ -862,7 +948,7 @@ def _check_dropout(stream: _Stream, i, lo, hi, origin) -> None:
         start, stop = _seconds(inside[k], origin), _seconds(inside[k + 1], origin)
         raise ValueError(
             f"{stream.argument}: topic {stream.topic!r} has no message for {gaps[k] * 1e-9:.3f} s"
-            f" ({start:.3f}–{stop:.3f} s after the first joint state, "
+            f" ({start:.3f}–{stop:.3f} s after the first {noun}, "
             f"{gaps[k] / period:.0f} of its median periods) inside demonstration {i}: the "
             "stream dropped out, and compliant does not fill it in; split the recording there "
             "(split gap=SECONDS, or split topic=TOPIC at markers) or leave the topic out"
@@ -877,14 +963,14 @@ def _interpolate(stream: _Stream, grid: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(g, t, column) for column in stream.values.T])
 
 
-def _frame(stream: _Stream, grid, i, origin) -> Frame:
+def _frame(stream: _Stream, grid, i, origin, noun) -> Frame:
     """The latest pose at or before each sample, as a constant or moving Frame."""
     idx = np.searchsorted(stream.stamps, grid, side="right") - 1
     if idx[0] < 0:
         raise ValueError(
             f"frames: topic {stream.topic!r} has no pose at or before the start of "
-            f"demonstration {i} ({_seconds(grid[0], origin):.3f} s after the first joint "
-            "state); publish the frame before the demonstration starts"
+            f"demonstration {i} ({_seconds(grid[0], origin):.3f} s after the first {noun}); "
+            "publish the frame before the demonstration starts"
         )
     held = stream.values[idx]
     R = quaternion_matrix(held[:, 3:])
