@@ -13,6 +13,8 @@ from compliant.data.bag import MAX_RATE_FACTOR
 _IMPORT_OPTIONS = {
     "path": "FILE",
     "joints": "--joints",
+    "pose": "--pose",
+    "kinematics": "--robot",
     "wrench": "--wrench",
     "frames": "--frames",
     "rate": "--rate",
@@ -26,7 +28,12 @@ _IMPORT_WORDS = {
     r"\bwrench_frame\b": "--wrench-frame",
     r"\bignore_joints\b": "--ignore-joints",
     r"\bsplit (gap|topic)=": r"--split \1=",
-    r"already given as (joints|wrench|frames|split)\b": r"already given as --\1",
+    r"already given as (joints|pose|wrench|frames|split)\b": r"already given as --\1",
+    r"\bjoints \(a sensor_msgs": "--joints (a sensor_msgs",
+    r"\band pose \(a geometry_msgs": "and --pose (a geometry_msgs",
+    r"\bgiven with pose\b": "given with --pose",
+    r"\bread joints instead\b": "read --joints instead",
+    r"\bpass kinematics\b": "pass --robot ARM.xml",
 }
 
 
@@ -43,13 +50,13 @@ def add_parser(sub) -> None:
         "--rate",
         type=float,
         metavar="HZ",
-        help="common sample rate [Hz] (default: the joint stream's median; at most "
+        help="common sample rate [Hz] (default: the joint or pose stream's median; at most "
         f"{MAX_RATE_FACTOR:g} × the fastest recorded stream's median rate)",
     )
     imp.add_argument(
         "--split",
         metavar="gap=SECONDS|topic=TOPIC",
-        help="gap=SECONDS: a new demonstration where the joint stream pauses longer; "
+        help="gap=SECONDS: a new demonstration where the joint (or pose) stream pauses longer; "
         "topic=TOPIC: one at every message on TOPIC, a std_msgs/String 'stop' ends one "
         "(default: one demonstration)",
     )
@@ -64,9 +71,16 @@ def _add_topic_options(imp: argparse.ArgumentParser) -> None:
     """The recorded topics read, the frame of the wrench, the robot that reads the joints."""
     imp.add_argument(
         "--joints",
-        required=True,
         metavar="TOPIC",
-        help="sensor_msgs/msg/JointState topic; joints matched to the robot's by name",
+        help="sensor_msgs/msg/JointState topic; joints matched to the robot's by name, the "
+        "flange placed by its forward kinematics (exactly one of --joints and --pose)",
+    )
+    imp.add_argument(
+        "--pose",
+        metavar="TOPIC",
+        help="the flange's recorded pose instead of joint states: geometry_msgs/msg/"
+        "PoseStamped (or PoseWithCovarianceStamped, TransformStamped) topic in the base frame "
+        "(header.frame_id world, base, base_link; empty taken as the base); no --robot needed",
     )
     imp.add_argument(
         "--wrench",
@@ -74,7 +88,8 @@ def _add_topic_options(imp: argparse.ArgumentParser) -> None:
         help="geometry_msgs/msg/WrenchStamped topic of the wrist sensor, in the frame its "
         "header.frame_id names: the base (world, base, base_link, the model's base body) is "
         "kept, the flange or another site of the robot's MJCF is rotated into the base frame "
-        "at the same instant; any other frame is refused. Force [N] and torque [N m, about "
+        "at the same instant (with --pose: by the recorded pose; a site needs --robot); any "
+        "other frame is refused. Force [N] and torque [N m, about "
         "the flange origin] are kept in base-frame axes",
     )
     imp.add_argument(
@@ -85,8 +100,8 @@ def _add_topic_options(imp: argparse.ArgumentParser) -> None:
     )
     imp.add_argument(
         "--robot",
-        default="lwr4",
-        help="lwr4 (default), wam, or your arm's MJCF ARM.xml with a 'flange' site",
+        help="lwr4 (default with --joints), wam, or your arm's MJCF ARM.xml with a 'flange' "
+        "site (with --pose only for a wrench at a sensor site)",
     )
     imp.add_argument(
         "--frames",
@@ -106,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     for text in got.repairs:
         print(f"compliant import: warning: {_in_import_words(ValueError(text))}", file=sys.stderr)
     got.demos.save(args.out)
-    print(_summary(got, args.file, args.robot))
+    print(_summary(got, args))
     print(f"wrote {args.out}")
     return 0
 
@@ -121,13 +136,15 @@ def _read(args: argparse.Namespace):
     ignore = [n.strip() for n in (args.ignore_joints or "").split(",") if n.strip()]
     try:
         split = None if args.split is None else parse_split(args.split)
-        arm = load_arm(args.robot, argument="--robot")
+        robot = args.robot or ("lwr4" if args.pose is None else None)
+        arm = None if robot is None else load_arm(robot, argument="--robot")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BagRepairWarning)  # printed by run, in CLI words
             return read_bag(
                 args.file,
                 arm,
                 args.joints,
+                pose=args.pose,
                 wrench=args.wrench,
                 frames=args.frames or (),
                 rate=args.rate,
@@ -152,7 +169,7 @@ def _in_import_words(exc: ValueError) -> ValueError:
     return ValueError(text)
 
 
-def _summary(got, file: str, robot: str) -> str:
+def _summary(got, args: argparse.Namespace) -> str:
     """The line that says what was read: how many samples, at what rate, which fields."""
     demos = got.demos
     extras = [f"{demos.n_frames} frames"] if demos.has_frames else []
@@ -168,9 +185,13 @@ def _summary(got, file: str, robot: str) -> str:
             f"{source}; torque about the flange origin)",
         )
     flips = sum(demo.quat_sign_flips for demo in demos)
+    if args.pose is None:
+        source = f"by {args.robot or 'lwr4'}'s forward kinematics"
+    else:
+        frame = repr(got.pose_frame_id) if got.pose_frame_id else "empty: taken as the base"
+        source = f"from the poses on {args.pose} (header.frame_id {frame}; slerp between them)"
     return (
         f"read {len(demos)} demonstration(s) of {', '.join(map(str, demos.lengths))} samples at "
-        f"{got.rate:g} Hz from {file}: flange positions and orientations (quat, w first; "
-        f"{flips} sign flip(s) made continuous) by {robot}'s forward "
-        f"kinematics" + "".join(f", {e}" for e in extras)
+        f"{got.rate:g} Hz from {args.file}: flange positions and orientations (quat, w first; "
+        f"{flips} sign flip(s) made continuous) {source}" + "".join(f", {e}" for e in extras)
     )

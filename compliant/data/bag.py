@@ -93,6 +93,7 @@ import numpy as np
 
 from compliant.checks import check_positive
 from compliant.data import bag_pose
+from compliant.data.bag_pose import quaternion_matrix
 from compliant.data.demonstration import Demonstration, DemoSet
 from compliant.data.frame import Frame
 from compliant.manifolds import quat_from_matrix, quat_to_matrix
@@ -309,7 +310,7 @@ def read_bag(
     """
     rate = None if rate is None else check_positive("rate", rate)
     split = _check_split(split)
-    lead = _check_lead(kinematics, joints, pose, ignore_joints)
+    lead = bag_pose.check_lead(kinematics, joints, pose, ignore_joints)
     frames = _check_topics(lead, wrench, frames, split)
     if wrench_frame is not None:
         _check_wrench_frame(wrench_frame, kinematics, wrench)
@@ -495,30 +496,6 @@ def _check_split(split):
             return "gap", check_positive("split", split[1])
         return split
     raise ValueError(f"split: expected ('gap', seconds) or ('topic', name), got {split!r}")
-
-
-def _check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
-    """("joints" or "pose", its topic): the stream that places the flange, exactly one."""
-    for argument, topic in (("joints", joints), ("pose", pose)):
-        if topic is not None and (not isinstance(topic, str) or not topic):
-            raise ValueError(f"{argument}: expected a topic name, got {topic!r}")
-    if (joints is None) == (pose is None):
-        raise ValueError(
-            f"pose: expected exactly one of joints (a sensor_msgs/msg/JointState topic, through "
-            f"the robot's forward kinematics) and pose (a geometry_msgs/msg/PoseStamped topic "
-            f"of the flange), got {'both' if joints else 'neither'}"
-        )
-    if joints is not None and kinematics is None:
-        raise ValueError(
-            "kinematics: joints need the robot's forward kinematics (e.g. load_arm('lwr4')); "
-            "without a robot, read the flange's pose with pose"
-        )
-    if pose is not None and ignore_joints:
-        raise ValueError(
-            f"ignore_joints: {list(ignore_joints)!r} given with pose; it names joints of "
-            "joint-state messages, which pose does not read"
-        )
-    return ("joints", joints) if joints else ("pose", pose)
 
 
 def _check_topics(lead, wrench, frames, split) -> tuple[str, ...]:
@@ -977,20 +954,3 @@ def _frame(stream: _Stream, grid, i, origin, noun) -> Frame:
     if np.all(held == held[0]):
         return Frame.from_pose(held[0, :3], R[0])
     return Frame.from_pose(held[:, :3], R)
-
-
-def quaternion_matrix(quaternion) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) in ROS order x, y, z, w.
-
-    The standard formula R = (w² − vᵀv) I + 2 v vᵀ + 2 w [v]ₓ for q = (v, w).
-    """
-    q = np.asarray(quaternion, dtype=float)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )

@@ -50,6 +50,30 @@ POSE_QUATERNION_TOL = 1e-3
 RIGID_TOL = 1e-9
 
 
+def check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
+    """("joints" or "pose", its topic): the stream that places the flange, exactly one."""
+    for argument, topic in (("joints", joints), ("pose", pose)):
+        if topic is not None and (not isinstance(topic, str) or not topic):
+            raise ValueError(f"{argument}: expected a topic name, got {topic!r}")
+    if (joints is None) == (pose is None):
+        raise ValueError(
+            f"pose: expected exactly one of joints (a sensor_msgs/msg/JointState topic, through "
+            f"the robot's forward kinematics) and pose (a geometry_msgs/msg/PoseStamped topic "
+            f"of the flange), got {'both' if joints else 'neither'}"
+        )
+    if joints is not None and kinematics is None:
+        raise ValueError(
+            "kinematics: joints need the robot's forward kinematics (e.g. load_arm('lwr4')); "
+            "without a robot, read the flange's pose with pose"
+        )
+    if pose is not None and ignore_joints:
+        raise ValueError(
+            f"ignore_joints: {list(ignore_joints)!r} given with pose; it names joints of "
+            "joint-state messages, which pose does not read"
+        )
+    return ("joints", joints) if joints else ("pose", pose)
+
+
 def pose_values(topic: str, messages: list) -> tuple[np.ndarray, str | None]:
     """Positions and quaternions (N, 7) [x, y, z, w, qx, qy, qz] of the messages (w first),
     and the repair made to their norms (None when none was needed).
@@ -132,9 +156,11 @@ def slerp(stamps: np.ndarray, Q: np.ndarray, grid: np.ndarray) -> np.ndarray:
     ref = int(grid[0])
     t = (np.asarray(stamps) - ref).astype(float)
     g = (np.asarray(grid) - ref).astype(float)
-    k = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 2)
-    s = np.clip((g - t[k]) / (t[k + 1] - t[k]), 0.0, 1.0)
-    relative = quat_multiply(quat_conjugate(Q[k]), Q[k + 1])
+    k = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 1)
+    after = np.minimum(k + 1, t.size - 1)  # at or past the last stamp: that message, s = 0
+    span = np.where(after > k, t[after] - t[k], 1.0)
+    s = np.clip((g - t[k]) / span, 0.0, 1.0) * (after > k)
+    relative = quat_multiply(quat_conjugate(Q[k]), Q[after])
     return quat_multiply(Q[k], quat_exp(s[:, None] * quat_log(relative)))
 
 
@@ -173,3 +199,20 @@ def _joint_samples(kinematics) -> list[np.ndarray]:
     home = getattr(kinematics, "home", None)
     home = 0.5 * (lo + hi) if home is None else np.asarray(home, dtype=float)
     return [home, lo + 0.3 * (hi - lo), hi - 0.2 * (hi - lo)]
+
+
+def quaternion_matrix(quaternion) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) in ROS order x, y, z, w.
+
+    The standard formula R = (w² − vᵀv) I + 2 v vᵀ + 2 w [v]ₓ for q = (v, w).
+    """
+    q = np.asarray(quaternion, dtype=float)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
