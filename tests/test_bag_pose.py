@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from scipy.spatial.transform import Rotation, Slerp  # noqa: E402
-from test_bag_import import (  # noqa: E402
+from scipy.spatial.transform import Rotation, Slerp
+from test_bag_import import (
     NS,
     TYPES,
     _header,
@@ -23,12 +23,12 @@ from test_bag_import import (  # noqa: E402
     write_bag,
 )
 
-from compliant.cli import main  # noqa: E402
-from compliant.data import read_bag  # noqa: E402
-from compliant.data.bag import BagRepairWarning  # noqa: E402
-from compliant.data.bag_pose import slerp  # noqa: E402
-from compliant.manifolds import continuous_signs, quat_to_matrix  # noqa: E402
-from compliant.sim.user_arm import load_arm  # noqa: E402
+from compliant.cli import main
+from compliant.data import read_bag
+from compliant.data.bag import BagRepairWarning
+from compliant.data.bag_pose import slerp
+from compliant.manifolds import continuous_signs, quat_to_matrix
+from compliant.sim.user_arm import load_arm
 
 
 @pytest.fixture(scope="module")

@@ -300,11 +300,13 @@ def read_bag(
         Naming the argument (``path``, ``kinematics``, ``joints``, ``pose``, ``wrench``,
         ``frames``, ``rate``, ``split``, ``wrench_frame``, ``ignore_joints``): both or neither
         of joints and pose, a pose not in the base frame or not a unit quaternion (beyond
-        :data:`~compliant.data.bag_pose.POSE_QUATERNION_TOL`), a missing or unreadable bag, a missing topic or
-        one of another message type, a topic in two roles, joint names missing from or unknown
-        to the robot, a wrench in an unknown frame (or in a frame ``wrench_frame``
-        contradicts, or in none), a rate above what the recording holds, a stream that
-        dropped out, a frame with no pose before a demonstration, no demonstration left.
+        :data:`~compliant.data.bag_pose.POSE_QUATERNION_TOL`), a missing or unreadable bag, a
+        missing topic or one of another message type, a topic in two roles, joint names
+        missing from or unknown to the robot, a wrench in an unknown frame (or in a frame
+        ``wrench_frame`` contradicts, or in none; at a sensor site with pose: without
+        kinematics, or on a body that moves against the flange), a rate above what the
+        recording holds, a stream that dropped out, a frame with no pose before a
+        demonstration, no demonstration left.
     ImportError
         If ``rosbags`` is not installed (``pip install 'compliant[ros]'``).
     """
@@ -765,8 +767,8 @@ def _marked_segments(joints: _Stream, topic, messages, repairs) -> list[tuple[in
     outside = n - sum(b - a + 1 for a, b in segments)
     if outside:
         repairs.append(
-            f"split: {outside} of {n} {_NOUN[joints.argument]}s lie outside every demonstration marked on "
-            f"{topic!r} (before the first start or after a 'stop'); dropped"
+            f"split: {outside} of {n} {_NOUN[joints.argument]}s lie outside every demonstration "
+            f"marked on {topic!r} (before the first start or after a 'stop'); dropped"
         )
     return segments
 
