@@ -168,6 +168,34 @@ def test_slerp_holds_the_recorded_quaternion_at_its_stamp():
     np.testing.assert_array_equal(slerp(stamps, Q, stamps), Q)
 
 
+def test_a_ros1_motion_capture_bag_reads_like_a_ros2_one(tmp_path, arm):
+    # A ROS 1 tracker's PoseStamped, its frame named the ROS 1 way ("/world").
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.typesys import Stores, get_typestore
+
+    ros1 = get_typestore(Stores.ROS1_NOETIC)
+    kind = "geometry_msgs/msg/PoseStamped"
+    stamps, Q, _ = trajectory(arm, n=21)
+    X, quat = flange_poses(arm, Q)
+    path = tmp_path / "mocap.bag"
+    with Writer1(path) as writer:
+        connection = writer.add_connection("/tracker/pose", kind, typestore=ros1)
+        for s, x, q in zip(stamps, X, np.roll(quat, -1, axis=1), strict=True):
+            stamp = ros1.types["builtin_interfaces/msg/Time"](sec=int(s // NS), nanosec=int(s % NS))
+            header = ros1.types["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id="/world")
+            pose = ros1.types["geometry_msgs/msg/Pose"](
+                ros1.types["geometry_msgs/msg/Point"](*x),
+                ros1.types["geometry_msgs/msg/Quaternion"](*q),
+            )
+            msg = ros1.types[kind](header, pose)
+            writer.write(connection, int(s), ros1.serialize_ros1(msg, kind))
+    ros2 = write_bag(tmp_path / "bag", {"/tracker/pose": pose_messages(stamps, X, quat)})
+    a, b = read(path, pose="/tracker/pose"), read(ros2, pose="/tracker/pose")
+    np.testing.assert_array_equal(a.demos[0].x, b.demos[0].x)
+    np.testing.assert_array_equal(a.demos[0].quat, b.demos[0].quat)
+    assert a.pose_frame_id == "/world"
+
+
 # -------------------------------------------------------------------------- the wrench
 def test_a_wrench_at_a_sensor_site_is_placed_by_its_fixed_offset_from_the_flange(tmp_path):
     from test_bag_import import SENSOR_MOUNT, pushed_at_the_tip

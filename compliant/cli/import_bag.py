@@ -115,6 +115,12 @@ def _add_topic_options(imp: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Read a ROS bag into a DemoSet ``.npz`` (:func:`compliant.data.bag.read_bag`); every
     repair it made is printed as a warning."""
+    from compliant.data.bag_pose import check_one_source
+
+    try:
+        check_one_source(args.joints, args.pose)  # a usage error: before any file is looked at
+    except ValueError as exc:
+        raise _in_import_words(exc) from exc
     check_suffix(args.out, (".npz",), "a .npz file (a DemoSet)")
     check_output_file(args.out, {"FILE": args.file}, args.force)
     got = _read(args)

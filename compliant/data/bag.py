@@ -51,18 +51,18 @@ Clock: every stream is timed by its messages' ``header.stamp``. Stamps out of or
 (a stated repair); a repeated stamp keeps the first message (a stated repair); a stream whose
 stamps are all zero (a driver that leaves them unset) is timed by the bag's log time (a stated
 repair); headerless marker messages (``std_msgs/msg/Empty``, ``String``) are timed by the log
-time, taken to be the same clock. Resampling: the joint positions and the wrench are linearly
-interpolated onto one grid at ``rate`` Hz (default: the joint stream's median rate) over the
-span every stream covers (a demonstration trimmed by more than one period of a stream at its
-start or end is a stated repair); a stream silent for more than :data:`DROPOUT_PERIODS` of
-its median periods inside a demonstration has dropped out, and that is refused rather than
-filled in.
+time, taken to be the same clock. Resampling: the joint positions (or the recorded pose:
+positions linearly, orientations by slerp) and the wrench are linearly interpolated onto one
+grid at ``rate`` Hz (default: the joint or pose stream's median rate) over the span every
+stream covers (a demonstration trimmed by more than one period of a stream at its start or end
+is a stated repair); a stream silent for more than :data:`DROPOUT_PERIODS` of its median
+periods inside a demonstration has dropped out, and that is refused rather than filled in.
 
-Splitting: ``split=("gap", s)`` starts a new demonstration where the joint stream pauses for more
-than s seconds; ``split=("topic", name)`` starts one at every message on that topic, except a
-``std_msgs/msg/String`` whose data is "stop", which ends the current one (joint states before
-the first start or after a stop are dropped, a stated repair). Every repair is returned in
-:attr:`BagDemos.repairs` and issued as a :class:`BagRepairWarning`.
+Splitting: ``split=("gap", s)`` starts a new demonstration where the joint (or pose) stream
+pauses for more than s seconds; ``split=("topic", name)`` starts one at every message on that
+topic, except a ``std_msgs/msg/String`` whose data is "stop", which ends the current one
+(joint states or poses before the first start or after a stop are dropped, a stated repair).
+Every repair is returned in :attr:`BagDemos.repairs` and issued as a :class:`BagRepairWarning`.
 
 The flange rotations and joint positions are returned beside the demonstrations
 (:attr:`BagDemos.rotations`, :attr:`BagDemos.q`); a DemoSet file has no field for joint
@@ -579,7 +579,7 @@ def _missing(path, wanted: dict, present: dict[str, str]) -> ValueError | None:
             )
         if types is not None and present[topic] not in types:
             return ValueError(
-                f"{argument}: topic {topic!r} holds {present[topic]}, expected {types[0]}"
+                f"{argument}: topic {topic!r} holds {present[topic]}, expected {' or '.join(types)}"
             )
     return None
 

@@ -50,17 +50,22 @@ POSE_QUATERNION_TOL = 1e-3
 RIGID_TOL = 1e-9
 
 
-def check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
-    """("joints" or "pose", its topic): the stream that places the flange, exactly one."""
-    for argument, topic in (("joints", joints), ("pose", pose)):
-        if topic is not None and (not isinstance(topic, str) or not topic):
-            raise ValueError(f"{argument}: expected a topic name, got {topic!r}")
+def check_one_source(joints, pose) -> None:
+    """Refuse both or neither of ``joints`` and ``pose``: one stream places the flange."""
     if (joints is None) == (pose is None):
         raise ValueError(
             f"pose: expected exactly one of joints (a sensor_msgs/msg/JointState topic, through "
             f"the robot's forward kinematics) and pose (a geometry_msgs/msg/PoseStamped topic "
             f"of the flange), got {'both' if joints else 'neither'}"
         )
+
+
+def check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
+    """("joints" or "pose", its topic): the stream that places the flange, exactly one."""
+    for argument, topic in (("joints", joints), ("pose", pose)):
+        if topic is not None and (not isinstance(topic, str) or not topic):
+            raise ValueError(f"{argument}: expected a topic name, got {topic!r}")
+    check_one_source(joints, pose)
     if joints is not None and kinematics is None:
         raise ValueError(
             "kinematics: joints need the robot's forward kinematics (e.g. load_arm('lwr4')); "
