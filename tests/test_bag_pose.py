@@ -98,10 +98,11 @@ def test_a_recorded_pose_gives_the_demonstrations_the_joint_states_give(tmp_path
             "/joint_states": joint_messages(arm, stamps, Q),
             "/tool_pose": pose_messages(stamps, X, quat, kind=kind),
             "/ft": wrench_messages(stamps),
+            "/object": pose_messages(stamps[:1] - NS, [[0.5, 0.1, 0.2]], [[0.8, 0, 0, 0.6]]),
         },
     )
-    by_joints = read(bag, arm, joints="/joint_states", wrench="/ft")
-    by_pose = read(bag, pose="/tool_pose", wrench="/ft")  # no robot
+    by_joints = read(bag, arm, joints="/joint_states", wrench="/ft", frames=["/object"])
+    by_pose = read(bag, pose="/tool_pose", wrench="/ft", frames=["/object"])  # no robot
     (a,), (b,) = by_joints.demos, by_pose.demos
     np.testing.assert_array_equal(a.t, b.t)
     np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
@@ -115,6 +116,9 @@ def test_a_recorded_pose_gives_the_demonstrations_the_joint_states_give(tmp_path
     recorded = int(np.sum(np.sum(quat[1:] * quat[:-1], axis=1) < 0))
     assert b.quat_sign_flips == recorded > 20
     np.testing.assert_allclose(by_pose.rotations[0], by_joints.rotations[0], atol=1e-12)
+    (fa,), (fb,) = a.frames, b.frames
+    np.testing.assert_array_equal(fb.A, fa.A)
+    np.testing.assert_array_equal(fb.b, [0.5, 0.1, 0.2])
     assert by_pose.q == () and by_pose.pose_frame_id == "base" and by_pose.repairs == ()
 
 
@@ -247,6 +251,14 @@ def test_a_base_frame_wrench_is_kept_with_a_pose(tmp_path, arm):
     demo = read(write_bag(tmp_path / "bag", topics), pose="/p", wrench="/ft").demos[0]
     np.testing.assert_allclose(demo.f, sensor_force(t), atol=1e-12)
     np.testing.assert_allclose(demo.torque, sensor_torque(t) - np.cross(X, demo.f), atol=1e-12)
+    # An unset frame_id with wrench_frame: "flange" turns it by the recorded orientation.
+    topics["/ft"] = wrench_messages(stamps, frame_id="")
+    bag = write_bag(tmp_path / "unset", topics)
+    demo = read(bag, pose="/p", wrench="/ft", wrench_frame="flange").demos[0]
+    R = quat_to_matrix(quat)
+    np.testing.assert_allclose(demo.f, np.einsum("tij,tj->ti", R, sensor_force(t)), atol=1e-12)
+    with pytest.raises(ValueError, match=r"^wrench_frame: .*'ft_sensor'; a sensor site needs kin"):
+        read(bag, pose="/p", wrench="/ft", wrench_frame="ft_sensor")
 
 
 # ---------------------------------------------------------------------------- bad input

@@ -376,9 +376,10 @@ def _check_wrench_frame(wrench_frame, kinematics, wrench) -> str:
         )
     resolved = _resolve_frame(wrench_frame, kinematics)
     if resolved is None:
+        site = "; a sensor site needs kinematics" if kinematics is None else ""
         raise ValueError(
             f"wrench_frame: expected 'base' or a frame of the robot {_known(kinematics)}, "
-            f"got {wrench_frame!r}"
+            f"got {wrench_frame!r}{site}"
         )
     return resolved
 
