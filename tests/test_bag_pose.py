@@ -324,6 +324,29 @@ def test_a_slightly_off_unit_quaternion_is_normalised_and_the_repair_stated(tmp_
     np.testing.assert_array_equal(got.demos[0].quat, single)
 
 
+def test_a_task_frames_quaternion_off_unit_is_repaired_stated_or_refused_like_the_flanges(
+    tmp_path, pose_bag
+):
+    """`--frames` poses normalised their quaternions within 1e-3 of unit without a word; they
+    follow the flange's rule: kept within 1e-6, normalised and stated up to 1e-3, else refused
+    naming ``frames``, the topic and the message."""
+    stamps, X, quat, topics = pose_bag
+    object_q = np.array([[0.9, 0.1, -0.3, 0.2]])
+    object_q /= np.linalg.norm(object_q)
+    topics["/p"] = pose_messages(stamps, X, quat)
+    topics["/object"] = pose_messages(stamps[:1], [[0.5, 0.0, 0.2]], np.round(object_q, 4))
+    with pytest.warns(BagRepairWarning, match=r"^frames: 1 of 1 messages on topic '/object'"):
+        got = read_bag(write_bag(tmp_path / "typed", topics), pose="/p", frames=["/object"])
+    (frame,) = got.demos[0].frames
+    np.testing.assert_allclose(frame.A[:3, :3], quat_to_matrix(object_q[0]), atol=1e-4)
+    np.testing.assert_allclose(np.linalg.det(frame.A[:3, :3]), 1.0, atol=1e-14)
+    topics["/object"] = pose_messages(stamps[:1], [[0.5, 0.0, 0.2]], 1.01 * object_q)
+    with pytest.raises(
+        ValueError, match=r"^frames: message 0 on topic '/object' has an orientation quaternion"
+    ):
+        read(write_bag(tmp_path / "off", topics), pose="/p", frames=["/object"])
+
+
 @pytest.mark.parametrize("frame_id", ["map", "flange", "tool0", "panda_link0"])
 def test_a_pose_in_a_frame_other_than_the_base_is_refused_naming_topic_and_frame(
     tmp_path, pose_bag, frame_id

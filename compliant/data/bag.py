@@ -114,8 +114,6 @@ MAX_SAMPLES = 5_000_000
 #: pass a soft limit slightly); further, the bag is not of this robot or not in radians.
 JOINT_LIMIT_MARGIN = 0.02
 
-#: Largest | |q| − 1 | of a pose's quaternion accepted (it is then normalised).
-QUATERNION_TOL = 1e-3
 
 #: ``rate`` may exceed the fastest recorded stream's median rate by this factor at most (room
 #: for jitter in its stamps). Faster resampling only interpolates between the recorded samples
@@ -339,7 +337,7 @@ def read_bag(
     if wrench is not None:
         streams.append(_stream(wrench, "wrench", raw[wrench], _wrench, repairs))
         sensor = _sensor_frame(wrench, raw[wrench], wrench_frame, kinematics)
-    poses = [_stream(topic, "frames", raw[topic], _pose, repairs, 1) for topic in frames]
+    poses = [_frame_stream(topic, raw[topic], repairs) for topic in frames]
     rate = _check_rate(rate, [*streams, *poses])
     segments = _segments(lead_stream, split, raw, repairs)
     result = _resample(segments, streams, poses, kinematics, rate, sensor, repairs)
@@ -651,15 +649,14 @@ def _wrench(topic, argument, msg) -> list[float]:
     return [f.x, f.y, f.z, tau.x, tau.y, tau.z]
 
 
-def _pose(topic, argument, msg) -> list[float]:
-    p, o = msg.pose.position, msg.pose.orientation
-    norm = float(np.sqrt(o.x**2 + o.y**2 + o.z**2 + o.w**2))
-    if not abs(norm - 1.0) <= QUATERNION_TOL:
-        raise ValueError(
-            f"{argument}: a pose on topic {topic!r} has an orientation quaternion of norm "
-            f"{norm:.6g}, expected a unit quaternion"
-        )
-    return [p.x, p.y, p.z, o.x / norm, o.y / norm, o.z / norm, o.w / norm]
+def _frame_stream(topic, messages, repairs) -> _Stream:
+    """A task frame's poses (N, 7) [x, qx, qy, qz, w] (ROS order, what `_frame` reads), their
+    quaternions' norms checked and repaired (stated) by the flange's rule."""
+    stamps = _timed(topic, "frames", messages, repairs)
+    values, repair = bag_pose.pose_values(topic, messages, "frames")
+    repairs.extend([repair] if repair else [])
+    values = values[:, [0, 1, 2, 4, 5, 6, 3]]
+    return _ordered(topic, "frames", stamps, values, repairs, minimum=1)
 
 
 def _joint_stream(topic, messages, names, ignore, repairs) -> _Stream:

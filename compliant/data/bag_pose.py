@@ -79,27 +79,30 @@ def check_lead(kinematics, joints, pose, ignore_joints) -> tuple[str, str]:
     return ("joints", joints) if joints else ("pose", pose)
 
 
-def pose_values(topic: str, messages: list) -> tuple[np.ndarray, str | None]:
+def pose_values(
+    topic: str, messages: list, argument: str = "pose"
+) -> tuple[np.ndarray, str | None]:
     """Positions and quaternions (N, 7) [x, y, z, w, qx, qy, qz] of the messages (w first),
-    and the repair made to their norms (None when none was needed).
+    and the repair made to their norms (None when none was needed). The flange's poses
+    (``pose``) and the task frames' (``frames``) are read by the same rule.
 
     Raises
     ------
     ValueError
-        Naming ``pose``, the topic and the message: a value not finite, a quaternion that is
-        zero or off unit by more than :data:`POSE_QUATERNION_TOL`.
+        Naming ``argument``, the topic and the message: a value not finite, a quaternion that
+        is zero or off unit by more than :data:`POSE_QUATERNION_TOL`.
     """
     values = np.array([_decode(msg) for _, _, msg in messages], dtype=float).reshape(-1, 7)
     if not np.all(np.isfinite(values)):
         k = int(np.argwhere(~np.isfinite(values))[0, 0])
-        raise ValueError(f"pose: message {k} on topic {topic!r} holds NaN or inf")
+        raise ValueError(f"{argument}: message {k} on topic {topic!r} holds NaN or inf")
     norm = np.linalg.norm(values[:, 3:], axis=1)
     off = np.abs(norm - 1.0)
     if np.any(off > POSE_QUATERNION_TOL):
         k = int(np.argmax(off > POSE_QUATERNION_TOL))
         unset = " (all zeros: an unset orientation)" if norm[k] == 0.0 else ""
         raise ValueError(
-            f"pose: message {k} on topic {topic!r} has an orientation quaternion of norm "
+            f"{argument}: message {k} on topic {topic!r} has an orientation quaternion of norm "
             f"{norm[k]:.9g}{unset}, expected a unit quaternion (|‖q‖ − 1| ≤ "
             f"{POSE_QUATERNION_TOL:g}; compliant does not guess an orientation)"
         )
@@ -108,7 +111,7 @@ def pose_values(topic: str, messages: list) -> tuple[np.ndarray, str | None]:
         return values, None
     values[fixed, 3:] /= norm[fixed, None]
     return values, (
-        f"pose: {int(fixed.sum())} of {len(values)} messages on topic {topic!r} have an "
+        f"{argument}: {int(fixed.sum())} of {len(values)} messages on topic {topic!r} have an "
         f"orientation quaternion whose norm is off 1 by up to {off.max():.3g} (more than "
         f"{UNIT_TOL:g}, at most {POSE_QUATERNION_TOL:g}); normalised"
     )
