@@ -335,6 +335,8 @@ CASES = [
     ("import bag {reach} --joints /joint_states -o {out}.npz --frames /ft", "--frames: "),
     ("import bag {reach} --joints /joint_states -o {out}.npz --ignore-joints a1", "--ignore-"),
     ("import bag missing --joints /j -o {out}.txt", "--out"),
+    ("import bag missing --joints /j --pose /p -o {out}.npz", "--pose: expected exactly one"),
+    ("import bag {reach} --pose /joint_states -o {out}.npz", "--pose: topic"),
     ("import bag missing --joints /j -o /proc/d.npz", "--out"),
     ("import nope missing --joints /j -o {out}.npz", "format"),
 ]
