@@ -362,31 +362,44 @@ def lu_factor(M, piv) -> bool:
 
 
 @njit(cache=True)
-def lu_solve(LU, piv, x) -> None:
-    """x ← M⁻¹x for the factors ``LU``, ``piv`` of :func:`lu_factor`."""
-    n = LU.shape[0]
+def transpose(M) -> None:
+    """M ← Mᵀ in place (square)."""
+    n = M.shape[0]
+    for r in range(n):
+        for m in range(r + 1, n):
+            M[r, m], M[m, r] = M[m, r], M[r, m]
+
+
+@njit(cache=True)
+def lu_solve(LUt, piv, x) -> None:
+    """x ← M⁻¹x for the factors of :func:`lu_factor` stored transposed (``LUt`` = LUᵀ,
+    ``piv``). The substitutions run column by column, so that each inner loop is an
+    independent update along a contiguous row of ``LUt`` (the row-by-row form is a chain of
+    dependent additions: 1.9 against 1.3 µs for n = 45 here)."""
+    n = LUt.shape[0]
     for c in range(n):
         p = piv[c]
         if p != c:
             x[c], x[p] = x[p], x[c]
-    for r in range(n):
-        s = x[r]
-        for m in range(r):
-            s -= LU[r, m] * x[m]
-        x[r] = s
-    for r in range(n - 1, -1, -1):
-        s = x[r]
-        for m in range(r + 1, n):
-            s -= LU[r, m] * x[m]
-        x[r] = s / LU[r, r]
+    for m in range(n):  # L (unit lower): column m of L is row m of LUt
+        xm = x[m]
+        row = LUt[m]
+        for r in range(m + 1, n):
+            x[r] -= row[r] * xm
+    for m in range(n - 1, -1, -1):  # U: column m of U is row m of LUt
+        xm = x[m] / LUt[m, m]
+        x[m] = xm
+        row = LUt[m]
+        for r in range(m):
+            x[r] -= row[r] * xm
 
 
 @njit(cache=True)
 def refresh(S, Amat, g, lyap_index, lu, piv) -> bool:
-    """LU factors (into ``lu``, ``piv``) of the symmetric Lyapunov operator X ↦ AcᵀX + XAc at
-    Ac = A − GS, on the upper triangle of X (see the module docstring of
-    :mod:`compliant.gains.online`); :func:`lyapunov_step` applies its inverse. False when the
-    operator is singular."""
+    """LU factors (into ``lu``, transposed for :func:`lu_solve`; ``piv``) of the symmetric
+    Lyapunov operator X ↦ AcᵀX + XAc at Ac = A − GS, on the upper triangle of X (see the
+    module docstring of :mod:`compliant.gains.online`); :func:`lyapunov_step` applies its
+    inverse. False when the operator is singular."""
     n = S.shape[0]
     ac = np.zeros(n * n + 1)  # the last entry a zero that lyap_index points at
     for r in range(n):
@@ -401,7 +414,10 @@ def refresh(S, Amat, g, lyap_index, lu, piv) -> bool:
                 + ac[lyap_index[2, r, m]]
                 + ac[lyap_index[3, r, m]]
             )
-    return lu_factor(lu, piv)
+    if not lu_factor(lu, piv):
+        return False
+    transpose(lu)
+    return True
 
 
 @njit(cache=True)
