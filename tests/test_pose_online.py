@@ -184,6 +184,34 @@ def test_warm_ticks_along_a_turning_goal_stay_within_the_budget(model):
     assert stats["product_unconverged"] == 0
 
 
+def test_noisy_warm_ticks_keep_the_reference_paths_answer_to_the_products_tolerance(model):
+    # Poses read with 5 mm / 2° of noise, the goal's yaw 0.8 rad beyond the demonstrations: a
+    # component with a small gate share stops its product on a step below tol / its weighted
+    # share (pose_online_kernel.SHARE_FLOOR), yet ζ̄, Σ̂ and ζ̄̇ stay as close to the reference
+    # path's as when every needed component stopped below tol (1.09e-11 both ways); stopping
+    # them all at tol / SHARE_FLOOR (1e-8) instead leaves 1.4e-10.
+    mi = law()
+    online = PoseOnlineReference(model, mi)
+    rng = np.random.default_rng(4)
+    pos = np.stack([TRAY_START, TRAY_GOAL])
+    zeta = None
+    worst = 0.0
+    for i in range(200):
+        p = pos + 5e-3 * rng.standard_normal((2, 3))
+        noise = 0.035 * rng.standard_normal(2)
+        q = np.stack([yaw(0.1 + noise[0]), yaw(1.3 + noise[1])])
+        phase = 0.3 + i * 1e-3
+        if zeta is None:
+            zeta = measured_state(rng, pose_frame_reference(model, *expanded(p, q), phase)[0])
+        online.command(zeta, p, q, phase)
+        if i % 20 == 19:
+            ref = pose_frame_reference(model, *expanded(p, q), phase)
+            own = (online.last_reference, online._cov, online._dzeta)
+            worst = max(worst, *(_relative(a, b) for a, b in zip(own, ref, strict=True)))
+    assert worst <= 3e-11
+    assert online.stats["product_unconverged"] == 0
+
+
 def test_the_previous_ticks_reference_would_fail_the_budget(model):
     # What a tick that kept the last reference (no product, no GMR for the poses of now) would
     # command: the budget above rejects it.

@@ -49,15 +49,25 @@ The answers of the two paths differ by what each tolerance leaves (both stop on 
 negligible (relative weight above e^−37: a component left out has a share of the gate below
 8.6e-17, under the unit roundoff 1.1e-16 of the normalised weights that the reference path
 sums; :data:`compliant.gains.pose_online_kernel.NEGLIGIBLE_LOG_WEIGHT`); those step to
-convergence. A *full pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a
-frame's pose relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass)
-takes one step for every component first and judges the gate on it. A warm tick steps only the
-candidates: the components whose gate weight by their last product is within 20 nats of that
-bound, and one more in turn, so that no component's gate is more than K ticks old. This is a
-heuristic (the product's t-marginal moves with the frames, slowly: a component would have to
-gain 20 nats of gate weight between two of its evaluations, with frames that moved less than
-the jump bounds); the tests and the benchmark compare the ticks' references against the full
-reference path.
+convergence, each to a tolerance scaled by its gate share: a component whose share is h at
+φ or φ ± h, at a standardised distance z = (t − μ_t)/σ_t from its centre in t, moves GMR's
+mean by about h ‖δμ‖ and its gate (hence the mean's rate and the covariance) by about
+h |z| ‖δμ‖ when its product is δμ off, so it stops on a step below
+tol / max((1 + |z|) h, 0.01) — at most 100 × tol (:data:`pose_online_kernel.SHARE_FLOOR`).
+Its error then moves ζ̄, Σ̂ and ζ̄̇ by what a full-share component's last step below tol does:
+measured on the benchmark's ticks, the agreement with the reference path is unchanged
+(ζ̄ 8.5e-15 / 1.8e-12, Σ̂ 4.5e-13 / 1.5e-12, ζ̄̇ 2.6e-13 / 6.9e-12 inside the
+demonstrations at 1 mm / 0.5° and beyond them at 5 mm / 2°), for 0.6–1.3 fewer product steps
+a tick (of 10.6–15.5); stopping every component at 100 × tol instead leaves 1.4e-10 on the
+noisy ticks of ``tests/test_pose_online.py``, where this rule leaves 1.1e-11 as the one before.
+A *full pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a frame's pose
+relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass) takes one step for
+every component first and judges the gate on it. A warm tick steps only the candidates: the
+components whose gate weight by their last product is within 20 nats of that bound, and one more in
+turn, so that no component's gate is more than K ticks old. This is a heuristic (the product's
+t-marginal moves with the frames, slowly: a component would have to gain 20 nats of gate weight
+between two of its evaluations, with frames that moved less than the jump bounds); the tests and the
+benchmark compare the ticks' references against the full reference path.
 
 *GMR on t* at φ is :func:`compliant.models.gmr_kernel.predict` (the weighted Fréchet mean of the
 conditional means on S³, the conditional covariances transported to it) on the conditionals of

@@ -60,6 +60,11 @@ SKIP_MARGIN, JUMP_ANGLE, JUMP_SHIFT = 20.0, 0.1, 0.05
 #: a third step and has none, or a step shrinks by less than NEWTON_RATE from the step before
 #: (at most once a tick), by forward differences of NEWTON_EPS [rad].
 NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
+#: A needed component stops its product on a step below tol / max(w, SHARE_FLOOR), w its
+#: largest weighted gate share (1 + |z|) h at φ, φ ± h (h its share, z = (t − μ_t) / σ_t):
+#: its error moves GMR's answer by what a step below tol of a full-share component does
+#: (pose_online's module docstring, "Which components").
+SHARE_FLOOR = 1e-2
 
 
 @njit(cache=True)
@@ -449,7 +454,8 @@ def products(rel, model, product_state, phase, h, tol, limit):
     A full pass (the first tick, or a frame that jumped, :func:`_jumped`) takes one step for
     every component from the chordal start; a warm tick one step, from the last tick's
     product, for the candidates of :func:`_candidates`. Then those whose gate weight is not
-    negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). A component's steps are
+    negligible step to convergence (‖δ‖ < ``tol`` / max(w, SHARE_FLOOR) with w the weighted
+    gate share of :data:`SHARE_FLOOR`, at most ``limit``). A component's steps are
     Newton steps (:func:`product_step`) once its Newton gain is known: it is estimated
     (:func:`newton_columns`) when the component needs a third step and has none or a step shrinks
     by less than NEWTON_RATE, at most once a tick, and dropped when a Newton step does not halve
@@ -481,6 +487,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             return PRODUCT_NOT_PD
         cnt[P_ITERATIONS] += 1
     logw = np.empty(k)
+    share = np.zeros(k)
     need[:] = 0
     for i in range(3):
         t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
@@ -489,16 +496,23 @@ def products(rel, model, product_state, phase, h, tol, limit):
             if cand[c]:
                 logw[c] = _gate(log_prior, mu, Ls, c, t)
                 top = max(top, logw[c])
+        total = 0.0
+        for c in range(k):
+            if cand[c]:
+                total += np.exp(logw[c] - top)
         for c in range(k):
             if cand[c] and logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
                 need[c] = 1
+                z = (t - mu[c, 0]) * Ls[c, 18, 18]
+                share[c] = max(share[c], (1.0 + abs(z)) * np.exp(logw[c] - top) / total)
     unconverged = False
     for c in range(k):
         if not need[c]:
             continue
         n = 1
         estimated = False
-        while steps[c] >= tol and n < limit:
+        tol_c = tol / max(share[c], SHARE_FLOOR)
+        while steps[c] >= tol_c and n < limit:
             last = steps[c]
             newton = n_ok[c] != 0
             steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], newton)
@@ -509,7 +523,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             if newton and steps[c] > 0.5 * last:
                 n_ok[c] = 0  # not a better iteration here: the fixed-point one again
             elif (
-                steps[c] >= tol
+                steps[c] >= tol_c
                 and not estimated
                 and (steps[c] > NEWTON_RATE * last or n_ok[c] == 0)
             ):
@@ -517,7 +531,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
                 estimated = True
                 cnt[P_NEWTON] += 1
         cnt[P_ITERATIONS] += n - 1
-        if steps[c] >= tol:
+        if steps[c] >= tol_c:
             unconverged = True
         if mu[c, 4] < 0.0:  # canonical, as the reference's product returns it
             for i in range(4):
