@@ -313,43 +313,65 @@ def _information(fmeans, fprec, c, mu, work) -> None:
     """Eq. 1 in the tangent space at ``mu`` (20,) for component c: each factor's mean as
     log_μ(m_j) and its precision transported from T_mj to T_μ (only the rotation rows and
     columns move), summed in information form: ``work[0]`` (19, 19) ← Λ (the lower triangle),
-    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`."""
+    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`.
+
+    With T̂ = blkdiag(I₃, T_j, I₁₃) (T_j the transport, rows 3–5), P̃_j = T̂ P_j T̂ᵀ enters η as
+    T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j's lower triangle: the 16 × 16 block that
+    does not rotate as it is, the rotation rows by T_j, their 3 × 3 block by T_j · T_jᵀ (the
+    same sums as forming P̃_j, ~40 % fewer operations)."""
     p = fmeans.shape[0]
     lam, Pt, eta, e, _, T, r, col, _, _ = work
-    lam[:, :] = 0.0
-    eta[:] = 0.0
+    y, z, TP = Pt[0], Pt[1], Pt[2:5]
+    for a in range(N_TAN):
+        for b in range(a + 1):
+            lam[a, b] = 0.0
+        eta[a] = 0.0
     for j in range(p):
         m = fmeans[j, c]
         _log(mu, m, e, r)
         _transport(m[4:8], mu[4:8], T)
         P = fprec[j, c]
-        for a in range(N_TAN):  # the full symmetric matrix from its lower triangle
+        for a in range(N_TAN):  # y = T̂ᵀe
+            y[a] = e[a]
+        for a in range(3):
+            y[3 + a] = T[0, a] * e[3] + T[1, a] * e[4] + T[2, a] * e[5]
+        for a in range(N_TAN):  # z = P y from the lower triangle
+            z[a] = P[a, a] * y[a]
+        for a in range(1, N_TAN):
+            s = z[a]
+            ya = y[a]
+            for b in range(a):
+                s += P[a, b] * y[b]
+                z[b] += P[a, b] * ya
+            z[a] = s
+        for a in range(N_TAN):  # η += T̂ z
+            if a < 3 or a > 5:
+                eta[a] += z[a]
+        for a in range(3):
+            eta[3 + a] += T[a, 0] * z[3] + T[a, 1] * z[4] + T[a, 2] * z[5]
+        # Λ += T̂ P T̂ᵀ (lower triangle). The block that does not rotate:
+        for a in range(3):
             for b in range(a + 1):
-                Pt[a, b] = P[a, b]
-                Pt[b, a] = P[a, b]
-        for b in range(N_TAN):  # rows 3–5: T P
-            for a in range(3):
-                s = 0.0
-                for i in range(3):
-                    s += T[a, i] * Pt[3 + i, b]
-                col[a] = s
-            for a in range(3):
-                Pt[3 + a, b] = col[a]
-        for a in range(N_TAN):  # columns 3–5: (T P) Tᵀ
+                lam[a, b] += P[a, b]
+        for a in range(6, N_TAN):
             for b in range(3):
-                s = 0.0
-                for i in range(3):
-                    s += Pt[a, 3 + i] * T[b, i]
-                col[b] = s
+                lam[a, b] += P[a, b]
+            for b in range(6, a + 1):
+                lam[a, b] += P[a, b]
+        # TP = T P[3:6, :] (rows 3–5 turned), read from the lower triangle
+        for b in range(N_TAN):
+            for i in range(3):
+                col[i] = P[3 + i, b] if b <= 3 + i else P[b, 3 + i]
+            for a in range(3):
+                TP[a, b] = T[a, 0] * col[0] + T[a, 1] * col[1] + T[a, 2] * col[2]
+        for a in range(3):
+            for b in range(3):  # rows 3–5, columns 0–2
+                lam[3 + a, b] += TP[a, b]
+            for b in range(a + 1):  # the rotation block: TP[:, 3:6] Tᵀ
+                lam[3 + a, 3 + b] += TP[a, 3] * T[b, 0] + TP[a, 4] * T[b, 1] + TP[a, 5] * T[b, 2]
+        for a in range(6, N_TAN):  # rows 6–18, columns 3–5: P[a, 3:6] Tᵀ
             for b in range(3):
-                Pt[a, 3 + b] = col[b]
-        for a in range(N_TAN):
-            s = 0.0
-            for b in range(N_TAN):
-                s += Pt[a, b] * e[b]
-                if b <= a:
-                    lam[a, b] += Pt[a, b]
-            eta[a] += s
+                lam[a, 3 + b] += P[a, 3] * T[b, 0] + P[a, 4] * T[b, 1] + P[a, 5] * T[b, 2]
 
 
 @njit(cache=True)
