@@ -34,16 +34,24 @@ NONFINITE_A, NONFINITE_B, NONFINITE_ZETA, SINGULAR_FRAME = 5, 6, 7, 100
 
 @njit(cache=True)
 def _lower_inverse(L, n, out) -> None:
-    """Inverse of the leading n×n block of the lower-triangular ``L`` into ``out[:n, :n]``."""
-    for c in range(n):
-        for i in range(n):
-            if i < c:
-                out[i, c] = 0.0
-                continue
-            s = 1.0 if i == c else 0.0
-            for m in range(c, i):
-                s -= L[i, m] * out[m, c]
-            out[i, c] = s / L[i, i]
+    """Inverse of the leading n×n block of the lower-triangular ``L`` into ``out[:n, :n]``.
+
+    Row by row (row i from the rows above it), so that each inner loop is an independent
+    update along a row of ``out``; each entry's sum runs over the same terms in the same order
+    as the column-by-column substitution, so that the answer is the same to the bit."""
+    for i in range(n):
+        row = out[i]
+        for c in range(n):
+            row[c] = 0.0
+        row[i] = 1.0
+        for m in range(i):
+            lim = L[i, m]
+            om = out[m]
+            for c in range(m + 1):
+                row[c] -= lim * om[c]
+        d = L[i, i]
+        for c in range(i + 1):
+            row[c] = row[c] / d
 
 
 @njit(cache=True)
@@ -146,15 +154,19 @@ NEGLIGIBLE_LOG_WEIGHT = -57.5
 @njit(cache=True)
 def _lower_inverse_diag(L, n, recip, out) -> None:
     """:func:`_lower_inverse` with the reciprocals ``recip`` of L's diagonal given."""
-    for c in range(n):
-        for i in range(n):
-            if i < c:
-                out[i, c] = 0.0
-                continue
-            s = 1.0 if i == c else 0.0
-            for m in range(c, i):
-                s -= L[i, m] * out[m, c]
-            out[i, c] = s * recip[i]
+    for i in range(n):
+        row = out[i]
+        for c in range(n):
+            row[c] = 0.0
+        row[i] = 1.0
+        for m in range(i):
+            lim = L[i, m]
+            om = out[m]
+            for c in range(m + 1):
+                row[c] -= lim * om[c]
+        d = recip[i]
+        for c in range(i + 1):
+            row[c] = row[c] * d
 
 
 @njit(cache=True)
@@ -319,14 +331,21 @@ def state_cost(cov, reg, block, Q) -> float:
 @njit(cache=True)
 def residual(S, Amat, half_g, Q, out) -> None:
     # AᵀS + SA − SGS + Q = SN + (SN)ᵀ + Q with N = A − GS/2 (G diagonal, S symmetric).
+    # N formed once (not once per term); the sums over q keep their order, so that the answer
+    # is the same to the bit, and run along rows of N.
     n = S.shape[0]
-    SN = np.empty((n, n))
-    for r in range(n):
+    N = np.empty((n, n))
+    for q in range(n):
         for m in range(n):
-            s = 0.0
-            for q in range(n):
-                s += S[r, q] * (Amat[q, m] - half_g[q] * S[q, m])
-            SN[r, m] = s
+            N[q, m] = Amat[q, m] - half_g[q] * S[q, m]
+    SN = np.zeros((n, n))
+    for r in range(n):
+        row = SN[r]
+        for q in range(n):
+            srq = S[r, q]
+            nq = N[q]
+            for m in range(n):
+                row[m] += srq * nq[m]
     for r in range(n):
         for m in range(n):
             out[r, m] = SN[r, m] + SN[m, r] + Q[r, m]

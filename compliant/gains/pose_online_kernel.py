@@ -592,18 +592,26 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
         l_off[row] = half * l_tt * (mu[c, 0] - centre[0])
         log_w0[row] = log_prior[c] + np.log(l_tt) - 0.5 * np.log(2.0 * np.pi)
         _lower_inverse(L, 18, Linv)  # L_oo⁻¹
-        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ; C = L_oo⁻ᵀ L_oo⁻¹
+        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ
             s = 0.0
             for m in range(a, 18):
                 s -= Linv[m, a] * L[18, m]
             W2[0, 18 * row + a] = s
             b2[18 * row + a] = -s * mu[c, 0]
+        Cr = C[row]  # C = L_oo⁻ᵀ L_oo⁻¹, the lower triangle as sums of rows m of L_oo⁻¹
+        for a in range(18):
             for b in range(a + 1):
-                s = 0.0
-                for m in range(a, 18):
-                    s += Linv[m, a] * Linv[m, b]
-                C[row, a, b] = s
-                C[row, b, a] = s
+                Cr[a, b] = 0.0
+        for m in range(18):
+            lm = Linv[m]
+            for a in range(m + 1):
+                v = lm[a]
+                ca = Cr[a]
+                for b in range(a + 1):
+                    ca[b] += v * lm[b]
+        for a in range(18):
+            for b in range(a):
+                Cr[b, a] = Cr[a, b]
         for a in range(19):
             mu_out[row, a] = mu[c, 1 + a]
         row += 1
