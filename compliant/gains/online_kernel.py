@@ -34,16 +34,24 @@ NONFINITE_A, NONFINITE_B, NONFINITE_ZETA, SINGULAR_FRAME = 5, 6, 7, 100
 
 @njit(cache=True)
 def _lower_inverse(L, n, out) -> None:
-    """Inverse of the leading n×n block of the lower-triangular ``L`` into ``out[:n, :n]``."""
-    for c in range(n):
-        for i in range(n):
-            if i < c:
-                out[i, c] = 0.0
-                continue
-            s = 1.0 if i == c else 0.0
-            for m in range(c, i):
-                s -= L[i, m] * out[m, c]
-            out[i, c] = s / L[i, i]
+    """Inverse of the leading n×n block of the lower-triangular ``L`` into ``out[:n, :n]``.
+
+    Row by row (row i from the rows above it), so that each inner loop is an independent
+    update along a row of ``out``; each entry's sum runs over the same terms in the same order
+    as the column-by-column substitution, so that the answer is the same to the bit."""
+    for i in range(n):
+        row = out[i]
+        for c in range(n):
+            row[c] = 0.0
+        row[i] = 1.0
+        for m in range(i):
+            lim = L[i, m]
+            om = out[m]
+            for c in range(m + 1):
+                row[c] -= lim * om[c]
+        d = L[i, i]
+        for c in range(i + 1):
+            row[c] = row[c] / d
 
 
 @njit(cache=True)
@@ -146,15 +154,19 @@ NEGLIGIBLE_LOG_WEIGHT = -57.5
 @njit(cache=True)
 def _lower_inverse_diag(L, n, recip, out) -> None:
     """:func:`_lower_inverse` with the reciprocals ``recip`` of L's diagonal given."""
-    for c in range(n):
-        for i in range(n):
-            if i < c:
-                out[i, c] = 0.0
-                continue
-            s = 1.0 if i == c else 0.0
-            for m in range(c, i):
-                s -= L[i, m] * out[m, c]
-            out[i, c] = s * recip[i]
+    for i in range(n):
+        row = out[i]
+        for c in range(n):
+            row[c] = 0.0
+        row[i] = 1.0
+        for m in range(i):
+            lim = L[i, m]
+            om = out[m]
+            for c in range(m + 1):
+                row[c] -= lim * om[c]
+        d = recip[i]
+        for c in range(i + 1):
+            row[c] = row[c] * d
 
 
 @njit(cache=True)
@@ -319,14 +331,21 @@ def state_cost(cov, reg, block, Q) -> float:
 @njit(cache=True)
 def residual(S, Amat, half_g, Q, out) -> None:
     # AᵀS + SA − SGS + Q = SN + (SN)ᵀ + Q with N = A − GS/2 (G diagonal, S symmetric).
+    # N formed once (not once per term); the sums over q keep their order, so that the answer
+    # is the same to the bit, and run along rows of N.
     n = S.shape[0]
-    SN = np.empty((n, n))
-    for r in range(n):
+    N = np.empty((n, n))
+    for q in range(n):
         for m in range(n):
-            s = 0.0
-            for q in range(n):
-                s += S[r, q] * (Amat[q, m] - half_g[q] * S[q, m])
-            SN[r, m] = s
+            N[q, m] = Amat[q, m] - half_g[q] * S[q, m]
+    SN = np.zeros((n, n))
+    for r in range(n):
+        row = SN[r]
+        for q in range(n):
+            srq = S[r, q]
+            nq = N[q]
+            for m in range(n):
+                row[m] += srq * nq[m]
     for r in range(n):
         for m in range(n):
             out[r, m] = SN[r, m] + SN[m, r] + Q[r, m]
@@ -362,31 +381,44 @@ def lu_factor(M, piv) -> bool:
 
 
 @njit(cache=True)
-def lu_solve(LU, piv, x) -> None:
-    """x ← M⁻¹x for the factors ``LU``, ``piv`` of :func:`lu_factor`."""
-    n = LU.shape[0]
+def transpose(M) -> None:
+    """M ← Mᵀ in place (square)."""
+    n = M.shape[0]
+    for r in range(n):
+        for m in range(r + 1, n):
+            M[r, m], M[m, r] = M[m, r], M[r, m]
+
+
+@njit(cache=True)
+def lu_solve(LUt, piv, x) -> None:
+    """x ← M⁻¹x for the factors of :func:`lu_factor` stored transposed (``LUt`` = LUᵀ,
+    ``piv``). The substitutions run column by column, so that each inner loop is an
+    independent update along a contiguous row of ``LUt`` (the row-by-row form is a chain of
+    dependent additions: 1.9 against 1.3 µs for n = 45 here)."""
+    n = LUt.shape[0]
     for c in range(n):
         p = piv[c]
         if p != c:
             x[c], x[p] = x[p], x[c]
-    for r in range(n):
-        s = x[r]
-        for m in range(r):
-            s -= LU[r, m] * x[m]
-        x[r] = s
-    for r in range(n - 1, -1, -1):
-        s = x[r]
-        for m in range(r + 1, n):
-            s -= LU[r, m] * x[m]
-        x[r] = s / LU[r, r]
+    for m in range(n):  # L (unit lower): column m of L is row m of LUt
+        xm = x[m]
+        row = LUt[m]
+        for r in range(m + 1, n):
+            x[r] -= row[r] * xm
+    for m in range(n - 1, -1, -1):  # U: column m of U is row m of LUt
+        xm = x[m] / LUt[m, m]
+        x[m] = xm
+        row = LUt[m]
+        for r in range(m):
+            x[r] -= row[r] * xm
 
 
 @njit(cache=True)
 def refresh(S, Amat, g, lyap_index, lu, piv) -> bool:
-    """LU factors (into ``lu``, ``piv``) of the symmetric Lyapunov operator X ↦ AcᵀX + XAc at
-    Ac = A − GS, on the upper triangle of X (see the module docstring of
-    :mod:`compliant.gains.online`); :func:`lyapunov_step` applies its inverse. False when the
-    operator is singular."""
+    """LU factors (into ``lu``, transposed for :func:`lu_solve`; ``piv``) of the symmetric
+    Lyapunov operator X ↦ AcᵀX + XAc at Ac = A − GS, on the upper triangle of X (see the
+    module docstring of :mod:`compliant.gains.online`); :func:`lyapunov_step` applies its
+    inverse. False when the operator is singular."""
     n = S.shape[0]
     ac = np.zeros(n * n + 1)  # the last entry a zero that lyap_index points at
     for r in range(n):
@@ -401,7 +433,10 @@ def refresh(S, Amat, g, lyap_index, lu, piv) -> bool:
                 + ac[lyap_index[2, r, m]]
                 + ac[lyap_index[3, r, m]]
             )
-    return lu_factor(lu, piv)
+    if not lu_factor(lu, piv):
+        return False
+    transpose(lu)
+    return True
 
 
 @njit(cache=True)

@@ -60,6 +60,11 @@ SKIP_MARGIN, JUMP_ANGLE, JUMP_SHIFT = 20.0, 0.1, 0.05
 #: a third step and has none, or a step shrinks by less than NEWTON_RATE from the step before
 #: (at most once a tick), by forward differences of NEWTON_EPS [rad].
 NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
+#: A needed component stops its product on a step below tol / max(w, SHARE_FLOOR), w its
+#: largest weighted gate share (1 + |z|) h at φ, φ ± h (h its share, z = (t − μ_t) / σ_t):
+#: its error moves GMR's answer by what a step below tol of a full-share component does
+#: (pose_online's module docstring, "Which components").
+SHARE_FLOOR = 1e-2
 
 
 @njit(cache=True)
@@ -308,43 +313,65 @@ def _information(fmeans, fprec, c, mu, work) -> None:
     """Eq. 1 in the tangent space at ``mu`` (20,) for component c: each factor's mean as
     log_μ(m_j) and its precision transported from T_mj to T_μ (only the rotation rows and
     columns move), summed in information form: ``work[0]`` (19, 19) ← Λ (the lower triangle),
-    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`."""
+    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`.
+
+    With T̂ = blkdiag(I₃, T_j, I₁₃) (T_j the transport, rows 3–5), P̃_j = T̂ P_j T̂ᵀ enters η as
+    T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j's lower triangle: the 16 × 16 block that
+    does not rotate as it is, the rotation rows by T_j, their 3 × 3 block by T_j · T_jᵀ (the
+    same sums as forming P̃_j, ~40 % fewer operations)."""
     p = fmeans.shape[0]
     lam, Pt, eta, e, _, T, r, col, _, _ = work
-    lam[:, :] = 0.0
-    eta[:] = 0.0
+    y, z, TP = Pt[0], Pt[1], Pt[2:5]
+    for a in range(N_TAN):
+        for b in range(a + 1):
+            lam[a, b] = 0.0
+        eta[a] = 0.0
     for j in range(p):
         m = fmeans[j, c]
         _log(mu, m, e, r)
         _transport(m[4:8], mu[4:8], T)
         P = fprec[j, c]
-        for a in range(N_TAN):  # the full symmetric matrix from its lower triangle
+        for a in range(N_TAN):  # y = T̂ᵀe
+            y[a] = e[a]
+        for a in range(3):
+            y[3 + a] = T[0, a] * e[3] + T[1, a] * e[4] + T[2, a] * e[5]
+        for a in range(N_TAN):  # z = P y from the lower triangle
+            z[a] = P[a, a] * y[a]
+        for a in range(1, N_TAN):
+            s = z[a]
+            ya = y[a]
+            for b in range(a):
+                s += P[a, b] * y[b]
+                z[b] += P[a, b] * ya
+            z[a] = s
+        for a in range(N_TAN):  # η += T̂ z
+            if a < 3 or a > 5:
+                eta[a] += z[a]
+        for a in range(3):
+            eta[3 + a] += T[a, 0] * z[3] + T[a, 1] * z[4] + T[a, 2] * z[5]
+        # Λ += T̂ P T̂ᵀ (lower triangle). The block that does not rotate:
+        for a in range(3):
             for b in range(a + 1):
-                Pt[a, b] = P[a, b]
-                Pt[b, a] = P[a, b]
-        for b in range(N_TAN):  # rows 3–5: T P
-            for a in range(3):
-                s = 0.0
-                for i in range(3):
-                    s += T[a, i] * Pt[3 + i, b]
-                col[a] = s
-            for a in range(3):
-                Pt[3 + a, b] = col[a]
-        for a in range(N_TAN):  # columns 3–5: (T P) Tᵀ
+                lam[a, b] += P[a, b]
+        for a in range(6, N_TAN):
             for b in range(3):
-                s = 0.0
-                for i in range(3):
-                    s += Pt[a, 3 + i] * T[b, i]
-                col[b] = s
+                lam[a, b] += P[a, b]
+            for b in range(6, a + 1):
+                lam[a, b] += P[a, b]
+        # TP = T P[3:6, :] (rows 3–5 turned), read from the lower triangle
+        for b in range(N_TAN):
+            for i in range(3):
+                col[i] = P[3 + i, b] if b <= 3 + i else P[b, 3 + i]
+            for a in range(3):
+                TP[a, b] = T[a, 0] * col[0] + T[a, 1] * col[1] + T[a, 2] * col[2]
+        for a in range(3):
+            for b in range(3):  # rows 3–5, columns 0–2
+                lam[3 + a, b] += TP[a, b]
+            for b in range(a + 1):  # the rotation block: TP[:, 3:6] Tᵀ
+                lam[3 + a, 3 + b] += TP[a, 3] * T[b, 0] + TP[a, 4] * T[b, 1] + TP[a, 5] * T[b, 2]
+        for a in range(6, N_TAN):  # rows 6–18, columns 3–5: P[a, 3:6] Tᵀ
             for b in range(3):
-                Pt[a, 3 + b] = col[b]
-        for a in range(N_TAN):
-            s = 0.0
-            for b in range(N_TAN):
-                s += Pt[a, b] * e[b]
-                if b <= a:
-                    lam[a, b] += Pt[a, b]
-            eta[a] += s
+                lam[a, 3 + b] += P[a, 3] * T[b, 0] + P[a, 4] * T[b, 1] + P[a, 5] * T[b, 2]
 
 
 @njit(cache=True)
@@ -449,7 +476,8 @@ def products(rel, model, product_state, phase, h, tol, limit):
     A full pass (the first tick, or a frame that jumped, :func:`_jumped`) takes one step for
     every component from the chordal start; a warm tick one step, from the last tick's
     product, for the candidates of :func:`_candidates`. Then those whose gate weight is not
-    negligible step to convergence (‖δ‖ < ``tol``, at most ``limit``). A component's steps are
+    negligible step to convergence (‖δ‖ < ``tol`` / max(w, SHARE_FLOOR) with w the weighted
+    gate share of :data:`SHARE_FLOOR`, at most ``limit``). A component's steps are
     Newton steps (:func:`product_step`) once its Newton gain is known: it is estimated
     (:func:`newton_columns`) when the component needs a third step and has none or a step shrinks
     by less than NEWTON_RATE, at most once a tick, and dropped when a Newton step does not halve
@@ -481,6 +509,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             return PRODUCT_NOT_PD
         cnt[P_ITERATIONS] += 1
     logw = np.empty(k)
+    share = np.zeros(k)
     need[:] = 0
     for i in range(3):
         t = phase + (0.0 if i == 0 else (-h if i == 1 else h))
@@ -489,16 +518,23 @@ def products(rel, model, product_state, phase, h, tol, limit):
             if cand[c]:
                 logw[c] = _gate(log_prior, mu, Ls, c, t)
                 top = max(top, logw[c])
+        total = 0.0
+        for c in range(k):
+            if cand[c]:
+                total += np.exp(logw[c] - top)
         for c in range(k):
             if cand[c] and logw[c] - top > NEGLIGIBLE_LOG_WEIGHT:
                 need[c] = 1
+                z = (t - mu[c, 0]) * Ls[c, 18, 18]
+                share[c] = max(share[c], (1.0 + abs(z)) * np.exp(logw[c] - top) / total)
     unconverged = False
     for c in range(k):
         if not need[c]:
             continue
         n = 1
         estimated = False
-        while steps[c] >= tol and n < limit:
+        tol_c = tol / max(share[c], SHARE_FLOOR)
+        while steps[c] >= tol_c and n < limit:
             last = steps[c]
             newton = n_ok[c] != 0
             steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], newton)
@@ -509,7 +545,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
             if newton and steps[c] > 0.5 * last:
                 n_ok[c] = 0  # not a better iteration here: the fixed-point one again
             elif (
-                steps[c] >= tol
+                steps[c] >= tol_c
                 and not estimated
                 and (steps[c] > NEWTON_RATE * last or n_ok[c] == 0)
             ):
@@ -517,7 +553,7 @@ def products(rel, model, product_state, phase, h, tol, limit):
                 estimated = True
                 cnt[P_NEWTON] += 1
         cnt[P_ITERATIONS] += n - 1
-        if steps[c] >= tol:
+        if steps[c] >= tol_c:
             unconverged = True
         if mu[c, 4] < 0.0:  # canonical, as the reference's product returns it
             for i in range(4):
@@ -556,18 +592,26 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
         l_off[row] = half * l_tt * (mu[c, 0] - centre[0])
         log_w0[row] = log_prior[c] + np.log(l_tt) - 0.5 * np.log(2.0 * np.pi)
         _lower_inverse(L, 18, Linv)  # L_oo⁻¹
-        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ; C = L_oo⁻ᵀ L_oo⁻¹
+        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ
             s = 0.0
             for m in range(a, 18):
                 s -= Linv[m, a] * L[18, m]
             W2[0, 18 * row + a] = s
             b2[18 * row + a] = -s * mu[c, 0]
+        Cr = C[row]  # C = L_oo⁻ᵀ L_oo⁻¹, the lower triangle as sums of rows m of L_oo⁻¹
+        for a in range(18):
             for b in range(a + 1):
-                s = 0.0
-                for m in range(a, 18):
-                    s += Linv[m, a] * Linv[m, b]
-                C[row, a, b] = s
-                C[row, b, a] = s
+                Cr[a, b] = 0.0
+        for m in range(18):
+            lm = Linv[m]
+            for a in range(m + 1):
+                v = lm[a]
+                ca = Cr[a]
+                for b in range(a + 1):
+                    ca[b] += v * lm[b]
+        for a in range(18):
+            for b in range(a):
+                Cr[b, a] = Cr[a, b]
         for a in range(19):
             mu_out[row, a] = mu[c, 1 + a]
         row += 1
