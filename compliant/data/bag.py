@@ -444,13 +444,9 @@ def _resolve_frame(name: str, kinematics) -> str | None:
 
 def _sensor_frame(topic, messages, wrench_frame, kinematics) -> tuple[str, str]:
     """(``"base"`` or the robot's frame the wrench is in, the recorded ``frame_id``)."""
-    ids = sorted({str(getattr(msg.header, "frame_id", "")) for _, _, msg in messages})
-    if len(ids) > 1:
-        raise ValueError(
-            f"wrench: the messages on topic {topic!r} name {len(ids)} frames in "
-            f"header.frame_id {ids}; expected one (a sensor reports in one frame)"
-        )
-    frame_id = ids[0] if ids else ""
+    frame_id = bag_pose.recorded_frame_id(
+        topic, messages, "wrench", "a sensor reports in one frame"
+    )
     override = None if wrench_frame is None else _resolve_frame(wrench_frame, kinematics)
     if not frame_id:
         if override is None:

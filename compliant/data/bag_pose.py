@@ -127,16 +127,24 @@ def _decode(msg) -> list[float]:
     return [p.x, p.y, p.z, o.w, o.x, o.y, o.z]  # ROS's x, y, z, w → w first
 
 
-def pose_frame(topic: str, messages: list, base_names) -> tuple[str, str | None]:
-    """The recorded ``header.frame_id`` of the pose messages, checked to be the base frame,
-    and the repair made (an empty one taken as the base), if any."""
+def recorded_frame_id(topic: str, messages: list, argument: str, why: str) -> str:
+    """The one ``header.frame_id`` the messages of ``topic`` name ("" if unset); more than
+    one is refused, naming ``argument`` and what the one frame is (``why``)."""
     ids = sorted({str(getattr(msg.header, "frame_id", "")) for _, _, msg in messages})
     if len(ids) > 1:
         raise ValueError(
-            f"pose: the messages on topic {topic!r} name {len(ids)} frames in header.frame_id "
-            f"{ids}; expected one (the base frame the flange's pose is given in)"
+            f"{argument}: the messages on topic {topic!r} name {len(ids)} frames in "
+            f"header.frame_id {ids}; expected one ({why})"
         )
-    frame_id = ids[0] if ids else ""
+    return ids[0] if ids else ""
+
+
+def pose_frame(topic: str, messages: list, base_names) -> tuple[str, str | None]:
+    """The recorded ``header.frame_id`` of the pose messages, checked to be the base frame,
+    and the repair made (an empty one taken as the base), if any."""
+    frame_id = recorded_frame_id(
+        topic, messages, "pose", "the base frame the flange's pose is given in"
+    )
     if not frame_id:
         return frame_id, (
             f"pose: the messages on topic {topic!r} leave header.frame_id empty; taken as the "
