@@ -208,7 +208,6 @@ class OnlineReference:
         self._gain_args = (self._A, self._g, self._reg, self._block, self._r_u)
         self._index_args = (
             self._perm,
-            self._lyap_index,
             self._sym_flat,
             self._iu_flat,
             _EXTRAPOLATE,
@@ -286,7 +285,7 @@ class OnlineReference:
         self._r_u = np.ascontiguousarray(mi.r_u, dtype=float)  # (d,)
         self._feedforward = bool(mi.feedforward)
         self._Q = np.zeros((n, n))
-        self._lyap_index, self._sym_flat, self._iu_flat = lyapunov_tables(n)
+        self._sym_flat, self._iu_flat = lyapunov_tables(n)
 
     # ------------------------------------------------------------------- reference
     def _check_frames(self, A, b):
@@ -369,7 +368,7 @@ class OnlineReference:
             if not state[kern.LU_VALID]:
                 self._counts[kern.REFRESHES] += 1
                 state[kern.LU_VALID] = kern.refresh(
-                    S, self._A, self._g, self._lyap_index, self._lu, self._piv
+                    S, self._A, self._g, self._sym_flat, self._lu, self._piv
                 )
             ok = bool(state[kern.LU_VALID]) and kern.warm_riccati(
                 S,
@@ -379,7 +378,6 @@ class OnlineReference:
                 self._g,
                 self._lu,
                 self._piv,
-                self._lyap_index,
                 self._sym_flat,
                 self._iu_flat,
                 self.rtol,
@@ -503,7 +501,7 @@ class OnlineReference:
         self._score[:] = np.inf
 
 
-def lyapunov_tables(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def lyapunov_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Index tables of the symmetric Lyapunov operator on n states, for the kernels'
     :func:`~compliant.gains.online_kernel.refresh` and ``lyapunov_step``.
 
@@ -514,30 +512,16 @@ def lyapunov_tables(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Returns
     -------
-    lyap_index : ndarray, shape (4, m, m), m = n(n+1)/2
-        Where each of the four terms reads Ac (flattened, n² pointing at an appended zero).
     sym_flat : ndarray, shape (n²,)
-        X.ravel() = x[sym_flat].
-    iu_flat : ndarray, shape (m,)
+        X.ravel() = x[sym_flat]: where each entry of X (and of its transpose) sits in x.
+    iu_flat : ndarray, shape (n(n+1)/2,)
         x = X.ravel()[iu_flat].
     """
     iu = np.triu_indices(n)
     pos = np.empty((n, n), dtype=np.int64)
     pos[iu] = np.arange(len(iu[0]))
     pos[iu[1], iu[0]] = np.arange(len(iu[0]))
-    i, j = iu[0][:, None], iu[1][:, None]
-    k, m = iu[0][None, :], iu[1][None, :]
-    off = k < m
-    pad = n * n  # index of a zero appended to Ac's entries
-    lyap_index = np.stack(
-        [
-            np.where(m == j, k * n + i, pad),
-            np.where(off & (k == j), m * n + i, pad),
-            np.where(i == k, m * n + j, pad),
-            np.where(off & (i == m), k * n + j, pad),
-        ]
-    ).astype(np.int64)
-    return np.ascontiguousarray(lyap_index), pos.ravel(), (iu[0] * n + iu[1]).astype(np.int64)
+    return pos.ravel(), (iu[0] * n + iu[1]).astype(np.int64)
 
 
 def law_sensitivity(mi: MinimalIntervention, S, zeta, zeta_bar, dzeta_bar) -> tuple:

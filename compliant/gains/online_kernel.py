@@ -355,8 +355,14 @@ def residual(S, Amat, half_g, Q, out) -> None:
 def lu_factor(M, piv) -> bool:
     """M ← its LU factors with partial pivoting (L unit lower, below the diagonal; U on and
     above it); ``piv[c]`` is the row swapped with row c at step c. False when a pivot is zero or
-    not finite (M singular), as LAPACK's getrf reports."""
+    not finite (M singular), as LAPACK's getrf reports.
+
+    The pivot row is copied to a buffer before the rows below are updated from it: LLVM then
+    vectorises the update, which it does not when the row read and the row written may alias
+    (8.5 against 17.0 µs for n = 45 here); the same operations in the same order, so the same
+    factors to the bit."""
     n = M.shape[0]
+    row = np.empty(n)
     for c in range(n):
         p = c
         best = abs(M[c, c])
@@ -370,13 +376,17 @@ def lu_factor(M, piv) -> bool:
             for m in range(n):
                 M[c, m], M[p, m] = M[p, m], M[c, m]
         inv = 1.0 / M[c, c]
+        width = n - c - 1
+        for m in range(width):
+            row[m] = M[c, c + 1 + m]
         for r in range(c + 1, n):
             f = M[r, c] * inv
             M[r, c] = f
             if f == 0.0:
                 continue
-            for m in range(c + 1, n):
-                M[r, m] -= f * M[c, m]
+            dst = M[r, c + 1 :]
+            for m in range(width):
+                dst[m] -= f * row[m]
     return True
 
 
@@ -414,25 +424,30 @@ def lu_solve(LUt, piv, x) -> None:
 
 
 @njit(cache=True)
-def refresh(S, Amat, g, lyap_index, lu, piv) -> bool:
+def refresh(S, Amat, g, sym_flat, lu, piv) -> bool:
     """LU factors (into ``lu``, transposed for :func:`lu_solve`; ``piv``) of the symmetric
     Lyapunov operator X ↦ AcᵀX + XAc at Ac = A − GS, on the upper triangle of X (see the
     module docstring of :mod:`compliant.gains.online`); :func:`lyapunov_step` applies its
-    inverse. False when the operator is singular."""
+    inverse. False when the operator is singular.
+
+    Row (i, j), i ≤ j, of the operator holds Ac_ki at the column of X_kj and Ac_kj at that of
+    X_ik, for every k (``sym_flat``: where X's entries sit in x); at most two terms meet in an
+    entry, so the sums do not depend on the order in which they are added."""
     n = S.shape[0]
-    ac = np.zeros(n * n + 1)  # the last entry a zero that lyap_index points at
+    ac = np.empty((n, n))
     for r in range(n):
         for m in range(n):
-            ac[r * n + m] = Amat[r, m] - g[r] * S[r, m]
-    size = lyap_index.shape[1]
-    for r in range(size):
-        for m in range(size):
-            lu[r, m] = (
-                ac[lyap_index[0, r, m]]
-                + ac[lyap_index[1, r, m]]
-                + ac[lyap_index[2, r, m]]
-                + ac[lyap_index[3, r, m]]
-            )
+            ac[r, m] = Amat[r, m] - g[r] * S[r, m]
+    lu[:, :] = 0.0
+    row = 0
+    for i in range(n):
+        for j in range(i, n):
+            out = lu[row]
+            for k in range(n):
+                out[sym_flat[k * n + j]] += ac[k, i]
+            for k in range(n):
+                out[sym_flat[i * n + k]] += ac[k, j]
+            row += 1
     if not lu_factor(lu, piv):
         return False
     transpose(lu)
@@ -466,7 +481,6 @@ def warm_riccati(
     g,
     lu,
     piv,
-    lyap_index,
     sym_flat,
     iu_flat,
     rtol,
@@ -505,7 +519,7 @@ def warm_riccati(
         newton = False
         if step2 > refresh2 * last:
             # Contracting too slowly: a true Newton step from here instead.
-            if not refresh(S, Amat, g, lyap_index, lu, piv):
+            if not refresh(S, Amat, g, sym_flat, lu, piv):
                 return False
             counts[1] += 1
             step2 = lyapunov_step(lu, piv, res, iu_flat, sym_flat, work, x)
@@ -532,12 +546,14 @@ def predict(hist, weights, count, head, score, preds, S) -> int:
     best, order = np.inf, count - 1
     for o in range(count):
         w = weights[o + 1, head]
-        for r in range(nn):
-            s = 0.0
-            for a in range(m):
-                if w[a] != 0.0:
-                    s += w[a] * hist[a, r]
-            preds[o, r] = s
+        out = preds[o]
+        out[:] = 0.0
+        for a in range(m):  # entry by entry the sum over a in order, as rows (vectorised)
+            if w[a] != 0.0:
+                wa = w[a]
+                src = hist[a]
+                for r in range(nn):
+                    out[r] += wa * src[r]
         if score[o] < best:
             best, order = score[o], o
     n = S.shape[0]
@@ -590,24 +606,40 @@ def law(S, zeta, zeta_bar, dzeta_bar, rate, Amat, g, feedforward, r_u, u) -> int
     for r in range(n):
         if not np.isfinite(zeta[r]):
             return NONFINITE_ZETA
-    ref = zeta_bar.copy()
-    rates = dzeta_bar.copy()
+    # Loops, not NumPy's matrix products: at n = 9 each product's call and allocation cost
+    # more than its arithmetic.
+    ref = np.empty(n)
+    rates = np.empty(n)
+    for r in range(n):
+        ref[r] = zeta_bar[r]
+        rates[r] = dzeta_bar[r]
     for r in range(d):
         ref[d + r] *= rate
         rates[r] *= rate
         rates[d + r] *= rate * rate
         rates[2 * d + r] *= rate
-    v = S @ (ref - zeta)
+    err = np.empty(n)
+    for r in range(n):
+        err[r] = ref[r] - zeta[r]
+        s = rates[r]
+        for m in range(n):
+            s -= Amat[r, m] * ref[m]
+        rates[r] = s  # ζ̄̇ − Aζ̄
+    v = np.zeros(n)
+    x = np.zeros((n, 1))
+    for r in range(n):
+        for m in range(n):
+            v[r] += S[r, m] * err[m]
+            x[r, 0] += S[r, m] * rates[m]
     if feedforward:
-        rhs = S @ (rates - Amat @ ref)
         M = np.empty((n, n))
         for r in range(n):
             for m in range(n):
                 M[r, m] = S[r, m] * g[m] - Amat[m, r]
-        x = rhs.reshape((n, 1)).copy()
         if not _solve(M, x):
             return FEEDFORWARD_SINGULAR
-        v += x[:, 0]
+        for r in range(n):
+            v[r] += x[r, 0]
     for r in range(d):
         u[r] = v[d + r] / r_u[r]
     return OK
@@ -673,7 +705,7 @@ def tick(
     [u, ζ̄].
 
     ``model`` = (lam, eta, log_prior) and ``gains`` = (Amat, g, reg, block, r_u) are the
-    constants, ``index`` = (perm, lyap_index, sym_flat, iu_flat, weights) the index tables,
+    constants, ``index`` = (perm, sym_flat, iu_flat, weights) the index tables,
     ``settings`` = (h, rtol, max_iter, refresh2, decay, feedforward) floats; the rest are the
     buffers and state of :func:`frame_rows` … :func:`law`. Returns OK, a status naming the
     argument at fault, or COLD when Eq. 8 must be solved cold: ζ̄, Σ̂, ζ̄̇ and Q are then set
@@ -748,14 +780,14 @@ def warm_solve(
     from the ring, the Lyapunov factors formed when not valid, :func:`warm_riccati`, the
     predictions scored and S remembered. False when Eq. 8 must be solved cold (no past
     solution, no convergence or no certificate); ``index`` as for :func:`tick`."""
-    _, lyap_index, sym_flat, iu_flat, weights = index
+    _, sym_flat, iu_flat, weights = index
     count = state[RING_COUNT]
     if count == 0:
         return False
     predict(hist, weights, count, state[RING_HEAD], score, preds, S)
     if not state[LU_VALID]:
         counts[REFRESHES] += 1
-        if not refresh(S, Amat, g, lyap_index, lu, piv):
+        if not refresh(S, Amat, g, sym_flat, lu, piv):
             return False
         state[LU_VALID] = 1
     if not warm_riccati(
@@ -766,7 +798,6 @@ def warm_solve(
         g,
         lu,
         piv,
-        lyap_index,
         sym_flat,
         iu_flat,
         rtol,

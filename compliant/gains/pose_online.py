@@ -305,10 +305,9 @@ class PoseOnlineReference:
             np.zeros((nb, 3), dtype=np.int64),  # ring count, ring head, LU valid
             np.zeros((nb, 5), dtype=np.int64),  # ticks, iterations, refreshes, solves, …
         )
-        lyap, sym_flat, iu_flat = lyapunov_tables(n)
+        sym_flat, iu_flat = lyapunov_tables(n)
         self._index = (
             np.zeros(1, dtype=np.int64),
-            lyap,
             sym_flat,
             iu_flat,
             _EXTRAPOLATE,
@@ -370,7 +369,7 @@ class PoseOnlineReference:
         self._product_state = (*head, work, *tail)
         self._gmr_args, self._layout = take(11), take(4)
         self._buffers, self._blocks = take(6), take(7)
-        self._riccati_state, self._index = take(9), take(5)
+        self._riccati_state, self._index = take(9), take(4)
         (self._cold,) = take(1)
         self._quats, self._zeta_bar, self._cov, self._dzeta, self._z, self._zb = self._buffers
         self._settings = np.array([UNIT_TOL, *self._ref_settings, *self._law_settings])

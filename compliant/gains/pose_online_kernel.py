@@ -64,7 +64,7 @@ NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
 #: largest weighted gate share (1 + |z|) h at φ, φ ± h (h its share, z = (t − μ_t) / σ_t):
 #: its error moves GMR's answer by what a step below tol of a full-share component does
 #: (pose_online's module docstring, "Which components").
-SHARE_FLOOR = 1e-2
+SHARE_FLOOR = 1e-4
 
 
 @njit(cache=True)

@@ -84,7 +84,6 @@ ARENA = (
     ("riccati_state", "i", 2),
     ("riccati_counts", "i", 2),
     ("perm", "i", 1),
-    ("lyap", "i", 3),
     ("sym_flat", "i", 1),
     ("iu_flat", "i", 1),
     ("extrapolate", "f", 3),
@@ -192,8 +191,7 @@ def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u)
         _v2(n, meta, 61),
         _v2(n, meta, 62),
     )
-    index = (_v1(n, meta, 63), _v3(n, meta, 64), _v1(n, meta, 65), _v1(n, meta, 66))
-    index = index + (_v3(f, meta, 67),)
+    index = (_v1(n, meta, 63), _v1(n, meta, 64), _v1(n, meta, 65), _v3(f, meta, 66))
     ref_settings = (settings[1], settings[2], settings[3], settings[4], settings[5])
     law_settings = (settings[6], settings[7], settings[8], settings[9], settings[10])
     return tick(
@@ -213,6 +211,6 @@ def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u)
         riccati,
         index,
         law_settings,
-        _v1(n, meta, 68),
+        _v1(n, meta, 67),
         u,
     )
