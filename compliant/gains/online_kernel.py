@@ -404,23 +404,39 @@ def lu_solve(LUt, piv, x) -> None:
     """x ← M⁻¹x for the factors of :func:`lu_factor` stored transposed (``LUt`` = LUᵀ,
     ``piv``). The substitutions run column by column, so that each inner loop is an
     independent update along a contiguous row of ``LUt`` (the row-by-row form is a chain of
-    dependent additions: 1.9 against 1.3 µs for n = 45 here)."""
+    dependent additions: 1.9 against 1.3 µs for n = 45 here), and two columns at a time, so
+    that x is read and written once for both (0.94 µs); each x[r] takes its updates in the same
+    order as one column at a time would (the same answer to the bit)."""
     n = LUt.shape[0]
     for c in range(n):
         p = piv[c]
         if p != c:
             x[c], x[p] = x[p], x[c]
-    for m in range(n):  # L (unit lower): column m of L is row m of LUt
-        xm = x[m]
+    m = 0
+    while m + 1 < n:  # L (unit lower): column m of L is row m of LUt
+        r0, r1 = LUt[m], LUt[m + 1]
+        x0 = x[m]
+        x1 = x[m + 1] - r0[m + 1] * x0
+        x[m + 1] = x1
+        for r in range(m + 2, n):
+            x[r] = (x[r] - r0[r] * x0) - r1[r] * x1
+        m += 2
+    if m < n:
         row = LUt[m]
         for r in range(m + 1, n):
-            x[r] -= row[r] * xm
-    for m in range(n - 1, -1, -1):  # U: column m of U is row m of LUt
-        xm = x[m] / LUt[m, m]
-        x[m] = xm
-        row = LUt[m]
-        for r in range(m):
-            x[r] -= row[r] * xm
+            x[r] -= row[r] * x[m]
+    m = n - 1
+    while m >= 1:  # U: column m of U is row m of LUt
+        r0, r1 = LUt[m], LUt[m - 1]
+        x0 = x[m] / r0[m]
+        x[m] = x0
+        x1 = (x[m - 1] - r0[m - 1] * x0) / r1[m - 1]
+        x[m - 1] = x1
+        for r in range(m - 1):
+            x[r] = (x[r] - r0[r] * x0) - r1[r] * x1
+        m -= 2
+    if m == 0:
+        x[0] = x[0] / LUt[0, 0]
 
 
 @njit(cache=True)
