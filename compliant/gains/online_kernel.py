@@ -332,7 +332,7 @@ def state_cost(cov, reg, block, Q) -> float:
 def residual(S, Amat, half_g, Q, out) -> None:
     # AᵀS + SA − SGS + Q = SN + (SN)ᵀ + Q with N = A − GS/2 (G diagonal, S symmetric).
     # N formed once (not once per term); the sums over q keep their order, so that the answer
-    # is the same to the bit, and run along rows of N.
+    # is the same to the bit, and run along rows of N, three at a time.
     n = S.shape[0]
     N = np.empty((n, n))
     for q in range(n):
@@ -341,9 +341,16 @@ def residual(S, Amat, half_g, Q, out) -> None:
     SN = np.zeros((n, n))
     for r in range(n):
         row = SN[r]
-        for q in range(n):
-            srq = S[r, q]
-            nq = N[q]
+        q = 0
+        while q + 2 < n:  # three rows of N at a time: row read and written once for them
+            s0, s1, s2 = S[r, q], S[r, q + 1], S[r, q + 2]
+            n0, n1, n2 = N[q], N[q + 1], N[q + 2]
+            for m in range(n):
+                row[m] = ((row[m] + s0 * n0[m]) + s1 * n1[m]) + s2 * n2[m]
+            q += 3
+        for rest in range(q, n):
+            srq = S[r, rest]
+            nq = N[rest]
             for m in range(n):
                 row[m] += srq * nq[m]
     for r in range(n):

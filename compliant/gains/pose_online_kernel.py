@@ -602,13 +602,19 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
         for a in range(18):
             for b in range(a + 1):
                 Cr[a, b] = 0.0
-        for m in range(18):
-            lm = Linv[m]
+        m = 0
+        while m + 1 < 18:  # two rows at a time, each entry's terms in the same order
+            l0, l1 = Linv[m], Linv[m + 1]
             for a in range(m + 1):
-                v = lm[a]
+                v0, v1 = l0[a], l1[a]
                 ca = Cr[a]
                 for b in range(a + 1):
-                    ca[b] += v * lm[b]
+                    ca[b] = (ca[b] + v0 * l0[b]) + v1 * l1[b]
+            ca = Cr[m + 1]  # row m + 1 of L_oo⁻¹ is zero beyond its diagonal
+            v1 = l1[m + 1]
+            for b in range(m + 2):
+                ca[b] += v1 * l1[b]
+            m += 2
         for a in range(18):
             for b in range(a):
                 Cr[b, a] = Cr[a, b]
