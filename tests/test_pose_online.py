@@ -188,8 +188,8 @@ def test_noisy_warm_ticks_keep_the_reference_paths_answer_to_the_products_tolera
     # Poses read with 5 mm / 2° of noise, the goal's yaw 0.8 rad beyond the demonstrations: a
     # component with a small gate share stops its product on a step below tol / its weighted
     # share (pose_online_kernel.SHARE_FLOOR), yet ζ̄, Σ̂ and ζ̄̇ stay as close to the reference
-    # path's as when every needed component stopped below tol (1.09e-11 both ways); stopping
-    # them all at tol / SHARE_FLOOR (1e-8) instead leaves 1.4e-10.
+    # path's as when every needed component stopped below tol (1.09e-11 both ways; a floor of
+    # 1e-6 leaves 2.2e-11); stopping them all at 100 × tol (1e-8) instead leaves 1.4e-10.
     mi = law()
     online = PoseOnlineReference(model, mi)
     rng = np.random.default_rng(4)

@@ -53,13 +53,16 @@ convergence, each to a tolerance scaled by its gate share: a component whose sha
 φ or φ ± h, at a standardised distance z = (t − μ_t)/σ_t from its centre in t, moves GMR's
 mean by about h ‖δμ‖ and its gate (hence the mean's rate and the covariance) by about
 h |z| ‖δμ‖ when its product is δμ off, so it stops on a step below
-tol / max((1 + |z|) h, 0.01) — at most 100 × tol (:data:`pose_online_kernel.SHARE_FLOOR`).
+tol / max((1 + |z|) h, 1e-4) — at most 10⁴ × tol (:data:`pose_online_kernel.SHARE_FLOOR`).
 Its error then moves ζ̄, Σ̂ and ζ̄̇ by what a full-share component's last step below tol does:
-measured on the benchmark's ticks, the agreement with the reference path is unchanged
-(ζ̄ 8.5e-15 / 1.8e-12, Σ̂ 4.5e-13 / 1.5e-12, ζ̄̇ 2.6e-13 / 6.9e-12 inside the
-demonstrations at 1 mm / 0.5° and beyond them at 5 mm / 2°), for 0.6–1.3 fewer product steps
-a tick (of 10.6–15.5); stopping every component at 100 × tol instead leaves 1.4e-10 on the
-noisy ticks of ``tests/test_pose_online.py``, where this rule leaves 1.1e-11 as the one before.
+on the noisy ticks of ``tests/test_pose_online.py`` (5 mm / 2°, the goal's yaw beyond the
+demonstrations) the agreement with the reference path is 1.09e-11, as with every needed component
+stopped below tol, and on the benchmark's ticks ζ̄ stays within 1.9e-14 (inside the
+demonstrations, 1 mm / 0.5°) and 2.3e-12 (beyond them, 5 mm / 2°) of the reference path's, for
+0.9–1.5 fewer product steps a tick with noisy poses than with the floor at 1e-2 (10.1–13.6
+against 11.1–14.5; that floor saved 0.6–1.3 against every component stopped below tol).
+A floor of 1e-6 or below saves another 0.1–0.5 steps but doubles that test's disagreement
+(2.2e-11); stopping every component at 100 × tol instead leaves 1.4e-10 there.
 A *full pass* (the first tick, after :meth:`PoseOnlineReference.reset`, or when a frame's pose
 relative to frame 0 moved by more than 0.1 rad or 5 cm since the last full pass) takes one step for
 every component first and judges the gate on it. A warm tick steps only the candidates: the

@@ -63,7 +63,8 @@ NEWTON_RATE, NEWTON_EPS = 1e-2, 1e-5
 #: A needed component stops its product on a step below tol / max(w, SHARE_FLOOR), w its
 #: largest weighted gate share (1 + |z|) h at φ, φ ± h (h its share, z = (t − μ_t) / σ_t):
 #: its error moves GMR's answer by what a step below tol of a full-share component does
-#: (pose_online's module docstring, "Which components").
+#: (pose_online's module docstring, "Which components"); the floor keeps every step it accepts
+#: below 10⁴ × tol, where that first-order argument was measured to hold.
 SHARE_FLOOR = 1e-4
 
 
