@@ -143,3 +143,31 @@ def test_predictions_are_the_ring_weights_times_the_past_solutions():
                 expect = expect + weights[o + 1, 2, a] * hist[a]
         assert np.array_equal(preds[o], expect)
     assert np.array_equal(S.ravel(), preds[1])
+
+
+def test_the_products_tail_factor_equals_a_whole_new_factor_to_the_bit():
+    # A product's later steps move only Λ's rotation rows and its t row's rotation columns
+    # (pose_online_kernel._information with tail): refactoring just what depends on them gives
+    # the factor a whole Cholesky factorisation gives.
+    from compliant.gains.pose_online_kernel import ROT, _cholesky_tail
+
+    rng = np.random.default_rng(2)
+    X = rng.standard_normal((19, 25))
+    a = X @ X.T
+    before = np.zeros((19, 19))
+    assert cholesky(a, before)
+    moved = a.copy()
+    E = 0.1 * rng.standard_normal((19, 19))
+    moved[ROT : ROT + 3, :] += E[:3]
+    moved[:, ROT : ROT + 3] += E[:3].T
+    moved[18, ROT : ROT + 3] += E[3, :3]
+    moved[ROT : ROT + 3, 18] += E[3, :3]
+    assert np.all(np.linalg.eigvalsh(moved) > 0.0)
+    whole = np.zeros((19, 19))
+    assert cholesky(moved, whole)
+    tail = before.copy()
+    assert _cholesky_tail(moved, tail)
+    assert np.array_equal(tail, whole)
+    assert not np.array_equal(before[ROT:], whole[ROT:])  # something did move
+    moved[ROT + 1, ROT + 1] = -1.0
+    assert not _cholesky_tail(moved, before.copy())

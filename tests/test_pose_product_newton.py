@@ -35,12 +35,14 @@ def online():
 
 def converge(online, c, mu, newton, G):
     """Steps of component c from ``mu`` until one is below PRODUCT_TOL: (μ, step sizes)."""
-    fmeans, fprec, _, _, _, _, _, _, _, _, work, _, _ = online._product_state
-    L, w = np.zeros((19, 19)), np.zeros(19)
+    fmeans, fprec, *_ = online._product_state
+    work = online._product_state[10]
+    lam, L, w = np.zeros((19, 19)), np.zeros((19, 19)), np.zeros(19)
     mu = mu.copy()
     steps = []
     while not steps or steps[-1] >= PRODUCT_TOL:
-        steps.append(kernel.product_step(fmeans, fprec, c, mu, L, w, work, G, newton))
+        tail = bool(steps)  # the first step forms Λ and its factor, the later their tail
+        steps.append(kernel.product_step(fmeans, fprec, c, mu, lam, L, w, work, G, newton, tail))
         assert steps[-1] >= 0.0 and len(steps) < 50
     return mu, steps
 

@@ -142,8 +142,9 @@ _ERRORS = {
     4: "the feed-forward system of Eq. 9 is singular",
     7: "zeta: holds NaN or inf",
 }
-#: The model's tangent coordinates in the kernel's order [o, t], o = the law's tangent order.
-_TANGENT_ORDER = np.r_[1:19, 0]
+#: The model's tangent coordinates [t, x, e_R, ẋ, ω, f, τ] in the kernel's order [o, t],
+#: o = [x, ẋ, ω, f, τ, e_R] (:mod:`compliant.gains.pose_online_kernel`).
+_TANGENT_ORDER = np.r_[1:4, 7:19, 4:7, 0]
 
 
 class PoseOnlineReference:
@@ -245,6 +246,7 @@ class PoseOnlineReference:
             ),
             np.zeros((k, n_tan, 3)),  # each component's Newton columns
             np.zeros(k, dtype=np.int64),  # … and whether they are known
+            np.zeros((k, n_tan, n_tan)),  # each component's Λ of its last step
         )
         t_out = TANGENT_DIM
         self._gmr_args = (
@@ -368,7 +370,7 @@ class PoseOnlineReference:
             return tuple(next(it) for _ in range(n))
 
         self._model_args = take(4)
-        head, work, tail = take(10), take(10), take(2)
+        head, work, tail = take(10), take(10), take(3)
         self._product_state = (*head, work, *tail)
         self._gmr_args, self._layout = take(11), take(4)
         self._buffers, self._blocks = take(6), take(7)

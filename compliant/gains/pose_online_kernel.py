@@ -9,11 +9,16 @@ why each shortcut is exact, is in :mod:`compliant.gains.pose_online`'s docstring
 return a status code instead of raising, so that the caller names the argument at fault.
 
 Index conventions. The model's ambient columns are [t, x (3), q (4), ẋ, ω, f, τ] (20); here
-the tangent coordinates are ordered [o, t] with o = [x, e_R, ẋ, ω, f, τ] (18: the law's tangent
-order) and t last, so that the Cholesky factor of a product's precision holds the conditional of
-o given t (as in :func:`compliant.gains.online_kernel.product_gmr`). Everything up to the
-reference is computed in the coordinates of frame 0 (its rotation and origin factored out: the
-product and GMR are equivariant under a common rigid motion), then turned back.
+the tangent coordinates are ordered [o, t] with o = [x, ẋ, ω, f, τ, e_R] (18; :data:`OUT` maps
+them to the law's tangent order [x, e_R, ẋ, ω, f, τ]) and t last, so that the Cholesky factor of
+a product's precision holds the conditional of o given t (as in
+:func:`compliant.gains.online_kernel.product_gmr`). The rotation coordinates e_R (:data:`ROT`)
+are the only ones whose rows of the precision move with the estimate (the transport): with them
+last but t, the factor's first 15 columns and its t row's first 15 entries are fixed within a
+tick, and a product's steps after its first refactor only the rest (:func:`_cholesky_tail`).
+Everything up to the reference is computed in the coordinates of frame 0 (its rotation and
+origin factored out: the product and GMR are equivariant under a common rigid motion), then
+turned back.
 """
 
 from __future__ import annotations
@@ -40,8 +45,11 @@ from compliant.models.gmr_kernel import predict as _gmr_predict
 #: Status codes besides online_kernel's: a position (or quaternion) of the poses that is not
 #: finite, a quaternion whose norm is off 1 by more than the caller's tolerance.
 NONFINITE_POSE, NOT_UNIT_POSE, NOT_UNIT_ZETA = 8, 9, 10
-#: Tangent coordinates (kernel order) and their ambient columns (the model's order).
-N_TAN, N_AMB = 19, 20
+#: Tangent coordinates (kernel order) and their ambient columns (the model's order); the first
+#: of the three rotation coordinates in the kernel's order.
+N_TAN, N_AMB, ROT = 19, 20, 15
+#: The law's tangent position [x, e_R, ẋ, ω, f, τ] of each of the kernel's o coordinates.
+OUT = np.array([0, 1, 2, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 3, 4, 5])
 #: A component whose gate weight, relative to the largest, is below e^this at φ and φ ± h is
 #: left out: its share of the gate is then below 8.6e-17, under the unit roundoff (1.1e-16)
 #: of the normalised weights the reference path sums (online_kernel.NEGLIGIBLE_LOG_WEIGHT
@@ -189,11 +197,11 @@ def _log(base, x, e, r) -> None:
     """e (19, kernel order) ← log_base(x) on R¹⁶ × S³ (ambient, the model's order)."""
     for a in range(3):
         e[a] = x[1 + a] - base[1 + a]
+    for a in range(12):
+        e[3 + a] = x[8 + a] - base[8 + a]
     _qlog_rel(x[4:8], base[4:8], r)
     for a in range(3):
-        e[3 + a] = r[a]
-    for a in range(12):
-        e[6 + a] = x[8 + a] - base[8 + a]
+        e[ROT + a] = r[a]
     e[18] = x[0] - base[0]
 
 
@@ -261,16 +269,16 @@ def _inverse3(m, out) -> bool:
 @njit(cache=True)
 def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
     """G (19, 3) ← Z (I₃ + EᵀZ)⁻¹ with Z = Λ⁻¹C at ``mu`` for component c, so that
-    (Λ + C Eᵀ)⁻¹η = δ − G Eᵀδ for δ = Λ⁻¹η (Woodbury; E picks the rotation coordinates 3–5).
+    (Λ + C Eᵀ)⁻¹η = δ − G Eᵀδ for δ = Λ⁻¹η (Woodbury; E picks the rotation coordinates).
 
-    C[:, k] = −∂η/∂ε_k − Λ[:, 3 + k] is the part of the derivative of η (:func:`_information`)
+    C[:, k] = −∂η/∂ε_k − Λ[:, ROT + k] is the part of the derivative of η (:func:`_information`)
     along a rotation ε_k of the estimate that the fixed-point iteration leaves out (the
     transport and the log map's curvature), by forward differences of NEWTON_EPS [rad]. G's
     accuracy sets only how fast :func:`product_step` converges, not where to. False (G then
     not to be used) when Λ or I₃ + EᵀZ is singular."""
     lam, eta = work[0], work[2]
     n = eta.shape[0]
-    _information(fmeans, fprec, c, mu, work)
+    _information(fmeans, fprec, c, mu, work, lam, False)
     Lb = np.empty((n, n))
     if not _cholesky(lam, Lb):
         return False
@@ -278,7 +286,7 @@ def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
     C = np.empty((n, 3))
     for k in range(3):
         for a in range(n):
-            i, j = (a, 3 + k) if a >= 3 + k else (3 + k, a)
+            i, j = (a, ROT + k) if a >= ROT + k else (ROT + k, a)
             C[a, k] = lam[i, j]
     moved = mu.copy()
     v = np.zeros(3)
@@ -291,7 +299,7 @@ def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
         _qmul(ex, mu[4:8], q)
         for i in range(4):
             moved[4 + i] = q[i]
-        _information(fmeans, fprec, c, moved, work)
+        _information(fmeans, fprec, c, moved, work, lam, False)
         for a in range(n):
             z[a] = -(eta[a] - eta0[a]) / NEWTON_EPS - C[a, k]
         _cho_solve(Lb, z)
@@ -300,7 +308,7 @@ def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
     m, minv = np.empty((3, 3)), np.empty((3, 3))
     for a in range(3):
         for k in range(3):
-            m[a, k] = C[3 + a, k] + (1.0 if a == k else 0.0)
+            m[a, k] = C[ROT + a, k] + (1.0 if a == k else 0.0)
     if not _inverse3(m, minv):
         return False
     for a in range(n):
@@ -310,23 +318,33 @@ def newton_columns(fmeans, fprec, c, mu, G, work) -> bool:
 
 
 @njit(cache=True)
-def _information(fmeans, fprec, c, mu, work) -> None:
+def _information(fmeans, fprec, c, mu, work, lam, tail) -> None:
     """Eq. 1 in the tangent space at ``mu`` (20,) for component c: each factor's mean as
     log_μ(m_j) and its precision transported from T_mj to T_μ (only the rotation rows and
-    columns move), summed in information form: ``work[0]`` (19, 19) ← Λ (the lower triangle),
-    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`.
+    columns move), summed in information form: ``lam`` (19, 19) ← Λ (the lower triangle),
+    ``work[2]`` (19,) ← η = Σ_j P̃_j log_μ(m_j). ``work`` as for :func:`product_step`. With
+    ``tail``, only Λ's entries that move with μ are formed (the rotation rows and the t row's
+    rotation columns): the rest is what an earlier call for this component left in ``lam``
+    with the same factors.
 
-    With T̂ = blkdiag(I₃, T_j, I₁₃) (T_j the transport, rows 3–5), P̃_j = T̂ P_j T̂ᵀ enters η as
-    T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j's lower triangle: the 16 × 16 block that
-    does not rotate as it is, the rotation rows by T_j, their 3 × 3 block by T_j · T_jᵀ (the
-    same sums as forming P̃_j, ~40 % fewer operations)."""
+    With T̂ = blkdiag(I₁₅, T_j, 1) (T_j the transport, rows ROT to ROT + 2), P̃_j = T̂ P_j T̂ᵀ
+    enters η as T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j's lower triangle: the 16 × 16
+    block that does not rotate as it is, the rotation rows by T_j, their 3 × 3 block by
+    T_j · T_jᵀ (the same sums as forming P̃_j, ~40 % fewer operations)."""
     p = fmeans.shape[0]
-    lam, Pt, eta, e, _, T, r, col, _, _ = work
+    _, Pt, eta, e, _, T, r, col, _, _ = work
     y, z, TP = Pt[0], Pt[1], Pt[2:5]
     for a in range(N_TAN):
-        for b in range(a + 1):
-            lam[a, b] = 0.0
         eta[a] = 0.0
+    if tail:
+        for a in range(3):
+            for b in range(ROT + a + 1):
+                lam[ROT + a, b] = 0.0
+            lam[18, ROT + a] = 0.0
+    else:
+        for a in range(N_TAN):
+            for b in range(a + 1):
+                lam[a, b] = 0.0
     for j in range(p):
         m = fmeans[j, c]
         _log(mu, m, e, r)
@@ -335,7 +353,7 @@ def _information(fmeans, fprec, c, mu, work) -> None:
         for a in range(N_TAN):  # y = T̂ᵀe
             y[a] = e[a]
         for a in range(3):
-            y[3 + a] = T[0, a] * e[3] + T[1, a] * e[4] + T[2, a] * e[5]
+            y[ROT + a] = T[0, a] * e[ROT] + T[1, a] * e[ROT + 1] + T[2, a] * e[ROT + 2]
         for a in range(N_TAN):  # z = P y from the lower triangle
             z[a] = P[a, a] * y[a]
         for a in range(1, N_TAN):
@@ -346,37 +364,74 @@ def _information(fmeans, fprec, c, mu, work) -> None:
                 z[b] += P[a, b] * ya
             z[a] = s
         for a in range(N_TAN):  # η += T̂ z
-            if a < 3 or a > 5:
+            if a < ROT or a > ROT + 2:
                 eta[a] += z[a]
         for a in range(3):
-            eta[3 + a] += T[a, 0] * z[3] + T[a, 1] * z[4] + T[a, 2] * z[5]
-        # Λ += T̂ P T̂ᵀ (lower triangle). The block that does not rotate:
-        for a in range(3):
-            for b in range(a + 1):
-                lam[a, b] += P[a, b]
-        for a in range(6, N_TAN):
-            for b in range(3):
-                lam[a, b] += P[a, b]
-            for b in range(6, a + 1):
-                lam[a, b] += P[a, b]
-        # TP = T P[3:6, :] (rows 3–5 turned), read from the lower triangle
+            eta[ROT + a] += T[a, 0] * z[ROT] + T[a, 1] * z[ROT + 1] + T[a, 2] * z[ROT + 2]
+        if not tail:  # Λ += T̂ P T̂ᵀ (lower triangle). The block that does not rotate:
+            for a in range(ROT):
+                for b in range(a + 1):
+                    lam[a, b] += P[a, b]
+            for b in range(ROT):
+                lam[18, b] += P[18, b]
+            lam[18, 18] += P[18, 18]
+        # TP = T P[ROT:ROT + 3, :] (the rotation rows turned), read from the lower triangle
         for b in range(N_TAN):
             for i in range(3):
-                col[i] = P[3 + i, b] if b <= 3 + i else P[b, 3 + i]
+                col[i] = P[ROT + i, b] if b <= ROT + i else P[b, ROT + i]
             for a in range(3):
                 TP[a, b] = T[a, 0] * col[0] + T[a, 1] * col[1] + T[a, 2] * col[2]
         for a in range(3):
-            for b in range(3):  # rows 3–5, columns 0–2
-                lam[3 + a, b] += TP[a, b]
-            for b in range(a + 1):  # the rotation block: TP[:, 3:6] Tᵀ
-                lam[3 + a, 3 + b] += TP[a, 3] * T[b, 0] + TP[a, 4] * T[b, 1] + TP[a, 5] * T[b, 2]
-        for a in range(6, N_TAN):  # rows 6–18, columns 3–5: P[a, 3:6] Tᵀ
-            for b in range(3):
-                lam[a, 3 + b] += P[a, 3] * T[b, 0] + P[a, 4] * T[b, 1] + P[a, 5] * T[b, 2]
+            row = lam[ROT + a]
+            for b in range(ROT):  # the rotation rows, columns 0 to ROT − 1
+                row[b] += TP[a, b]
+            for b in range(a + 1):  # the rotation block: TP[:, ROT:ROT + 3] Tᵀ
+                row[ROT + b] += (
+                    TP[a, ROT] * T[b, 0] + TP[a, ROT + 1] * T[b, 1] + TP[a, ROT + 2] * T[b, 2]
+                )
+        for b in range(3):  # the t row, rotation columns: P[18, ROT:ROT + 3] Tᵀ
+            lam[18, ROT + b] += (
+                P[18, ROT] * T[b, 0] + P[18, ROT + 1] * T[b, 1] + P[18, ROT + 2] * T[b, 2]
+            )
 
 
 @njit(cache=True)
-def product_step(fmeans, fprec, c, mu, L, w, work, G, newton) -> float:
+def _cholesky_tail(a, out) -> bool:
+    """``out`` ← the lower Cholesky factor of ``a`` (19, 19), where ``out`` already holds the
+    factor of a matrix that differs from ``a`` only in the rotation rows ROT to ROT + 2 and the
+    t row's rotation columns (:func:`_information` with ``tail``): the rest of the factor
+    depends on neither, so only the rotation rows and the last four columns are formed, each
+    entry by the sums of :func:`compliant.linalg_kernel.cholesky` in their order (the same
+    factor to the bit). False when ``a`` is not positive definite."""
+    n = a.shape[0]
+    for i in range(ROT, ROT + 3):
+        ri = out[i]
+        for j in range(ROT):
+            rj = out[j]
+            s = a[i, j]
+            for m in range(j):
+                s -= ri[m] * rj[m]
+            ri[j] = s / rj[j]
+    for j in range(ROT, n):
+        rj = out[j]
+        s = a[j, j]
+        for m in range(j):
+            s -= rj[m] * rj[m]
+        if not s > 0.0 or not np.isfinite(s):
+            return False
+        d = np.sqrt(s)
+        rj[j] = d
+        for i in range(j + 1, n):
+            ri = out[i]
+            s = a[i, j]
+            for m in range(j):
+                s -= ri[m] * rj[m]
+            ri[j] = s / d
+    return True
+
+
+@njit(cache=True)
+def product_step(fmeans, fprec, c, mu, lam, L, w, work, G, newton, tail) -> float:
     """One iteration of Eq. 1 on the manifold for component c at the estimate ``mu`` (20,):
     Λ and η of :func:`_information` at μ, the step δ = H⁻¹η and μ ← exp_μ(δ). H = Λ, the
     fixed-point iteration of :func:`compliant.models.riemannian.product`, or, with ``newton``,
@@ -385,12 +440,14 @@ def product_step(fmeans, fprec, c, mu, L, w, work, G, newton) -> float:
     the accuracy with which Λ and C moved since). Both iterations have the fixed point η = 0;
     the second converges in fewer steps when the factors' orientations are far apart (the
     first contracts by ~0.04 a step at the benchmark's goal yaw beyond the demonstrations).
-    L (19, 19) ← the Cholesky factor of Λ at the old μ, w ← L⁻¹η; ``work`` = (lam, Pt
-    (19, 19), eta, e, delta (19,), T (3, 3), r, col (3,), q, ex (4,)), buffers. Returns ‖δ‖
-    (−1 when the precision is not positive definite)."""
-    lam, _, eta, _, delta, _, _, _, q, ex = work
-    _information(fmeans, fprec, c, mu, work)
-    if not _cholesky(lam, L):
+    ``lam`` (19, 19) ← Λ and L (19, 19) ← its Cholesky factor at the old μ, w ← L⁻¹η; with
+    ``tail`` only their entries that move with μ (``lam`` and L must then hold this component's
+    from a step with the same factors: :func:`_cholesky_tail`). ``work`` = (lam, Pt (19, 19),
+    eta, e, delta (19,), T (3, 3), r, col (3,), q, ex (4,)), buffers (its lam is
+    :func:`newton_columns`'). Returns ‖δ‖ (−1 when the precision is not positive definite)."""
+    _, _, eta, _, delta, _, _, _, q, ex = work
+    _information(fmeans, fprec, c, mu, work, lam, tail)
+    if not (_cholesky_tail(lam, L) if tail else _cholesky(lam, L)):
         return -1.0
     for a in range(N_TAN):  # w = L⁻¹η, δ = L⁻ᵀw
         s = eta[a]
@@ -403,19 +460,19 @@ def product_step(fmeans, fprec, c, mu, L, w, work, G, newton) -> float:
             s -= L[b, a] * delta[b]
         delta[a] = s / L[a, a]
     if newton:
-        t0, t1, t2 = delta[3], delta[4], delta[5]
+        t0, t1, t2 = delta[ROT], delta[ROT + 1], delta[ROT + 2]
         for a in range(N_TAN):
             delta[a] -= G[a, 0] * t0 + G[a, 1] * t1 + G[a, 2] * t2
     # μ ← exp_μ(δ)
     for a in range(3):
         mu[1 + a] += delta[a]
-    _qexp(delta[3:6], ex)
+    _qexp(delta[ROT : ROT + 3], ex)
     _qmul(ex, mu[4:8], q)
     norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     for i in range(4):
         mu[4 + i] = q[i] / norm
     for a in range(12):
-        mu[8 + a] += delta[6 + a]
+        mu[8 + a] += delta[3 + a]
     mu[0] += delta[18]
     s = 0.0
     for a in range(N_TAN):
@@ -485,9 +542,10 @@ def products(rel, model, product_state, phase, h, tol, limit):
     the step before it. ``model`` = (means, lam,
     traces, log_prior); ``product_state`` = (fmeans, fprec, mu (K, 20), Ls (K, 19, 19), ws
     (K, 19), need (K,), cand (K,), warm (2,): [products there, the cycle], rel_full (P, 7),
-    counts (5,), work, newton_C (K, 19, 3), newton_ok (K,)). Returns OK or PRODUCT_NOT_PD."""
+    counts (5,), work, newton_C (K, 19, 3), newton_ok (K,), lams (K, 19, 19): each component's
+    Λ, whose fixed entries a tick's later steps keep). Returns OK or PRODUCT_NOT_PD."""
     means, lam, traces, log_prior = model
-    fmeans, fprec, mu, Ls, ws, need, cand, warm, rel_full, cnt, work, nC, n_ok = product_state
+    fmeans, fprec, mu, Ls, ws, need, cand, warm, rel_full, cnt, work, nC, n_ok, lams = product_state
     k = mu.shape[0]
     full = warm[0] == 0 or _jumped(rel, rel_full)
     if full:
@@ -504,7 +562,9 @@ def products(rel, model, product_state, phase, h, tol, limit):
             continue
         if full:
             _start(fmeans, traces, c, mu[c])
-        steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], n_ok[c])
+        steps[c] = product_step(
+            fmeans, fprec, c, mu[c], lams[c], Ls[c], ws[c], work, nC[c], n_ok[c], False
+        )
         if steps[c] < 0.0:
             warm[0] = 0
             return PRODUCT_NOT_PD
@@ -538,7 +598,9 @@ def products(rel, model, product_state, phase, h, tol, limit):
         while steps[c] >= tol_c and n < limit:
             last = steps[c]
             newton = n_ok[c] != 0
-            steps[c] = product_step(fmeans, fprec, c, mu[c], Ls[c], ws[c], work, nC[c], newton)
+            steps[c] = product_step(
+                fmeans, fprec, c, mu[c], lams[c], Ls[c], ws[c], work, nC[c], newton, True
+            )
             if steps[c] < 0.0:
                 warm[0] = 0
                 return PRODUCT_NOT_PD
@@ -582,6 +644,7 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
             n += 1
     centre[0] = total / n
     Linv = np.empty((18, 18))
+    Ck = np.empty((18, 18))
     half = np.sqrt(0.5)
     row = 0
     for c in range(k):
@@ -593,32 +656,35 @@ def _conditionals(mu, Ls, need, log_prior, gate_args, W2, b2, mu_out, C) -> int:
         l_off[row] = half * l_tt * (mu[c, 0] - centre[0])
         log_w0[row] = log_prior[c] + np.log(l_tt) - 0.5 * np.log(2.0 * np.pi)
         _lower_inverse(L, 18, Linv)  # L_oo⁻¹
-        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ
+        for a in range(18):  # W = −L_oo⁻ᵀ l_toᵀ, into the law's order
             s = 0.0
             for m in range(a, 18):
                 s -= Linv[m, a] * L[18, m]
-            W2[0, 18 * row + a] = s
-            b2[18 * row + a] = -s * mu[c, 0]
-        Cr = C[row]  # C = L_oo⁻ᵀ L_oo⁻¹, the lower triangle as sums of rows m of L_oo⁻¹
+            W2[0, 18 * row + OUT[a]] = s
+            b2[18 * row + OUT[a]] = -s * mu[c, 0]
+        # C = L_oo⁻ᵀ L_oo⁻¹: the lower triangle as sums of rows m of L_oo⁻¹, then both
+        # triangles of the law's order
         for a in range(18):
             for b in range(a + 1):
-                Cr[a, b] = 0.0
+                Ck[a, b] = 0.0
         m = 0
         while m + 1 < 18:  # two rows at a time, each entry's terms in the same order
             l0, l1 = Linv[m], Linv[m + 1]
             for a in range(m + 1):
                 v0, v1 = l0[a], l1[a]
-                ca = Cr[a]
+                ca = Ck[a]
                 for b in range(a + 1):
                     ca[b] = (ca[b] + v0 * l0[b]) + v1 * l1[b]
-            ca = Cr[m + 1]  # row m + 1 of L_oo⁻¹ is zero beyond its diagonal
+            ca = Ck[m + 1]  # row m + 1 of L_oo⁻¹ is zero beyond its diagonal
             v1 = l1[m + 1]
             for b in range(m + 2):
                 ca[b] += v1 * l1[b]
             m += 2
+        Cr = C[row]
         for a in range(18):
-            for b in range(a):
-                Cr[b, a] = Cr[a, b]
+            oa = OUT[a]
+            for b in range(a + 1):
+                Cr[oa, OUT[b]] = Cr[OUT[b], oa] = Ck[a, b]
         for a in range(19):
             mu_out[row, a] = mu[c, 1 + a]
         row += 1

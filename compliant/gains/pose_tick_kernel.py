@@ -46,6 +46,7 @@ ARENA = (
     ("work_ex", "f", 1),
     ("newton_G", "f", 3),
     ("newton_ok", "i", 1),
+    ("lams", "f", 3),
     ("centre", "f", 1),
     ("L2", "f", 2),
     ("l_off", "f", 1),
@@ -148,50 +149,51 @@ def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u)
         work,
         _v3(f, meta, 24),
         _v1(n, meta, 25),
+        _v3(f, meta, 26),
     )
     gmr_args = (
-        _v1(f, meta, 26),
-        _v2(f, meta, 27),
-        _v1(f, meta, 28),
+        _v1(f, meta, 27),
+        _v2(f, meta, 28),
         _v1(f, meta, 29),
-        _v2(f, meta, 30),
-        _v1(f, meta, 31),
-        _v2(f, meta, 32),
-        _v3(f, meta, 33),
-        _v2(f, meta, 34),
-        _v3(f, meta, 35),
-        _v2(f, meta, 36),
+        _v1(f, meta, 30),
+        _v2(f, meta, 31),
+        _v1(f, meta, 32),
+        _v2(f, meta, 33),
+        _v3(f, meta, 34),
+        _v2(f, meta, 35),
+        _v3(f, meta, 36),
+        _v2(f, meta, 37),
     )
-    layout = (_v1(n, meta, 37), _v1(n, meta, 38), _v1(n, meta, 39), _v1(n, meta, 40))
+    layout = (_v1(n, meta, 38), _v1(n, meta, 39), _v1(n, meta, 40), _v1(n, meta, 41))
     buffers = (
-        _v2(f, meta, 41),
-        _v1(f, meta, 42),
-        _v2(f, meta, 43),
-        _v1(f, meta, 44),
+        _v2(f, meta, 42),
+        _v1(f, meta, 43),
+        _v2(f, meta, 44),
         _v1(f, meta, 45),
         _v1(f, meta, 46),
+        _v1(f, meta, 47),
     )
     blocks = (
-        _v2(n, meta, 47),
         _v2(n, meta, 48),
-        _v2(f, meta, 49),
+        _v2(n, meta, 49),
         _v2(f, meta, 50),
-        _v3(f, meta, 51),
+        _v2(f, meta, 51),
         _v3(f, meta, 52),
-        _v2(f, meta, 53),
+        _v3(f, meta, 53),
+        _v2(f, meta, 54),
     )
     riccati = (
-        _v3(f, meta, 54),
         _v3(f, meta, 55),
         _v3(f, meta, 56),
-        _v2(f, meta, 57),
-        _v3(f, meta, 58),
+        _v3(f, meta, 57),
+        _v2(f, meta, 58),
         _v3(f, meta, 59),
-        _v2(n, meta, 60),
+        _v3(f, meta, 60),
         _v2(n, meta, 61),
         _v2(n, meta, 62),
+        _v2(n, meta, 63),
     )
-    index = (_v1(n, meta, 63), _v1(n, meta, 64), _v1(n, meta, 65), _v3(f, meta, 66))
+    index = (_v1(n, meta, 64), _v1(n, meta, 65), _v1(n, meta, 66), _v3(f, meta, 67))
     ref_settings = (settings[1], settings[2], settings[3], settings[4], settings[5])
     law_settings = (settings[6], settings[7], settings[8], settings[9], settings[10])
     return tick(
@@ -211,6 +213,6 @@ def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u)
         riccati,
         index,
         law_settings,
-        _v1(n, meta, 67),
+        _v1(n, meta, 68),
         u,
     )
