@@ -138,8 +138,8 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
     """Each frame's view of the components ``cand`` (K,) marks, in frame 0's coordinates:
     fmeans (P, K, 20) ← the frame's pose relative to frame 0 (``rel``) acting on the local
     means (a point by R p + t, the quaternion by q_rel ⊗ q, the vectors by R), fprec
-    (P, K, 19, 19) ← the local precisions turned by blkdiag(R × 6, 1) (the lower triangle;
-    frame 0's are its own)."""
+    (P, K, 19, 19) ← the local precisions turned by blkdiag(R × 6, 1) (both triangles, so that
+    :func:`_information` reads its rows; frame 0's are its own)."""
     p, k = means.shape[0], means.shape[1]
     R = np.empty((3, 3))
     tmp = np.empty((N_TAN, N_TAN))
@@ -168,7 +168,7 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
             P = fprec[j, c]
             if j == 0:
                 for r in range(N_TAN):
-                    for m in range(r + 1):
+                    for m in range(N_TAN):
                         P[r, m] = L[r, m]
                 continue
             # tmp = L Ãᵀ, then P = Ã tmp (rows and columns in 3-blocks; t, the last, alone)
@@ -190,6 +190,9 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
                         P[r, m] = s
             for m in range(N_TAN):
                 P[18, m] = tmp[18, m]
+            for r in range(N_TAN):
+                for m in range(r):
+                    P[m, r] = P[r, m]
 
 
 @njit(cache=True)
@@ -354,15 +357,13 @@ def _information(fmeans, fprec, c, mu, work, lam, tail) -> None:
             y[a] = e[a]
         for a in range(3):
             y[ROT + a] = T[0, a] * e[ROT] + T[1, a] * e[ROT + 1] + T[2, a] * e[ROT + 2]
-        for a in range(N_TAN):  # z = P y from the lower triangle
-            z[a] = P[a, a] * y[a]
-        for a in range(1, N_TAN):
-            s = z[a]
-            ya = y[a]
-            for b in range(a):
-                s += P[a, b] * y[b]
-                z[b] += P[a, b] * ya
-            z[a] = s
+        for a in range(N_TAN):  # z = P y, row by row of the symmetric P (vectorised updates)
+            z[a] = 0.0
+        for b in range(N_TAN):
+            yb = y[b]
+            row = P[b]
+            for a in range(N_TAN):
+                z[a] += row[a] * yb
         for a in range(N_TAN):  # η += T̂ z
             if a < ROT or a > ROT + 2:
                 eta[a] += z[a]
@@ -375,10 +376,10 @@ def _information(fmeans, fprec, c, mu, work, lam, tail) -> None:
             for b in range(ROT):
                 lam[18, b] += P[18, b]
             lam[18, 18] += P[18, 18]
-        # TP = T P[ROT:ROT + 3, :] (the rotation rows turned), read from the lower triangle
+        # TP = T P[ROT:ROT + 3, :] (the rotation rows turned)
         for b in range(N_TAN):
             for i in range(3):
-                col[i] = P[ROT + i, b] if b <= ROT + i else P[b, ROT + i]
+                col[i] = P[ROT + i, b]
             for a in range(3):
                 TP[a, b] = T[a, 0] * col[0] + T[a, 1] * col[1] + T[a, 2] * col[2]
         for a in range(3):
@@ -454,11 +455,14 @@ def product_step(fmeans, fprec, c, mu, lam, L, w, work, G, newton, tail) -> floa
         for b in range(a):
             s -= L[a, b] * w[b]
         w[a] = s / L[a, a]
-    for a in range(N_TAN - 1, -1, -1):
-        s = w[a]
-        for b in range(a + 1, N_TAN):
-            s -= L[b, a] * delta[b]
-        delta[a] = s / L[a, a]
+    for a in range(N_TAN):
+        delta[a] = w[a]
+    for a in range(N_TAN - 1, -1, -1):  # by rows of L: contiguous, vectorised updates
+        da = delta[a] / L[a, a]
+        delta[a] = da
+        row = L[a]
+        for b in range(a):
+            delta[b] -= row[b] * da
     if newton:
         t0, t1, t2 = delta[ROT], delta[ROT + 1], delta[ROT + 2]
         for a in range(N_TAN):
