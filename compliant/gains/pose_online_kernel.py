@@ -331,7 +331,7 @@ def _information(fmeans, fprec, c, mu, work, lam, tail) -> None:
     with the same factors.
 
     With T̂ = blkdiag(I₁₅, T_j, 1) (T_j the transport, rows ROT to ROT + 2), P̃_j = T̂ P_j T̂ᵀ
-    enters η as T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j's lower triangle: the 16 × 16
+    enters η as T̂ (P_j (T̂ᵀ e_j)) and Λ block by block from P_j: the 16 × 16
     block that does not rotate as it is, the rotation rows by T_j, their 3 × 3 block by
     T_j · T_jᵀ (the same sums as forming P̃_j, ~40 % fewer operations)."""
     p = fmeans.shape[0]
