@@ -171,3 +171,22 @@ def test_the_products_tail_factor_equals_a_whole_new_factor_to_the_bit():
     assert not np.array_equal(before[ROT:], whole[ROT:])  # something did move
     moved[ROT + 1, ROT + 1] = -1.0
     assert not _cholesky_tail(moved, before.copy())
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 9, 18])
+def test_the_lower_inverse_equals_the_substitution_entry_by_entry_to_the_bit(n):
+    rng = np.random.default_rng(n)
+    X = rng.standard_normal((n + 1, n + 4))
+    L = plain_cholesky(X @ X.T)  # an (n + 1)-square factor; its leading n × n block inverted
+    expect = np.zeros((n, n))
+    for i in range(n):  # row i of L⁻¹ from the rows above it, over m in order
+        row = np.zeros(n)
+        row[i] = 1.0
+        for m in range(i):
+            for c in range(m + 1):
+                row[c] = row[c] - L[i, m] * expect[m, c]
+        expect[i] = row / L[i, i]
+    out = np.full((n + 1, n + 1), 7.0)
+    ok._lower_inverse(L, n, out)
+    assert np.array_equal(out[:n, :n], expect)
+    assert np.allclose(out[:n, :n] @ L[:n, :n], np.eye(n), atol=1e-12 * np.linalg.cond(L[:n, :n]))
