@@ -142,9 +142,12 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
     :func:`_information` reads its rows; frame 0's are its own)."""
     p, k = means.shape[0], means.shape[1]
     R = np.empty((3, 3))
-    tmp = np.empty((N_TAN, N_TAN))
+    tmp = np.empty((3, 3))
     for j in range(p):
         _rotation(rel[j, :4], R)
+        r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+        r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+        r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
         for c in range(k):
             if not cand[c]:
                 continue
@@ -171,28 +174,29 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
                     for m in range(N_TAN):
                         P[r, m] = L[r, m]
                 continue
-            # tmp = L Ãᵀ, then P = Ã tmp (rows and columns in 3-blocks; t, the last, alone)
-            for r in range(N_TAN):
-                for blk in range(6):
-                    for a in range(3):
-                        s = 0.0
-                        for m in range(3):
-                            s += L[r, 3 * blk + m] * R[a, m]
-                        tmp[r, 3 * blk + a] = s
-                tmp[r, 18] = L[r, 18]
-            for blk in range(6):
-                for a in range(3):
-                    r = 3 * blk + a
-                    for m in range(r + 1):
-                        s = 0.0
-                        for i in range(3):
-                            s += R[a, i] * tmp[3 * blk + i, m]
-                        P[r, m] = s
-            for m in range(N_TAN):
-                P[18, m] = tmp[18, m]
-            for r in range(N_TAN):
-                for m in range(r):
-                    P[m, r] = P[r, m]
+            # P = Ã L Ãᵀ by 3 × 3 blocks: P_ab = R L_ab Rᵀ (a ≥ b, mirrored), the t row R L_a,t
+            # (0.31 against 0.60 µs for the products of the whole matrices' rows)
+            for a in range(6):
+                ra = 3 * a
+                for b in range(a + 1):
+                    cb = 3 * b
+                    for jj in range(3):  # M = R L_ab, in tmp[:3, :3]
+                        x0, x1, x2 = L[ra, cb + jj], L[ra + 1, cb + jj], L[ra + 2, cb + jj]
+                        tmp[0, jj] = r00 * x0 + r01 * x1 + r02 * x2
+                        tmp[1, jj] = r10 * x0 + r11 * x1 + r12 * x2
+                        tmp[2, jj] = r20 * x0 + r21 * x1 + r22 * x2
+                    for i in range(3):  # P_ab = M Rᵀ
+                        m0, m1, m2 = tmp[i, 0], tmp[i, 1], tmp[i, 2]
+                        for jj in range(3 if a != b else i + 1):
+                            v = m0 * R[jj, 0] + m1 * R[jj, 1] + m2 * R[jj, 2]
+                            P[ra + i, cb + jj] = v
+                            P[cb + jj, ra + i] = v
+                x0, x1, x2 = L[18, ra], L[18, ra + 1], L[18, ra + 2]
+                for i in range(3):
+                    v = x0 * R[i, 0] + x1 * R[i, 1] + x2 * R[i, 2]
+                    P[18, ra + i] = v
+                    P[ra + i, 18] = v
+            P[18, 18] = L[18, 18]
 
 
 @njit(cache=True)
