@@ -21,13 +21,20 @@ from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstri
 @njit(cache=True)
 def cholesky(a, out) -> bool:
     """Lower Cholesky factor of the symmetric ``a`` (its lower triangle read) into ``out``;
-    False when ``a`` is not positive definite (a pivot ≤ 0 or not finite).
+    False when ``a`` is not positive definite (a pivot ≤ 0 or not finite)."""
+    return cholesky_columns(a, out, 0)
+
+
+@njit(cache=True)
+def cholesky_columns(a, out, start) -> bool:
+    """Columns ``start`` to n − 1 of the lower Cholesky factor of ``a`` into ``out``, whose
+    columns before ``start`` already hold the factor's (``start`` = 0: the whole factor).
 
     Four rows of a column at a time: each entry's sum runs over m in order, as one row at a
     time would (the same factor to the bit), but four independent sums hide the latency of
     the additions (0.74 against 0.84 µs for n = 19 here)."""
     n = a.shape[0]
-    for j in range(n):
+    for j in range(start, n):
         rj = out[j]
         s = a[j, j]
         for m in range(j):

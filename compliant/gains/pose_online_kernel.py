@@ -39,6 +39,7 @@ from compliant.gains.online_kernel import (
     warm_solve,
 )
 from compliant.linalg_kernel import cholesky as _cholesky
+from compliant.linalg_kernel import cholesky_columns as _cholesky_columns
 from compliant.models.gmr_kernel import _qexp, _qlog_rel, _qmul, _transport
 from compliant.models.gmr_kernel import predict as _gmr_predict
 
@@ -408,7 +409,6 @@ def _cholesky_tail(a, out) -> bool:
     depends on neither, so only the rotation rows and the last four columns are formed, each
     entry by the sums of :func:`compliant.linalg_kernel.cholesky` in their order (the same
     factor to the bit). False when ``a`` is not positive definite."""
-    n = a.shape[0]
     for i in range(ROT, ROT + 3):
         ri = out[i]
         for j in range(ROT):
@@ -417,22 +417,7 @@ def _cholesky_tail(a, out) -> bool:
             for m in range(j):
                 s -= ri[m] * rj[m]
             ri[j] = s / rj[j]
-    for j in range(ROT, n):
-        rj = out[j]
-        s = a[j, j]
-        for m in range(j):
-            s -= rj[m] * rj[m]
-        if not s > 0.0 or not np.isfinite(s):
-            return False
-        d = np.sqrt(s)
-        rj[j] = d
-        for i in range(j + 1, n):
-            ri = out[i]
-            s = a[i, j]
-            for m in range(j):
-                s -= ri[m] * rj[m]
-            ri[j] = s / d
-    return True
+    return _cholesky_columns(a, out, ROT)
 
 
 @njit(cache=True)
