@@ -60,7 +60,7 @@ def plain_cholesky(a):
     return L
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 7, 10, 45])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 8, 10, 45])
 def test_lu_factors_and_solve_equal_the_textbook_elimination_to_the_bit(n):
     rng = np.random.default_rng(n)
     M = rng.standard_normal((n, n))

@@ -420,39 +420,48 @@ def lu_solve(LUt, piv, x) -> None:
     """x ← M⁻¹x for the factors of :func:`lu_factor` stored transposed (``LUt`` = LUᵀ,
     ``piv``). The substitutions run column by column, so that each inner loop is an
     independent update along a contiguous row of ``LUt`` (the row-by-row form is a chain of
-    dependent additions: 1.9 against 1.3 µs for n = 45 here), and two columns at a time, so
-    that x is read and written once for both (0.94 µs); each x[r] takes its updates in the same
-    order as one column at a time would (the same answer to the bit)."""
+    dependent additions: 1.9 against 1.3 µs for n = 45 here), and four columns at a time, so
+    that x is read and written once for four (0.72 µs; two at a time 0.97); each x[r] takes its
+    updates in the same order as one column at a time would (the same answer to the bit)."""
     n = LUt.shape[0]
     for c in range(n):
         p = piv[c]
         if p != c:
             x[c], x[p] = x[p], x[c]
     m = 0
-    while m + 1 < n:  # L (unit lower): column m of L is row m of LUt
-        r0, r1 = LUt[m], LUt[m + 1]
+    while m + 3 < n:  # L (unit lower): column m of L is row m of LUt
+        r0, r1, r2, r3 = LUt[m], LUt[m + 1], LUt[m + 2], LUt[m + 3]
         x0 = x[m]
         x1 = x[m + 1] - r0[m + 1] * x0
-        x[m + 1] = x1
-        for r in range(m + 2, n):
-            x[r] = (x[r] - r0[r] * x0) - r1[r] * x1
-        m += 2
-    if m < n:
+        x2 = (x[m + 2] - r0[m + 2] * x0) - r1[m + 2] * x1
+        x3 = ((x[m + 3] - r0[m + 3] * x0) - r1[m + 3] * x1) - r2[m + 3] * x2
+        x[m + 1], x[m + 2], x[m + 3] = x1, x2, x3
+        for r in range(m + 4, n):
+            x[r] = (((x[r] - r0[r] * x0) - r1[r] * x1) - r2[r] * x2) - r3[r] * x3
+        m += 4
+    while m < n:
         row = LUt[m]
         for r in range(m + 1, n):
             x[r] -= row[r] * x[m]
+        m += 1
     m = n - 1
-    while m >= 1:  # U: column m of U is row m of LUt
-        r0, r1 = LUt[m], LUt[m - 1]
+    while m >= 3:  # U: column m of U is row m of LUt
+        r0, r1, r2, r3 = LUt[m], LUt[m - 1], LUt[m - 2], LUt[m - 3]
         x0 = x[m] / r0[m]
-        x[m] = x0
         x1 = (x[m - 1] - r0[m - 1] * x0) / r1[m - 1]
-        x[m - 1] = x1
-        for r in range(m - 1):
-            x[r] = (x[r] - r0[r] * x0) - r1[r] * x1
-        m -= 2
-    if m == 0:
-        x[0] = x[0] / LUt[0, 0]
+        x2 = ((x[m - 2] - r0[m - 2] * x0) - r1[m - 2] * x1) / r2[m - 2]
+        x3 = (((x[m - 3] - r0[m - 3] * x0) - r1[m - 3] * x1) - r2[m - 3] * x2) / r3[m - 3]
+        x[m], x[m - 1], x[m - 2], x[m - 3] = x0, x1, x2, x3
+        for r in range(m - 3):
+            x[r] = (((x[r] - r0[r] * x0) - r1[r] * x1) - r2[r] * x2) - r3[r] * x3
+        m -= 4
+    while m >= 0:
+        row = LUt[m]
+        xm = x[m] / row[m]
+        x[m] = xm
+        for r in range(m):
+            x[r] -= row[r] * xm
+        m -= 1
 
 
 @njit(cache=True)

@@ -197,6 +197,7 @@ class PoseOnlineReference:
         from compliant.gains import online_kernel, pose_online_kernel, pose_tick_kernel
 
         self._kernel, self._rk, self._arena = pose_online_kernel, online_kernel, pose_tick_kernel
+        self._tick = pose_tick_kernel.closed_tick()
         self.model, self.mi = model, mi
         self.h = check_positive("h", h)
         self.rtol = check_positive("rtol", rtol)
@@ -248,6 +249,8 @@ class PoseOnlineReference:
             np.zeros(k, dtype=np.int64),  # … and whether they are known
             np.zeros((k, n_tan, n_tan)),  # each component's Λ of its last step
         )
+        self._product_state[0][0] = self._model_args[0][0]  # frame 0's factors: its own
+        self._product_state[1][0] = lam[0]
         t_out = TANGENT_DIM
         self._gmr_args = (
             np.zeros(1),
@@ -449,29 +452,54 @@ class PoseOnlineReference:
         tolerance of the module docstring. ``rate`` ρ scales the reference's velocities and
         rates as for :meth:`OnlineReference.command` (ω̄ like x̄̇).
         """
-        zeta = _checked("zeta", zeta, (AMBIENT_DIM,))
-        positions = _checked("positions", positions, (self._p, 3))
-        quaternions = _checked("quaternions", quaternions, (self._p, 4))
-        rate = float(rate)
-        u = np.empty(6)
-        status = self._arena.packed_tick(
-            zeta,
-            positions,
-            quaternions,
-            _check_phase(phase),
-            rate,
-            self._f,
-            self._n,
-            self._meta,
-            self._settings,
-            u,
-        )
+        out = np.empty(6 + AMBIENT_DIM)  # [u, ζ̄]
+        # The dispatcher checks the arguments' types (closed_tick), the kernel their shapes and
+        # the phase; only a tick that fails those runs the checks here (_finish).
+        try:
+            status = self._tick(
+                zeta,
+                positions,
+                quaternions,
+                phase,
+                rate,
+                self._f,
+                self._n,
+                self._meta,
+                self._settings,
+                out,
+            )
+        except TypeError:
+            status = self._kernel.BAD_ARGUMENTS
+        if status:
+            self._finish(status, zeta, positions, quaternions, phase, rate, out)
+        self.last_reference = out[6:]
+        return out[:6]
+
+    def _finish(self, status, zeta, positions, quaternions, phase, rate, out) -> None:
+        """A tick the kernel did not finish: with BAD_ARGUMENTS the arguments checked (converted
+        to C-contiguous float64 copies, or refused naming the argument) and the tick run again
+        on them; then the blocks left cold solved, or the error of the status raised."""
+        if status == self._kernel.BAD_ARGUMENTS:
+            zeta = np.array(_checked("zeta", zeta, (AMBIENT_DIM,)))
+            positions = np.array(_checked("positions", positions, (self._p, 3)))
+            quaternions = np.array(_checked("quaternions", quaternions, (self._p, 4)))
+            phase, rate = _check_phase(phase), float(rate)
+            status = self._tick(
+                zeta,
+                positions,
+                quaternions,
+                phase,
+                rate,
+                self._f,
+                self._n,
+                self._meta,
+                self._settings,
+                out,
+            )
         if status == self._cold_status:
-            self._solve_cold(rate, u)
+            self._solve_cold(float(rate), out[:6])
         elif status:
             self._raise(status, zeta, positions, quaternions)
-        self.last_reference = self._zeta_bar.copy()
-        return u
 
     def _raise(self, status, zeta, positions, quaternions):
         """The error a tick's status stands for, naming the argument."""

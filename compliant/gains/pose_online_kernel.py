@@ -44,11 +44,15 @@ from compliant.models.gmr_kernel import _qexp, _qlog_rel, _qmul, _transport
 from compliant.models.gmr_kernel import predict as _gmr_predict
 
 #: Status codes besides online_kernel's: a position (or quaternion) of the poses that is not
-#: finite, a quaternion whose norm is off 1 by more than the caller's tolerance.
-NONFINITE_POSE, NOT_UNIT_POSE, NOT_UNIT_ZETA = 8, 9, 10
+#: finite, a quaternion whose norm is off 1 by more than the caller's tolerance; arguments of
+#: :func:`tick` whose shapes are not the model's or a phase that is not finite (nothing done:
+#: the caller's checks name the argument).
+NONFINITE_POSE, NOT_UNIT_POSE, NOT_UNIT_ZETA, BAD_ARGUMENTS = 8, 9, 10, 11
 #: Tangent coordinates (kernel order) and their ambient columns (the model's order); the first
 #: of the three rotation coordinates in the kernel's order.
 N_TAN, N_AMB, ROT = 19, 20, 15
+#: The state ζ's ambient columns [x, q, ẋ, ω, f, τ] and the law's commands (u, 6).
+N_ZETA, N_U = 19, 6
 #: The law's tangent position [x, e_R, ẋ, ω, f, τ] of each of the kernel's o coordinates.
 OUT = np.array([0, 1, 2, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 3, 4, 5])
 #: A component whose gate weight, relative to the largest, is below e^this at φ and φ ± h is
@@ -118,14 +122,17 @@ def check_poses(positions, quats, unit_tol, q_out) -> int:
 
 @njit(cache=True)
 def relative_poses(positions, quats, rel) -> None:
-    """rel (P, 7) ← each frame's pose relative to frame 0: [q₀* ⊗ q_j, R₀ᵀ(p_j − p₀)]."""
+    """rel (P, 7) ← each frame's pose relative to frame 0: [q₀* ⊗ q_j, R₀ᵀ(p_j − p₀)] (frame
+    0's the identity exactly, as :func:`factors` takes it)."""
     R0 = np.empty((3, 3))
     q0c = np.empty(4)
     _rotation(quats[0], R0)
     q0c[0] = quats[0, 0]
     for i in range(1, 4):
         q0c[i] = -quats[0, i]
-    for j in range(positions.shape[0]):
+    rel[0, :] = 0.0
+    rel[0, 0] = 1.0
+    for j in range(1, positions.shape[0]):
         _qmul(q0c, quats[j], rel[j, :4])
         for a in range(3):
             s = 0.0
@@ -140,11 +147,12 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
     fmeans (P, K, 20) ← the frame's pose relative to frame 0 (``rel``) acting on the local
     means (a point by R p + t, the quaternion by q_rel ⊗ q, the vectors by R), fprec
     (P, K, 19, 19) ← the local precisions turned by blkdiag(R × 6, 1) (both triangles, so that
-    :func:`_information` reads its rows; frame 0's are its own)."""
+    :func:`_information` reads its rows). Frame 0's are its local ones, which the caller puts
+    there once (its relative pose is the identity)."""
     p, k = means.shape[0], means.shape[1]
     R = np.empty((3, 3))
     tmp = np.empty((3, 3))
-    for j in range(p):
+    for j in range(1, p):
         _rotation(rel[j, :4], R)
         r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
         r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -170,11 +178,6 @@ def factors(rel, means, lam, cand, fmeans, fprec) -> None:
                     out[base + a] = s
             L = lam[j, c]
             P = fprec[j, c]
-            if j == 0:
-                for r in range(N_TAN):
-                    for m in range(N_TAN):
-                        P[r, m] = L[r, m]
-                continue
             # P = Ã L Ãᵀ by 3 × 3 blocks: P_ab = R L_ab Rᵀ (a ≥ b, mirrored), the t row R L_a,t
             # (0.31 against 0.60 µs for the products of the whole matrices' rows)
             for a in range(6):
@@ -814,7 +817,7 @@ def chart(zeta, zeta_bar, unit_tol, z, zb) -> int:
     ẋ, ω, f, τ], zb ← [x̄, 0, x̄̇, ω̄, f̄, τ̄]. NONFINITE_ZETA or NOT_UNIT_ZETA for a bad
     ``zeta``."""
     s = 0.0
-    for a in range(19):
+    for a in range(N_ZETA):
         if not np.isfinite(zeta[a]):
             return NONFINITE_ZETA
     for i in range(4):
@@ -919,13 +922,26 @@ def tick(
     index,
     law_settings,
     cold,
-    u,
+    out,
 ) -> int:
     """One tick of :class:`~compliant.gains.pose_online.PoseOnlineReference` in one call:
     :func:`check_poses`, :func:`reference`, :func:`chart` and :func:`laws` (``buffers`` =
-    (quats, zeta_bar, cov, dzeta, z, zb)). Returns the first status that is not OK; blocks
-    left to solve cold are marked in ``cold``."""
+    (quats, zeta_bar, cov, dzeta, z, zb)): out (25,) ← [u, ζ̄]. Returns the first status that
+    is not OK (BAD_ARGUMENTS, before anything is done, when ``zeta``, ``positions``,
+    ``quats_in`` or ``out`` has another shape than the model's or ``phase`` is not finite);
+    blocks left to solve cold are marked in ``cold`` (ζ̄ is then in ``out``)."""
     quats, zeta_bar, cov, dzeta, z, zb = buffers
+    p = quats.shape[0]
+    if (
+        zeta.shape[0] != N_ZETA
+        or positions.shape[0] != p
+        or positions.shape[1] != 3
+        or quats_in.shape[0] != p
+        or quats_in.shape[1] != 4
+        or out.shape[0] != N_U + N_ZETA
+        or not np.isfinite(phase)
+    ):
+        return BAD_ARGUMENTS
     status = check_poses(positions, quats_in, unit_tol, quats)
     if status != OK:
         return status
@@ -944,7 +960,9 @@ def tick(
     )
     if status != OK:
         return status
+    for a in range(N_ZETA):
+        out[N_U + a] = zeta_bar[a]
     status = chart(zeta, zeta_bar, unit_tol, z, zb)
     if status != OK:
         return status
-    return laws(cov, z, zb, dzeta, rate, blocks, riccati, index, law_settings, cold, u)
+    return laws(cov, z, zb, dzeta, rate, blocks, riccati, index, law_settings, cold, out[:N_U])

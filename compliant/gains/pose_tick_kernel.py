@@ -11,7 +11,7 @@ says, and :func:`packed_tick` makes the views (a few ns each) and runs
 
 from __future__ import annotations
 
-from numba import njit
+from numba import float64, int64, njit
 
 from compliant import kernel_cache  # noqa: F401  (stale caches: see its docstring)
 from compliant.gains.pose_online_kernel import tick
@@ -117,11 +117,11 @@ def _v4(buf, meta, i):
 
 
 @njit(cache=True)
-def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u) -> int:
+def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, out) -> int:
     """:func:`tick` on the arrays of :data:`ARENA`, views of the float64 buffer ``f`` and the
-    int64 buffer ``n`` (row i of ``meta``: offset, shape). ``settings`` = (unit_tol, h,
-    product tol, product limit, moment iterations, moment tol, rtol, max_iter, refresh2,
-    decay, feedforward)."""
+    int64 buffer ``n`` (row i of ``meta``: offset, shape): out (25,) ← [u, ζ̄]. ``settings``
+    = (unit_tol, h, product tol, product limit, moment iterations, moment tol, rtol,
+    max_iter, refresh2, decay, feedforward)."""
     model = (_v3(f, meta, 0), _v4(f, meta, 1), _v2(f, meta, 2), _v1(f, meta, 3))
     work = (
         _v2(f, meta, 14),
@@ -214,5 +214,35 @@ def packed_tick(zeta, positions, quats_in, phase, rate, f, n, meta, settings, u)
         index,
         law_settings,
         _v1(n, meta, 68),
-        u,
+        out,
     )
+
+
+#: The one signature :func:`closed_tick` admits: C-contiguous, writeable float64 arrays (int64
+#: for ``n`` and ``meta``) and float phase and rate.
+SIGNATURE = (
+    float64[::1],
+    float64[:, ::1],
+    float64[:, ::1],
+    float64,
+    float64,
+    float64[::1],
+    int64[::1],
+    int64[:, ::1],
+    float64[::1],
+    float64[::1],
+)
+
+
+def closed_tick():
+    """:func:`packed_tick` compiled for :data:`SIGNATURE` and closed to any other: a call with
+    arrays of another dtype, layout or number of dimensions, or with arguments that are not
+    arrays or numbers, raises TypeError instead of compiling a specialisation (seconds, and
+    silently computing on what the caller's checks would have converted or refused), so that
+    the caller can leave those checks to the dispatcher, which makes them anyway, and run them
+    itself only when a call fails (:meth:`PoseOnlineReference.command
+    <compliant.gains.pose_online.PoseOnlineReference.command>`: ~3 µs a tick)."""
+    if SIGNATURE not in packed_tick.signatures:  # (compile refuses once disabled)
+        packed_tick.compile(SIGNATURE)
+    packed_tick.disable_compile()
+    return packed_tick
