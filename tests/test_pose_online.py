@@ -248,6 +248,33 @@ def test_the_quaternions_sign_does_not_change_u(model):
         assert np.linalg.norm(u) > 1.0  # a command, not zero for both
 
 
+def test_arguments_of_another_type_or_layout_give_the_same_tick(model):
+    # The compiled tick admits only C-contiguous writeable float64 arrays; anything else takes
+    # the checked path, which converts it, instead of compiling a specialisation for it.
+    from compliant.gains import pose_tick_kernel
+
+    mi = law()
+    rng = np.random.default_rng(8)
+    pos, quats = random_poses(rng)
+    zeta = measured_state(rng, pose_frame_reference(model, *expanded(pos, quats), 1.0)[0])
+    frozen = zeta.copy()
+    frozen.flags.writeable = False
+    strided = np.empty((19, 2))
+    strided[:, 0] = zeta
+    variants = [
+        (zeta.tolist(), pos.tolist(), quats.tolist(), 1),
+        (frozen, np.asfortranarray(pos), quats, np.float32(1.0)),
+        (strided[:, 0], pos, np.array(quats, order="F"), np.array(1.0)),
+    ]
+    u = PoseOnlineReference(model, mi).command(zeta, pos, quats, 1.0)
+    for args in variants:
+        online = PoseOnlineReference(model, mi)
+        np.testing.assert_array_equal(online.command(*args), u)
+        zeta_bar = online.reference(pos, quats, 1.0)[0]
+        np.testing.assert_allclose(online.last_reference, zeta_bar, rtol=1e-12, atol=1e-12)
+    assert pose_tick_kernel.packed_tick.signatures == [pose_tick_kernel.SIGNATURE]
+
+
 def test_rate_scales_the_reference_velocities_and_rates(model):
     mi = law()
     online = PoseOnlineReference(model, mi)

@@ -35,14 +35,20 @@ symmetric 9×9 matrix a 45×45 linear system. Its LU factors are kept and reused
 (the chord, or simplified Newton, iteration: it converges linearly, at a rate θ that is the
 relative change of the closed loop since the factors were formed) and formed again at the
 current S when a correction shrinks by less than ``refresh_rate`` (that step is a true Newton
-step).
+step). A factorisation costs ~7 µs at n = 9, a chord step ~1.4 µs, so the default lets steps
+contract as slowly as 0.03 (it was 0.01): measured on the benchmarks' 2000 ticks at
+5 mm / 2° pose noise, paired in one process, the full-pose tick (two blocks) then takes 11.4
+iterations and 0.37–0.62 factorisations a tick against 9.5–9.7 and 1.07–1.26, 4–6 µs less;
+the position-only tick 2–3 µs less; without noise and at 1 mm / 0.5° the same time (0.05:
+the same again, 0.1: slower).
 
 *The prediction* is the polynomial in the tick through the last o + 1 solutions (o = 0…3; the
 cubic is 4S₀ − 6S₋₁ + 4S₋₂ − S₋₃) of the order o that has predicted best so far: all four are
 formed at every tick and each keeps a running mean (over ~10 ticks) of its relative error.
 Frames that move smoothly make the cubic best; frames read from noisy poses add white noise to
 S (1 mm / 0.5° on both poses moves S by ~1.4 % a tick), which the cubic amplifies √69 ≈ 8.3
-times, and the last solution is best. Measured on the benchmark's 2000 ticks: 4.56 iterations
+times, and the last solution is best. Measured on the benchmark's 2000 ticks (with
+``refresh_rate`` 0.01): 4.56 iterations
 and 0.32 LU factorisations a tick at 1 mm / 0.5° against 4.94 and 0.74 with the cubic alone; at
 5 mm / 2° 4.83 and 0.75 against 5.57, 1.54 and 45 cold solves; without noise both 2.42 and 0.13.
 
@@ -162,7 +168,7 @@ class OnlineReference:
         h: float = 1e-3,
         rtol: float = 1e-11,
         max_iter: int = 8,
-        refresh_rate: float = 0.01,
+        refresh_rate: float = 0.03,
     ):
         if not isinstance(model, TPGMM):
             raise TypeError(f"model: expected a fitted TPGMM, got {type(model).__name__}")

@@ -189,7 +189,7 @@ class PoseOnlineReference:
         h: float = 1e-3,
         rtol: float = 1e-11,
         max_iter: int = 8,
-        refresh_rate: float = 0.01,
+        refresh_rate: float = 0.03,
     ):
         _check_model(model)
         if not isinstance(mi, PoseMinimalIntervention):
