@@ -40,7 +40,9 @@ contract as slowly as 0.03 (it was 0.01): measured on the benchmarks' 2000 ticks
 5 mm / 2° pose noise, paired in one process, the full-pose tick (two blocks) then takes 11.4
 iterations and 0.37–0.62 factorisations a tick against 9.5–9.7 and 1.07–1.26, 4–6 µs less;
 the position-only tick 2–3 µs less; without noise and at 1 mm / 0.5° the same time (0.05:
-the same again, 0.1: slower).
+the same again, 0.1: slower). Steps that contract more slowly need more of them where the
+prediction was poor: with at most 8 a tick, 6 of the full-pose benchmark's 2000 ticks beyond
+the demonstrations at 5 mm / 2° fell back to the cold solve, with 10 (the default) none.
 
 *The prediction* is the polynomial in the tick through the last o + 1 solutions (o = 0…3; the
 cubic is 4S₀ − 6S₋₁ + 4S₋₂ − S₋₃) of the order o that has predicted best so far: all four are
@@ -167,7 +169,7 @@ class OnlineReference:
         mi: MinimalIntervention,
         h: float = 1e-3,
         rtol: float = 1e-11,
-        max_iter: int = 8,
+        max_iter: int = 10,
         refresh_rate: float = 0.03,
     ):
         if not isinstance(model, TPGMM):

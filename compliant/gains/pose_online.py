@@ -188,7 +188,7 @@ class PoseOnlineReference:
         mi: PoseMinimalIntervention,
         h: float = 1e-3,
         rtol: float = 1e-11,
-        max_iter: int = 8,
+        max_iter: int = 10,
         refresh_rate: float = 0.03,
     ):
         _check_model(model)
