@@ -58,11 +58,14 @@ from bench_online_transport import (  # noqa: E402
     EVERY,
     N_TICKS,
     NOISE,
+    PASSES,
     exact_riccati,
     line,
     load,
     measured_poses,
+    spread,
     ticks,
+    verdict,
 )
 from bench_online_transport import setup as position_setup  # noqa: E402
 
@@ -86,9 +89,6 @@ from compliant.models import TPGMM  # noqa: E402
 from compliant.policies.transport import MI_FLOORS, frames_for  # noqa: E402
 from compliant.sim.transport import Pose  # noqa: E402
 
-#: Passes of the timed ticks per case (fresh objects each, the same poses): a burst of other
-#: jobs on the machine then moves one pass's median, not the case's.
-PASSES = 7
 #: The goal object's yaw [rad]: inside the demonstrated goal yaws [−0.3, 0.5] and beyond them.
 GOAL_YAWS = {"inside": 0.2, "beyond": 1.3}
 START_YAW, PHASE0 = 0.1, 0.25
@@ -239,9 +239,7 @@ def run(tp, mi, position, which, noise):
     label = "no noise" if noise[0] == 0 else f"{noise[0] * 1e3:g} mm / {np.rad2deg(noise[1]):g}°"
     print(f"-- goal yaw {GOAL_YAWS[which]:g} rad ({which} the demonstrated range), noise {label}")
     line("reference: Frame.expand + pose_frame_reference + command", t_ref, None)
-    spread = np.median(t_pose, axis=1) * 1e6
-    each = f"  (passes' medians {spread.min():.1f}–{spread.max():.1f})"
-    line("whole pose tick: PoseOnlineReference.command", t_pose.ravel(), t_ref, each)
+    line("whole pose tick: PoseOnlineReference.command", t_pose.ravel(), t_ref, spread(t_pose))
     line("position-only tick: frames_for + OnlineReference.command", t_pos.ravel(), t_ref)
     ratios = np.median(t_pose, axis=1) / np.median(t_pos, axis=1)
     print(
@@ -278,11 +276,7 @@ def main() -> None:
         run(tp, mi, (p_tp, p_mi, p_zeta), which, noise) for which in GOAL_YAWS for noise in NOISE
     )
     print(f"at the end: {load()}")
-    verdict = "met" if worst <= 100e-6 else "NOT met"
-    print(
-        f"goal: ≤ 100 µs median for the whole full-pose tick (poses in, u out): the least "
-        f"disturbed pass's median, at most {worst * 1e6:.1f} µs over the six cases — {verdict}"
-    )
+    print(f"goal: ≤ 100 µs median for the whole full-pose tick (poses in, u out): {verdict(worst)}")
 
 
 if __name__ == "__main__":
