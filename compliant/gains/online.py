@@ -63,17 +63,18 @@ step (it is the Newton step's quadratic convergence) nor while error components 
 at different rates mix, and with noisy poses it stopped 10× short: S up to 1.1e-10 from the Riccati
 solution and u 8.3e-9 from the reference path's (rtol 1e-11; 1 mm / 0.5°, 2000 ticks).
 
-*Accuracy.* S is the Riccati solution for the tick's Q to rtol (1e-11 by default; measured
-≤ 3.2e-13 against the reference path's S refined by Newton steps, with and without pose
-noise). u then differs from the reference path's by at most the first-order budget of
-:func:`law_sensitivity`: s_S (rtol‖S‖_F + the reference solve's own error) plus the
-differences of ζ̄ and ζ̄̇ times their sensitivities — what ``tests/test_online_step.py`` and
-the benchmark check. The solver's tolerance alone guarantees |Δu| / |u| ≤ κ rtol with
-κ = s_S‖S‖_F / |u| (up to 3.9e4 along the benchmark's ticks: 3.9e-7); measured 4.7e-11. The
-answer is certified stabilizing by Lyapunov's theorem: S ≻ 0 (one Cholesky factorisation) and
-(A − GS)ᵀS + S(A − GS) = Res − Q − SGS ≺ 0, which holds when ‖Res‖_F < 1/trace(Σ̂ + reg) ≤
-λ_min(Q). If the iteration does not stop in ``max_iter`` steps or the certificate fails, the
-tick is solved by :func:`compliant.linalg.solve_care`; so is the first tick (no previous S).
+*Accuracy.* S is the Riccati solution for the tick's Q to rtol (1e-11 by default; measured ≤
+2.6e-12 against the reference path's S refined by Newton steps, with and without pose noise; ≤
+3.2e-13 with ``refresh_rate`` 0.01). u then differs from the reference path's by at most the
+first-order budget of :func:`law_sensitivity`: s_S (rtol‖S‖_F + the reference solve's own error)
+plus the differences of ζ̄ and ζ̄̇ times their sensitivities — what
+``tests/test_online_step.py`` and the benchmark check. The solver's tolerance alone guarantees
+|Δu| / |u| ≤ κ rtol with κ = s_S‖S‖_F / |u| (up to 3.9e4 along the benchmark's ticks: 3.9e-7);
+measured 3.6e-10 (4.7e-11 with ``refresh_rate`` 0.01). The answer is certified stabilizing by
+Lyapunov's theorem: S ≻ 0 (one Cholesky factorisation) and (A − GS)ᵀS + S(A − GS) = Res − Q −
+SGS ≺ 0, which holds when ‖Res‖_F < 1/trace(Σ̂ + reg) ≤ λ_min(Q). If the iteration does not stop
+in ``max_iter`` steps or the certificate fails, the tick is solved by
+:func:`compliant.linalg.solve_care`; so is the first tick (no previous S).
 
 *Compiled.* A tick is ~80 operations on 9×9 and 10×10 matrices; NumPy's call overhead, not
 arithmetic, set its time (120–250 µs), and a chain of compiled calls still paid Python's
