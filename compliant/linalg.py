@@ -143,7 +143,7 @@ _SIGN_MAX_ITER = 100
 # Margin of the Lyapunov certificate, relative to ‖S‖_F and ‖(A − GS)ᵀS‖_F; far above the
 # rounding error of forming them, so a successful Cholesky factorisation is a proof.
 _CERT_RTOL = 1e-10
-_REFINE_STEPS = 2
+_REFINE_STEPS = 4
 # An answer is accepted as it is when its relative residual (care_residual) is at most
 # min(tol, _ACCURATE), or at most tol and within _LEVEL_FACTOR of the rounding level of the
 # residual itself (_rounding_level); otherwise the step is refined or solved again, and
@@ -933,26 +933,31 @@ def _rescue(
 def _newton_candidates(
     A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, tol: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Up to ``_REFINE_STEPS`` Newton steps from stabilizing S (k, n, n): S (k, n, n), ok (k,).
+    """Up to ``_REFINE_STEPS`` Newton steps from stabilizing S (k, n, n): the iterate of least
+    residual, S (k, n, n), and ok (k,).
 
-    A step stops once its answer is accepted (:func:`_accepted`); one whose residual does not
-    decrease keeps its previous iterate.
+    A step stops once its best iterate is accepted (:func:`_accepted`). Each Newton step starts
+    from the one before, better or not: near double precision's floor the residual need not
+    fall monotonically (an equation with ‖S‖/‖Q‖ = 1.8e9, found by the property test: 2.5e-8,
+    then 3.6e-8, 1.5e-9, 1.6e-9, 2.9e-10 — the first step's rise had stopped the refinement).
     """
     res = _relative_residual(A, G, Q, S)
-    S = S.copy()
+    best, S = S.copy(), S.copy()
     for _ in range(_REFINE_STEPS):
-        high = np.flatnonzero(~_accepted(A, G, Q, S, res, tol))
+        high = np.flatnonzero(~_accepted(A, G, Q, best, res, tol))
         if high.size == 0:
             break
         try:
             refined = _newton_step(A[high], G[high], Q[high], S[high])
         except (np.linalg.LinAlgError, ValueError):
             break
+        finite = np.isfinite(refined).all(axis=(1, 2))
+        S[high[finite]] = refined[finite]
         new = _relative_residual(A[high], G[high], Q[high], refined)
         better = new < res[high]
-        S[high[better]] = refined[better]
+        best[high[better]] = refined[better]
         res[high[better]] = new[better]
-    return S, np.isfinite(S).all(axis=(1, 2))
+    return best, np.isfinite(best).all(axis=(1, 2))
 
 
 def _refuse_failures(

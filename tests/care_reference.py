@@ -182,16 +182,22 @@ def _solve(A, B, Q, R, dps: int) -> Reference:
     S = _mp(_start(A, B, Q, R))
     F, res = _residual(Am, Gm, Qm, S)
     solve, steps = _lyapunov_double, 0
-    while res > goal:
-        assert steps < 40, f"the refinement did not converge (relative residual {res})"
+    best, best_res = S, res
+    while best_res > goal:
+        assert steps < 40, f"the refinement did not converge (relative residual {best_res})"
         candidate = S + solve(Am - Gm * S, F)
         candidate = (candidate + candidate.T) / 2
         F_new, res_new = _residual(Am, Gm, Qm, candidate)
         steps += 1
         if res_new > res / 100 and solve is _lyapunov_double:
             solve = _lyapunov_extended  # the double correction no longer gains two digits
-        if res_new < res:
-            S, F, res = candidate, F_new, res_new
+        # Newton goes on from its own iterate, better or not (its residual need not fall
+        # monotonically: ill_conditioned_system(rng(9089), 9, 1, 8) stalled at 1.7e-11 when a
+        # step that did not lower it was dropped and the same step repeated); the best is kept.
+        S, F, res = candidate, F_new, res_new
+        if res < best_res:
+            best, best_res = S, res
+    S, res = best, best_res
     assert _hurwitz(Am - Gm * S, S), "the refined solution is not stabilizing"
     S_double = _to_double(S)
     G = B @ np.linalg.solve(R, B.T)

@@ -80,15 +80,35 @@ def assert_solved_or_refused_at_the_floor(A, B, Q, R, S_ref) -> None:
     """``solve_care`` with and without its check gives the stabilizing solution (symmetric),
     held to the tolerance 1e-8, except where double precision cannot: where the reference
     itself, rounded to double, leaves a residual above 1e-9 (within a factor 10 of the
-    tolerance), no answer can be held to it. There, with ``check=True``, solve_care may refuse
+    tolerance), or ten times the residual's rounding level exceeds the tolerance, no answer can
+    be held to it. There, with ``check=True``, solve_care may refuse
     ("too ill-conditioned for double precision") and an answer it returns meets the tolerance;
     with ``check=False`` it returns, as documented, its most accurate stabilizing answer, which
     must be the stabilizing solution to the accuracy its own residual implies (the perturbation
     bound) — its residual is not promised. Found by hypothesis's ``target``: ‖S‖/‖Q‖ = 4.5e8
     (the rounded reference's residual 6.0e-9, solve_care's 1.18e-8) and 5.4e8 (3.4e-9 and
     3.5e-8, 41 from the reference in Frobenius norm where the bound allows 1.2e12)."""
+    G = B @ np.linalg.solve(R, B.T)
+    if np.linalg.eigvals(A - G @ S_ref).real.max() >= 0:
+        # The stabilizing solution rounded to double is not stabilizing there (‖S‖/‖Q‖ =
+        # 2.4e11: closed-loop eigenvalue +0.47): no double answer can be shown stabilizing,
+        # and solve_care must say so or return one that is.
+        for check in (True, False):
+            try:
+                S = solve_care(A, B, Q, R, check=check)
+            except np.linalg.LinAlgError as exc:
+                assert "no stabilizing solution" in str(exc) and "within rounding" in str(exc)
+                continue
+            assert np.linalg.eigvals(A - G @ S).real.max() < 0
+        return
+    # The floor: the rounded reference's own residual, or ten times the rounding level of
+    # the residual where that exceeds the tolerance (below it, no double answer can be told
+    # apart as more accurate: linalg._LEVEL_FACTOR). ‖S‖/‖Q‖ = 1.4e10 (found by ``target``):
+    # the rounded reference's residual 4.4e-10 by luck, the level 4.8e-9, Newton's iterates
+    # near S wandering between 5e-9 and 1.3e-7.
     floor = care_residual(A, B, Q, R, S_ref)
-    at_the_floor = floor > 1e-9
+    level = linalg._rounding_level(A[None], G[None], Q[None], S_ref[None])[0]
+    at_the_floor = floor > 1e-9 or linalg._LEVEL_FACTOR * level > 1e-8
     for check in (True, False):
         try:
             S = solve_care(A, B, Q, R, check=check)
@@ -141,6 +161,11 @@ def compare_with_scipy(A, B, Q, R, S, what: str) -> None:
     log_r=st.floats(-2.0, 2.0),
     seed=st.integers(0, 2**31 - 1),
 )
+# ‖S‖/‖Q‖ = 1.8e9, the rounded reference's residual 6.7e-10: the first Newton step raised the
+# residual (2.5e-8 → 3.6e-8) and the refinement stopped there, refusing an equation double
+# precision solves (the next steps reach 2.9e-10).
+@example(n=9, m=1, log_cond=3.74591885774554, log_r=1.0, seed=2)
+@example(n=9, m=1, log_cond=4.788255851518157, log_r=1.7882558515181564, seed=15762428)
 def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
     n, m, log_cond, log_r, seed
 ):
@@ -154,6 +179,7 @@ def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
 @given(log_cond=st.floats(8.0, 12.0), seed=st.integers(0, 2**31 - 1))
 @example(log_cond=8.0, seed=116529265)  # ‖S‖/‖Q‖ = 4.5e8: at double precision's floor
 @example(log_cond=8.0, seed=85869)  # ‖S‖/‖Q‖ = 5.4e8: the unchecked answer at 10.4× the floor
+@example(log_cond=8.0, seed=9089)  # ‖S‖/‖Q‖ = 2.4e11: S rounded to double is not stabilizing
 def test_solve_care_is_the_stabilizing_solution_for_nine_states_and_one_input(log_cond, seed):
     # The hardest corner of the regime above, where draws are weakly controllable and
     # ‖S‖/‖Q‖ reaches 1e5..1e7: about 10 % of these made the doubling iteration stop at a wrong or
