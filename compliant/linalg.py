@@ -934,13 +934,9 @@ def _newton_candidates(
     A: np.ndarray, G: np.ndarray, Q: np.ndarray, S: np.ndarray, tol: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Up to ``_REFINE_STEPS`` Newton steps from stabilizing S (k, n, n): the iterate of least
-    residual, S (k, n, n), and ok (k,).
-
-    A step stops once its best iterate is accepted (:func:`_accepted`). Each Newton step starts
-    from the one before, better or not: near double precision's floor the residual need not
-    fall monotonically (an equation with ‖S‖/‖Q‖ = 1.8e9, found by the property test: 2.5e-8,
-    then 3.6e-8, 1.5e-9, 1.6e-9, 2.9e-10 — the first step's rise had stopped the refinement).
-    """
+    residual (k, n, n) and ok (k,); a step stops once that is accepted (:func:`_accepted`). Each
+    step starts from the one before, better or not: near double precision's floor the residual
+    need not fall monotonically (2.5e-8, 3.6e-8, 1.5e-9, … at ‖S‖/‖Q‖ = 1.8e9)."""
     res = _relative_residual(A, G, Q, S)
     best, S = S.copy(), S.copy()
     for _ in range(_REFINE_STEPS):
