@@ -81,8 +81,8 @@ def assert_solved_or_refused_at_the_floor(A, B, Q, R, S_ref) -> None:
     held to the tolerance 1e-8, except where double precision cannot: where the reference
     itself, rounded to double, leaves a residual above 1e-9 (within a factor 10 of the
     tolerance), or ten times the residual's rounding level exceeds the tolerance, no answer can
-    be held to it. There, with ``check=True``, solve_care may refuse
-    ("too ill-conditioned for double precision") and an answer it returns meets the tolerance;
+    be held to it. There, with ``check=True``, solve_care may refuse ("too ill-conditioned for
+    double precision") and an answer it returns meets the tolerance;
     with ``check=False`` it returns, as documented, its most accurate stabilizing answer, which
     must be the stabilizing solution to the accuracy its own residual implies (the perturbation
     bound) — its residual is not promised. Found by hypothesis's ``target``: ‖S‖/‖Q‖ = 4.5e8
@@ -165,6 +165,8 @@ def compare_with_scipy(A, B, Q, R, S, what: str) -> None:
 # residual (2.5e-8 → 3.6e-8) and the refinement stopped there, refusing an equation double
 # precision solves (the next steps reach 2.9e-10).
 @example(n=9, m=1, log_cond=3.74591885774554, log_r=1.0, seed=2)
+# ‖S‖/‖Q‖ = 1.4e10: the rounded reference's residual 4.4e-10, the residual's rounding level
+# 4.8e-9 (the floor counts ten times the level).
 @example(n=9, m=1, log_cond=4.788255851518157, log_r=1.7882558515181564, seed=15762428)
 def test_solve_care_is_the_stabilizing_solution_across_ill_conditioned_q(
     n, m, log_cond, log_r, seed
